@@ -1,0 +1,95 @@
+<!--
+  The EgoMimic rig: a table, a torso at its back edge, two ViperX 300 S arms mounted inverted at
+  shoulder positions, and an Aria-like head camera at eye position looking down at the workspace.
+
+  World frame: origin on the table top below the point between the shoulders; x forward (away from
+  the torso, into the workspace), y left, z up. The table top is the plane z = 0.
+
+  scene.py fills the two "mount" bodies with arms (assets/viperx300s.xml) and appends the task's
+  objects to the worldbody.
+
+  Collision bits (contype = own bit, conaffinity = bits it touches):
+    1 table  2 toy  4 bowl bottom  8 bowl wall  16 finger
+  Everything else (arm links, torso, decoration) is visual only.
+-->
+<mujoco model="egomimic_rig">
+  <compiler angle="radian" autolimits="true"/>
+  <option timestep="0.004" integrator="implicitfast" cone="pyramidal" iterations="6" ls_iterations="8">
+    <flag eulerdamp="disable"/>
+  </option>
+  <size memory="4M"/>
+  <visual>
+    <global offwidth="640" offheight="480"/>
+    <headlight ambient="0.35 0.35 0.35" diffuse="0.5 0.5 0.5" specular="0 0 0"/>
+  </visual>
+
+  <default>
+    <geom solref="0.008 1" solimp="0.95 0.99 0.001" friction="1.2 0.01 0.001"/>
+    <default class="arm_visual">
+      <geom contype="0" conaffinity="0" group="1" material="arm"/>
+    </default>
+    <default class="gripper_visual">
+      <geom contype="0" conaffinity="0" group="1" material="gripper"/>
+    </default>
+    <default class="finger">
+      <joint type="slide" range="0.021 0.057" armature="0.1" damping="40"/>
+      <geom type="box" size="0.022 0.005 0.012" contype="16" conaffinity="15" condim="4" friction="2.0 0.02 0.002"
+            mass="0.034" group="1" material="finger"/>
+      <position kp="2500" ctrlrange="0.021 0.057" forcerange="-18 18"/>
+    </default>
+    <!-- ALOHA 2 system identification: kp, damping; armature for the servo gearing. -->
+    <default class="waist">
+      <joint armature="0.06" damping="5.76"/>
+      <position kp="43" ctrlrange="-3.14158 3.14158"/>
+    </default>
+    <default class="shoulder">
+      <joint armature="0.25" damping="20.0"/>
+      <position kp="265" ctrlrange="-1.85005 1.25664"/>
+    </default>
+    <default class="elbow">
+      <joint armature="0.14" damping="18.49"/>
+      <position kp="227" ctrlrange="-1.76278 1.6057"/>
+    </default>
+    <default class="forearm_roll">
+      <joint armature="0.06" damping="6.78"/>
+      <position kp="78" ctrlrange="-3.14158 3.14158"/>
+    </default>
+    <default class="wrist_angle">
+      <joint armature="0.1" damping="6.28"/>
+      <position kp="37" ctrlrange="-1.8675 2.23402"/>
+    </default>
+    <default class="wrist_rotate">
+      <joint armature="0.05" damping="1.2"/>
+      <position kp="10.4" ctrlrange="-3.14158 3.14158"/>
+    </default>
+    <default class="decor">
+      <geom contype="0" conaffinity="0" group="2"/>
+    </default>
+  </default>
+
+  <asset>
+    <material name="table" rgba="0.62 0.50 0.38 1"/>
+    <material name="wall" rgba="0.80 0.82 0.85 1"/>
+    <material name="torso" rgba="0.18 0.18 0.2 1"/>
+    <material name="arm" rgba="0.12 0.12 0.13 1"/>
+    <material name="gripper" rgba="0.22 0.22 0.24 1"/>
+    <material name="finger" rgba="0.35 0.35 0.38 1"/>
+    <material name="toy" rgba="0.9 0.3 0.3 1"/>
+    <material name="bowl" rgba="0.3 0.5 0.9 1"/>
+  </asset>
+
+  <worldbody>
+    <light name="key" pos="0.3 0.3 1.6" dir="0 -0.15 -1" directional="true" diffuse="0.6 0.6 0.6"/>
+    <geom name="table" type="plane" size="0 0 0.05" contype="1" conaffinity="22" material="table"/>
+    <geom name="back_wall" class="decor" type="box" pos="1.6 0 0.6" size="0.02 2.0 0.6" material="wall"/>
+    <body name="torso" pos="-0.14 0 0">
+      <geom name="torso" class="decor" type="box" pos="0 0 0.22" size="0.07 0.17 0.22" material="torso"/>
+      <geom name="neck" class="decor" type="box" pos="-0.02 0 0.5" size="0.04 0.05 0.06" material="torso"/>
+    </body>
+    <!-- Aria-like head camera: eye height, pitched down toward the workspace. The pinhole's field of
+         view matches EgoMimic's rectified Aria RGB (480x640, f = 266.5 px: fovy = 2 atan(240/266.5)). -->
+    <camera name="cam_high" pos="-0.05 0 0.62" xyaxes="0 -1 0 0.809 0 0.588" fovy="84.0"/>
+    <body name="left/mount" pos="-0.02 0.22 0.40" quat="0 1 0 0"/>
+    <body name="right/mount" pos="-0.02 -0.22 0.40" quat="0 1 0 0"/>
+  </worldbody>
+</mujoco>

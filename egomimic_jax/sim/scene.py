@@ -1,0 +1,79 @@
+"""Scene assembly: the rig (assets/rig.xml), two ViperX 300 S arms (assets/viperx300s.xml) and a
+task's objects, composed into one MJCF string and compiled by MuJoCo.
+
+Names: every arm element is prefixed with its arm ("left/waist", "right/tcp"). Actuator order is
+left arm (6 joints, left finger, right finger), then the right arm: `ctrl` has 16 entries while an
+action has 14 (one gripper value per arm drives both fingers, see `env.action_to_ctrl`).
+"""
+
+from __future__ import annotations
+
+import copy
+import functools
+import pathlib
+import xml.etree.ElementTree as ET
+
+import mujoco
+
+from egomimic_jax.sim import objects
+
+ASSETS = pathlib.Path(__file__).resolve().parents[2] / "assets"
+ARMS = ("left", "right")
+ARM_JOINTS = ("waist", "shoulder", "elbow", "forearm_roll", "wrist_angle", "wrist_rotate")
+FINGER_JOINTS = ("left_finger", "right_finger")
+
+
+def _prefix_names(elem: ET.Element, prefix: str) -> None:
+  for e in elem.iter():
+    for key in ("name", "joint", "site", "body", "tendon"):
+      if key in e.attrib:
+        e.attrib[key] = prefix + e.attrib[key]
+
+
+def _arm_elements(prefix: str) -> tuple[ET.Element, list[ET.Element]]:
+  tree = ET.parse(ASSETS / "viperx300s.xml").getroot()
+  base = copy.deepcopy(tree.find("worldbody/body"))
+  acts = [copy.deepcopy(a) for a in tree.find("actuator")]
+  _prefix_names(base, prefix)
+  for a in acts:
+    _prefix_names(a, prefix)
+  return base, acts
+
+
+def rig_xml(extra_bodies: list[ET.Element] = ()) -> str:
+  """The rig with both arms and `extra_bodies` appended to the worldbody, as an MJCF string."""
+  root = ET.parse(ASSETS / "rig.xml").getroot()
+  world = root.find("worldbody")
+  actuator = ET.SubElement(root, "actuator")
+  for arm in ARMS:
+    mount = world.find(f"body[@name='{arm}/mount']")
+    base, acts = _arm_elements(f"{arm}/")
+    mount.append(base)
+    actuator.extend(acts)
+  for b in extra_bodies:
+    world.append(b)
+  return ET.tostring(root, encoding="unicode")
+
+
+def bowl_xml(toy: int = 0, bowl: int = 0) -> str:
+  """The Continuous Object-in-Bowl scene with toy template `toy` and bowl template `bowl`."""
+  return rig_xml([objects.toy_element(objects.TOYS[toy]),
+                  objects.bowl_element(objects.BOWLS[bowl])])
+
+
+@functools.lru_cache(maxsize=None)
+def bowl_model(toy: int = 0, bowl: int = 0) -> mujoco.MjModel:
+  return mujoco.MjModel.from_xml_string(bowl_xml(toy, bowl))
+
+
+def arm_joint_names(arm: str) -> list[str]:
+  return [f"{arm}/{j}" for j in ARM_JOINTS]
+
+
+# A rest pose of each arm: TCP about (0.30, +-0.20, 0.12) m, gripper pitched 0.6 rad forward of
+# straight down, fingers closing along world y. Found by least squares on MuJoCo's kinematics.
+HOME_ARM_QPOS = {
+    "left": (0.089, 0.152, 1.005, -3.082, 2.129, -0.042),
+    "right": (-0.089, 0.152, 1.005, 3.082, 2.129, -3.099),
+}
+HOME_FINGER = 0.045
