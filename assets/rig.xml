@@ -10,6 +10,7 @@
 
   Collision bits (contype = own bit, conaffinity = bits it touches):
     1 table  2 toy  4 bowl bottom  8 bowl wall  16 finger
+  (the fingers pinch the bowl's walls, never its bottom)
   Everything else (arm links, torso, decoration) is visual only.
 -->
 <mujoco model="egomimic_rig">
@@ -18,6 +19,12 @@
     <flag eulerdamp="disable"/>
   </option>
   <size memory="4M"/>
+  <!-- MJX computes every candidate pair each step; keep only the 6 nearest (bounding spheres) pairs
+       of each collision-function group (planes excluded). At most two walls and two pads touch a
+       toy or a finger at once, so nothing real is dropped while the contact set stays small. -->
+  <custom>
+    <numeric name="max_geom_pairs" data="6"/>
+  </custom>
   <visual>
     <global offwidth="640" offheight="480"/>
     <headlight ambient="0.35 0.35 0.35" diffuse="0.5 0.5 0.5" specular="0 0 0"/>
@@ -33,7 +40,7 @@
     </default>
     <default class="finger">
       <joint type="slide" range="0.021 0.057" armature="0.1" damping="40"/>
-      <geom type="box" size="0.022 0.005 0.012" contype="16" conaffinity="15" condim="4" friction="2.0 0.02 0.002"
+      <geom type="box" size="0.022 0.005 0.012" contype="16" conaffinity="11" condim="4" friction="2.0 0.02 0.002"
             mass="0.034" group="1" material="finger"/>
       <position kp="2500" ctrlrange="0.021 0.057" forcerange="-18 18"/>
     </default>

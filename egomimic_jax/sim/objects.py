@@ -122,7 +122,7 @@ def bowl_element(bowl: Bowl, pos=(1.0, 0.5, 0.0)) -> ET.Element:
     ET.SubElement(body, "geom", name=f"bowl_bottom{k}", type="box",
                   size=_fmt([half_b, half_b, bowl.bottom / 2]),
                   pos=_fmt([0, 0, bowl.bottom / 2]), euler=_fmt([0, 0, yaw]), contype="4",
-                  conaffinity="19", condim="3", mass=f"{m_bottom:.6g}", rgba=rgba)
+                  conaffinity="3", condim="3", mass=f"{m_bottom:.6g}", rgba=rgba)
   r_mid = bowl.radius + bowl.wall / 2 + 0.5 * bowl.height * math.sin(bowl.flare)
   z_mid = bowl.bottom + 0.5 * bowl.height * math.cos(bowl.flare)
   # Wide enough at the rim to close the octagon where the flare has widened it.

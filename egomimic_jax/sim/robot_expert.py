@@ -1,0 +1,288 @@
+"""The scripted teleoperator for Continuous Object-in-Bowl (right arm), as a pure, batched policy.
+
+A task-space waypoint planner: each phase of the cycle (approach the toy, descend, close, lift, carry
+over the bowl, release, approach the bowl's rim, grasp it, lift, roll the bowl to dump the toy, roll
+back, set the bowl down, open, retreat) has a TCP pose and a gripper target computed from the
+simulator state when the phase begins. Between waypoints the TCP follows a minimum-jerk path (slerp
+for rotation); each control step solves IK warm-started from the previous command, falling back to
+a joint-space minimum-jerk blend toward the waypoint's own IK solution if a step's IK misses. The
+actuators execute the joint targets through contact physics: no welds, no teleporting.
+
+Demos differ through timing jitter (each phase's duration scaled by U(1 - j, 1 + j)), approach noise
+on waypoints, and the per-episode scene. The bowl is grasped at the rim point on its side as seen
+from the shoulder, closing across the rim toward the bowl's center: the wrist pitch axis then lies
+along the bowl's diameter through the grasp, so rolling the wrist pours the toy out.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import jax
+import jax.numpy as jnp
+from flax import struct
+
+from egomimic_jax import geometry
+from egomimic_jax.robots import ik as ik_lib
+from egomimic_jax.robots import viperx
+from egomimic_jax.sim import env as env_lib
+
+OPEN, CLOSED = 0.057, 0.021
+
+# (name, base duration s, gripper target)
+PHASES = (
+    ("toy_above", 1.1, OPEN),
+    ("toy_descend", 0.6, OPEN),
+    ("toy_close", 0.45, CLOSED),
+    ("toy_lift", 0.6, CLOSED),
+    ("bowl_above", 1.0, CLOSED),
+    ("bowl_lower", 0.4, CLOSED),
+    ("toy_release", 0.35, OPEN),
+    ("rim_above", 1.0, OPEN),
+    ("rim_descend", 0.6, OPEN),
+    ("rim_close", 0.45, CLOSED),
+    ("bowl_lift", 0.8, CLOSED),
+    ("pour", 0.9, CLOSED),
+    ("pour_hold", 0.5, CLOSED),
+    ("unpour", 0.7, CLOSED),
+    ("bowl_down", 0.8, CLOSED),
+    ("rim_release", 0.35, OPEN),
+    ("retreat", 0.5, OPEN),
+)
+PHASE = {n: i for i, (n, _, _) in enumerate(PHASES)}
+DURATIONS = jnp.array([d for _, d, _ in PHASES])
+GRIPS = jnp.array([g for _, _, g in PHASES])
+PITCHES = jnp.array([0.5, 0.3, 0.75, 1.0])  # approach tilt candidates, rad from vertical
+
+
+@dataclasses.dataclass(frozen=True)
+class ExpertConfig:
+  timing_jitter: float = 0.2
+  pos_noise: float = 0.004  # m, per-waypoint approach noise
+  above: float = 0.08  # m above a grasp for approach waypoints
+  carry_z: float = 0.14  # TCP height while carrying the toy
+  pour_z: float = 0.17  # TCP height while pouring
+  pour_angle: float = 2.0  # rad
+  track_iters: int = 8
+  goal_iters: int = 30
+  speed: float = 1.0  # >1 is faster
+  max_joint_speed: float = 3.0  # rad/s
+
+
+@struct.dataclass
+class ExpertState:
+  phase: jax.Array  # () int32
+  t0: jax.Array  # () int32 control step the phase began
+  dur: jax.Array  # () int32 steps
+  p0: jax.Array  # (3,) TCP start of the phase (world)
+  R0: jax.Array  # (3, 3)
+  p1: jax.Array  # (3,) waypoint
+  R1: jax.Array
+  q_start: jax.Array  # (6,) commanded joints at the phase start
+  q_goal: jax.Array  # (6,) IK of the waypoint
+  q_cmd: jax.Array  # (6,) last command
+  g0: jax.Array  # () gripper at phase start
+  anchor_p: jax.Array  # (3,) rim grasp pose, kept for pouring and setting the bowl down
+  anchor_R: jax.Array
+  pour_sign: jax.Array  # () +-1
+  rng: jax.Array
+  cycles: jax.Array  # () int32 completed cycles
+  ik_fail: jax.Array  # () int32 waypoints whose IK missed
+
+
+def _min_jerk(s):
+  s = jnp.clip(s, 0.0, 1.0)
+  return s**3 * (10 - 15 * s + 6 * s * s)
+
+
+def _slerp_R(R0, R1, s):
+  dR = R1 @ R0.T
+  w = geometry.rot_log(dR)
+  ang = jnp.linalg.norm(w)
+  axis = w / jnp.maximum(ang, 1e-9)
+  return geometry.axis_angle_to_mat(axis, ang * s) @ R0
+
+
+def _horizontal(v):
+  v = v.at[2].set(0.0)
+  return v / jnp.maximum(jnp.linalg.norm(v), 1e-9)
+
+
+class BowlExpert:
+  def __init__(self, env: env_lib.BowlEnv, cfg: ExpertConfig = ExpertConfig()):
+    self.env = env
+    self.cfg = cfg
+    self.dt = 1.0 / env.cfg.control_hz
+
+  # ---- helpers ---------------------------------------------------------------------------------
+  def _T_base(self, es):
+    return env_lib.geometry.make_T(es.data.xmat[self.env.base_body["right"]],
+                                   es.data.xpos[self.env.base_body["right"]])
+
+  def _q_right(self, es):
+    return es.data.qpos[self.env.arm_qadr["right"]]
+
+  def _solve(self, p, Rs, q_init, T_base):
+    """IK over approach-tilt candidates Rs (K, 3, 3). Returns (q, ok, R) of the first candidate
+    that solves, else the best one."""
+    res = jax.vmap(lambda R: ik_lib.ik(p, R, q_init, T_base, iters=self.cfg.goal_iters,
+                                       wrap=False))(Rs)
+    # Prefer the first ok candidate; among none, the smallest error.
+    score = jnp.where(res.ok, jnp.arange(len(PITCHES)), 100 + res.pos_err * 1e3 + res.rot_err)
+    i = jnp.argmin(score)
+    return res.q[i], res.ok[i], Rs[i]
+
+  def _down_rot(self, p, closing_hint, shoulder_xy, cur_R):
+    """R_fn for a downward approach at p leaning away from the shoulder, fingers along ±hint
+    (the sign closer to the current closing axis, to spare the wrist a half turn)."""
+    az = jnp.arctan2(p[1] - shoulder_xy[1], p[0] - shoulder_xy[0])
+    hint = jnp.where(jnp.dot(closing_hint, cur_R[:, 1]) < 0, -closing_hint, closing_hint)
+    return lambda pitch: ik_lib.approach_rot(ik_lib.tilted_down(pitch, az), hint)
+
+  # ---- waypoint of a phase -----------------------------------------------------------------------
+  def _waypoint(self, x: ExpertState, es: env_lib.EnvState, phase, rng):
+    env, cfg = self.env, self.cfg
+    d = es.data
+    toy_p = d.xpos[env.toy_body]
+    toy_R = d.xmat[env.toy_body]
+    bowl_p = d.xpos[env.bowl_body]
+    rim_r = env.rim_radius[es.bowl]
+    rim_z = env.rim_z[es.bowl]
+    T_base = self._T_base(es)
+    shoulder = T_base[:3, 3]
+    noise = jax.random.uniform(rng, (3,), minval=-cfg.pos_noise, maxval=cfg.pos_noise)
+    toy_close = _horizontal(toy_R[:, 1])  # across the toy's long axis
+    grasp_z = jnp.maximum(toy_p[2] - 0.002, 0.02)
+    # Rim grasp: the bowl's side as seen from the shoulder, nearer the table's center line.
+    u = _horizontal(bowl_p - shoulder)
+    v = jnp.array([-u[1], u[0], 0.0])
+    v = jnp.where(v[1] > 0, v, -v)  # rim point on the +y side (toward the table center)
+    rim_pt = bowl_p - v * rim_r  # closing along v points from the rim to the center
+    rim_grasp = jnp.r_[rim_pt[:2], bowl_p[2] + rim_z - 0.012]
+
+    def down(p, hint):
+      return p, self._down_rot(p, hint, shoulder[:2], x.R1)
+
+    # Each entry: (position, R_fn or fixed R, use_fixed_R)
+    def wp_toy_above():
+      return down(jnp.r_[toy_p[:2], grasp_z + cfg.above] + noise, toy_close)
+
+    def wp_toy_descend():
+      return down(jnp.r_[x.p1[:2], grasp_z], toy_close)
+
+    def wp_hold():
+      return x.p1, (lambda pitch: x.R1)
+
+    def wp_toy_lift():
+      return x.p1.at[2].set(cfg.carry_z), (lambda pitch: x.R1)
+
+    def wp_bowl_above():
+      return down(jnp.r_[bowl_p[:2] + noise[:2], jnp.maximum(bowl_p[2] + rim_z + 0.07, cfg.carry_z)],
+                  x.R1[:, 1])
+
+    def wp_bowl_lower():
+      return x.p1.at[2].set(bowl_p[2] + rim_z + 0.045), (lambda pitch: x.R1)
+
+    def wp_rim_above():
+      return down(rim_grasp.at[2].add(cfg.above) + noise * jnp.array([1, 1, 0]), v)
+
+    def wp_rim_descend():
+      return down(jnp.r_[x.p1[:2], rim_grasp[2]], v)
+
+    def wp_bowl_lift():
+      return x.p1.at[2].set(cfg.pour_z), (lambda pitch: x.R1)
+
+    def wp_pour():
+      axis = x.R1[:, 1]  # the closing axis: along the bowl's diameter through the grasp
+      R = geometry.axis_angle_to_mat(axis, x.pour_sign * cfg.pour_angle) @ x.R1
+      return x.p1, (lambda pitch: R)
+
+    def wp_unpour():
+      return x.anchor_p.at[2].set(cfg.pour_z), (lambda pitch: x.anchor_R)
+
+    def wp_bowl_down():
+      return x.anchor_p, (lambda pitch: x.anchor_R)
+
+    def wp_retreat():
+      return x.p1.at[2].add(cfg.above), (lambda pitch: x.R1)
+
+    table = {
+        "toy_above": wp_toy_above, "toy_descend": wp_toy_descend, "toy_close": wp_hold,
+        "toy_lift": wp_toy_lift, "bowl_above": wp_bowl_above, "bowl_lower": wp_bowl_lower,
+        "toy_release": wp_hold, "rim_above": wp_rim_above, "rim_descend": wp_rim_descend,
+        "rim_close": wp_hold, "bowl_lift": wp_bowl_lift, "pour": wp_pour, "pour_hold": wp_hold,
+        "unpour": wp_unpour, "bowl_down": wp_bowl_down, "rim_release": wp_hold,
+        "retreat": wp_retreat,
+    }
+    # Under vmap every branch runs, so branches only build candidates; one IK solves the chosen.
+    branches = []
+    for name, _, _ in PHASES:
+      def branch(_, fn=table[name]):
+        p, R_fn = fn()
+        return p, jax.vmap(R_fn)(PITCHES)
+      branches.append(branch)
+    p, Rs = jax.lax.switch(phase, branches, None)
+    q, ok, R = self._solve(p, Rs, x.q_cmd, T_base)
+    return p, R, q, ok
+
+  # ---- public API --------------------------------------------------------------------------------
+  def init(self, es: env_lib.EnvState, rng) -> ExpertState:
+    T_base = self._T_base(es)
+    q = self._q_right(es)
+    out = viperx.fk(q, T_base)
+    x = ExpertState(
+        phase=jnp.int32(-1), t0=es.t, dur=jnp.int32(0), p0=out.tcp_pos, R0=out.tcp_rot,
+        p1=out.tcp_pos, R1=out.tcp_rot, q_start=q, q_goal=q, q_cmd=q,
+        g0=jnp.float32(env_lib.scene.HOME_FINGER), anchor_p=out.tcp_pos, anchor_R=out.tcp_rot,
+        pour_sign=jnp.float32(1.0), rng=rng, cycles=jnp.int32(0), ik_fail=jnp.int32(0))
+    return self._next_phase(x, es, jnp.int32(0))
+
+  def _next_phase(self, x: ExpertState, es, phase) -> ExpertState:
+    cfg = self.cfg
+    rng, k_wp, k_t = jax.random.split(x.rng, 3)
+    p1, R1, q_goal, ok = self._waypoint(x, es, phase, k_wp)
+    scale = jax.random.uniform(k_t, (), minval=1 - cfg.timing_jitter, maxval=1 + cfg.timing_jitter)
+    dur = jnp.maximum(1, jnp.round(DURATIONS[phase] * scale / cfg.speed / self.dt)).astype(jnp.int32)
+    is_rim = phase == PHASE["rim_descend"]
+    # Pour away from the shoulder when the bowl is near, toward it when far (the toy stays in reach).
+    bowl_p = es.data.xpos[self.env.bowl_body]
+    far = jnp.linalg.norm(bowl_p[:2] - self._T_base(es)[:2, 3]) > 0.38
+    g_now = jnp.where(x.phase >= 0, GRIPS[jnp.maximum(x.phase, 0)], x.g0)
+    return x.replace(
+        phase=phase, t0=es.t, dur=dur, p0=x.p1, R0=x.R1, p1=p1, R1=R1, q_start=x.q_cmd,
+        q_goal=q_goal, g0=g_now,
+        anchor_p=jnp.where(is_rim, p1, x.anchor_p), anchor_R=jnp.where(is_rim, R1, x.anchor_R),
+        pour_sign=jnp.where(is_rim, jnp.where(far, -1.0, 1.0), x.pour_sign),
+        rng=rng, ik_fail=x.ik_fail + (~ok).astype(jnp.int32))
+
+  def act(self, x: ExpertState, es: env_lib.EnvState):
+    """One control step: returns (new expert state, (14,) action)."""
+    cfg = self.cfg
+    env = self.env
+    s = (es.t - x.t0 + 1).astype(jnp.float32) / x.dur.astype(jnp.float32)
+    a = _min_jerk(s)
+    p = x.p0 + a * (x.p1 - x.p0)
+    R = _slerp_R(x.R0, x.R1, a)
+    T_base = self._T_base(es)
+    res = ik_lib.ik(p, R, x.q_cmd, T_base, iters=cfg.track_iters, wrap=False)
+    q_blend = x.q_start + a * (x.q_goal - x.q_start)
+    q = jnp.where(res.ok, res.q, q_blend)
+    # Like a teleoperator's joint-speed limit: no command jumps, whatever the IK returned.
+    step = cfg.max_joint_speed * self.dt
+    q = x.q_cmd + jnp.clip(q - x.q_cmd, -step, step)
+    g = x.g0 + a * (GRIPS[x.phase] - x.g0)
+    action = env.home_q14.at[7:13].set(q).at[13].set(g)
+    x = x.replace(q_cmd=q)
+    done = es.t + 1 - x.t0 >= x.dur
+    nxt = x.phase + 1
+    # A toy that did not come up with the gripper is approached again.
+    toy_z = es.data.xpos[env.toy_body][2]
+    missed = (x.phase == PHASE["toy_lift"]) & (toy_z < env.toy_rest_z[es.toy] + 0.03)
+    nxt = jnp.where(missed, PHASE["toy_above"], nxt)
+    wrapped = nxt >= len(PHASES)
+    nxt = jnp.where(wrapped, 0, nxt)
+    x = x.replace(cycles=x.cycles + (done & wrapped).astype(jnp.int32))
+    x_next = self._next_phase(x.replace(t0=es.t + 1), es.replace(t=es.t + 1), nxt)
+    x = jax.tree.map(lambda a_, b_: jnp.where(done, a_, b_), x_next, x)
+    return x, action
