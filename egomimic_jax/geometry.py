@@ -134,3 +134,97 @@ def unproject_pinhole(uv, K):
   x = (uv[..., 0] - K[..., 0, 2]) / K[..., 0, 0]
   y = (uv[..., 1] - K[..., 1, 2]) / K[..., 1, 1]
   return jnp.stack([x, y, jnp.ones_like(x)], -1)
+
+
+# --- Fisheye624: Project Aria's FisheyeRadTanThinPrism camera model --------------------------------
+# Parameters (..., 15): f, cx, cy, k0..k5, p0, p1, s0..s3 (one focal length, as Aria calibrations
+# store it), or (..., 16) with fx, fy first. For a point (x, y, z) in the camera frame (OpenCV axes):
+#   a, b = x / z, y / z;  r = |(a, b)|;  th = atan(r)
+#   radial:  (xr, yr) = th (1 + k0 th^2 + k1 th^4 + ... + k5 th^12) (a, b) / r
+#   rd2 = xr^2 + yr^2
+#   tangential: + 2 (xr p0 + yr p1) (xr, yr) + rd2 (p0, p1)
+#   thin prism: + (s0 rd2 + s1 rd2^2, s2 rd2 + s3 rd2^2)
+#   pixel = f * distorted + (cx, cy)
+# Unprojection inverts the tangential/thin-prism part with 2-D Newton steps and the radial
+# polynomial with 1-D Newton steps; a fixed step count keeps it jit-friendly.
+
+from jax import lax  # noqa: E402
+
+
+def _fisheye624_split(params):
+  params = jnp.asarray(params)
+  off = params.shape[-1] - 15  # 0: single focal length, 1: fx, fy
+  f = params[..., 0:1 + off]
+  c = params[..., 1 + off:3 + off]
+  k = params[..., 3 + off:9 + off]
+  p = params[..., 9 + off:11 + off]
+  s = params[..., 11 + off:15 + off]
+  return f, c, k, p, s
+
+
+def _fisheye624_tangential_prism(xr, p, s):
+  """(..., 2) radially distorted coordinates -> (..., 2) after tangential and thin-prism terms."""
+  rd2 = jnp.sum(xr * xr, -1, keepdims=True)
+  tang = 2 * jnp.sum(xr * p, -1, keepdims=True) * xr + rd2 * p
+  prism = jnp.stack([s[..., 0] * rd2[..., 0] + s[..., 1] * rd2[..., 0] ** 2,
+                     s[..., 2] * rd2[..., 0] + s[..., 3] * rd2[..., 0] ** 2], -1)
+  return xr + tang + prism
+
+
+def fisheye624_project(p_cam, params):
+  """Points (..., 3) in the camera frame -> pixels (..., 2) through the Fisheye624 model.
+
+  Points are expected in front of the camera (z > 0); the model is symmetric in the sign of z.
+  `params` (15,) or (16,) broadcasts against the point batch.
+  """
+  p_cam = jnp.asarray(p_cam)
+  f, c, k, p, s = _fisheye624_split(params)
+  z = p_cam[..., 2:3]
+  ab = p_cam[..., :2] / jnp.where(jnp.abs(z) < 1e-12, 1e-12, z)
+  r = jnp.sqrt(jnp.sum(ab * ab, -1, keepdims=True))
+  th = jnp.arctan(r)
+  th2 = th * th
+  poly = 1 + sum(k[..., i:i + 1] * th2 ** (i + 1) for i in range(6))
+  th_div_r = jnp.where(r < 1e-9, 1.0, th / jnp.where(r < 1e-9, 1.0, r))
+  xr = poly * th_div_r * ab
+  return f * _fisheye624_tangential_prism(xr, p, s) + c
+
+
+def fisheye624_unproject(uv, params, newton_steps: int = 12):
+  """Pixels (..., 2) -> rays (..., 3) in the camera frame with z = 1 (like `unproject_pinhole`).
+
+  Valid for viewing angles below 90 degrees (all of Aria's RGB image circle). 12 Newton steps reach
+  float32 precision (~1e-4 px) over the image circle of Aria's cameras.
+  """
+  uv = jnp.asarray(uv)
+  f, c, k, p, s = _fisheye624_split(params)
+  target = (uv - c) / f
+  p0, p1 = p[..., 0], p[..., 1]
+  s0, s1, s2, s3 = s[..., 0], s[..., 1], s[..., 2], s[..., 3]
+
+  def tangential_step(_, xr):
+    x, y = xr[..., 0], xr[..., 1]
+    rd2 = x * x + y * y
+    j00 = 1 + 6 * x * p0 + 2 * y * p1 + 2 * x * s0 + 4 * x * rd2 * s1
+    j01 = 2 * x * p1 + 2 * y * p0 + 2 * y * s0 + 4 * y * rd2 * s1
+    j10 = 2 * x * p1 + 2 * y * p0 + 2 * x * s2 + 4 * x * rd2 * s3
+    j11 = 1 + 2 * x * p0 + 6 * y * p1 + 2 * y * s2 + 4 * y * rd2 * s3
+    e = target - _fisheye624_tangential_prism(xr, p, s)
+    det = j00 * j11 - j01 * j10
+    return xr + jnp.stack([(j11 * e[..., 0] - j01 * e[..., 1]) / det,
+                           (-j10 * e[..., 0] + j00 * e[..., 1]) / det], -1)
+
+  xr = lax.fori_loop(0, newton_steps, tangential_step, target)
+  rho = jnp.sqrt(jnp.sum(xr * xr, -1))
+
+  def radial_step(_, th):
+    th2 = th * th
+    val = th * (1 + sum(k[..., i] * th2 ** (i + 1) for i in range(6)))
+    der = 1 + sum((2 * i + 3) * k[..., i] * th2 ** (i + 1) for i in range(6))
+    step = (rho - val) / jnp.where(jnp.abs(der) < 1e-12, 1e-12, der)
+    return jnp.clip(th + step, 0.0, 0.999 * jnp.pi / 2)
+
+  th = lax.fori_loop(0, newton_steps, radial_step, rho)
+  scale = jnp.where(rho < 1e-12, 1.0, jnp.tan(th) / jnp.where(rho < 1e-12, 1.0, rho))
+  ab = xr * scale[..., None]
+  return jnp.concatenate([ab, jnp.ones_like(ab[..., :1])], -1)
