@@ -1,0 +1,66 @@
+"""The rig's cameras rendered from an environment state, inside jit (see `render.py`).
+
+The head camera (`cam_high`, the Aria-like camera) and the two wrist cameras may have different
+resolutions; each gets its own static `RenderModel`. Intrinsics follow from MuJoCo's vertical field
+of view: f = (H / 2) / tan(fovy / 2) pixels, principal point at the image center, no distortion.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+
+from egomimic_jax import geometry
+from egomimic_jax.sim import render
+
+HEAD = "cam_high"
+WRISTS = ("left/wrist_cam", "right/wrist_cam")
+
+
+@dataclasses.dataclass(frozen=True)
+class CameraRig:
+  head: render.RenderModel
+  wrist: render.RenderModel
+  head_id: int
+  wrist_ids: tuple[int, int]
+
+  @classmethod
+  def build(cls, mj_model: mujoco.MjModel, head_hw=(240, 320), wrist_hw=(120, 160)):
+    cid = lambda n: mujoco.mj_name2id(mj_model, mujoco.mjtObj.mjOBJ_CAMERA, n)
+    return cls(head=render.build(mj_model, *head_hw), wrist=render.build(mj_model, *wrist_hw),
+               head_id=cid(HEAD), wrist_ids=tuple(cid(n) for n in WRISTS))
+
+  def _geoms(self, state):
+    return render.geoms_from_data(state.data, state.fields["geom_size"], state.fields["geom_rgba"])
+
+  def render_head(self, state):
+    """One environment's head camera: rgb (H, W, 3) uint8, depth (H, W), seg (H, W) geom ids."""
+    cam = render.cameras_from_data(self.head, state.data, [self.head_id])
+    cam = jax_tree_index(cam, 0)
+    return render.render(self.head, self._geoms(state), cam, state.light)
+
+  def render_wrists(self, state):
+    """Both wrist cameras: (2, h, w, 3), (2, h, w), (2, h, w)."""
+    cams = render.cameras_from_data(self.wrist, state.data, list(self.wrist_ids))
+    return render.render_cameras(self.wrist, self._geoms(state), cams, state.light)
+
+
+def jax_tree_index(cam: render.Camera, i: int) -> render.Camera:
+  return render.Camera(*(x[i] for x in cam))
+
+
+def intrinsics(fovy_deg: float, height: int, width: int) -> np.ndarray:
+  """(3, 3) OpenCV intrinsics of a MuJoCo camera rendered at height x width."""
+  f = float(geometry.fovy_to_focal(fovy_deg, height))
+  return np.array([[f, 0, width / 2 - 0.5], [0, f, height / 2 - 0.5], [0, 0, 1.0]])
+
+
+def T_world_camera_cv(cam_xpos, cam_xmat) -> np.ndarray:
+  """(4, 4) pose of a MuJoCo camera in the world, in OpenCV axes (x right, y down, z forward)."""
+  T = np.eye(4)
+  T[:3, :3] = np.asarray(cam_xmat).reshape(3, 3)
+  T[:3, 3] = cam_xpos
+  return T @ np.asarray(geometry.T_MJCAM_CV)

@@ -1,0 +1,198 @@
+"""Collect demonstrations in the simulated lab and write them as a real lab would have them.
+
+  python -m experiments.collect --config=bowl.py --embodiment=robot --episodes=100 --out=data/bowl/robot
+
+Robot episodes are ALOHA HDF5 files (data_pipelines/aloha/hdf5_writer.py) plus the rig calibration
+(`calibration.json`: head-camera intrinsics and distortion, T_camera_base per arm). Episodes run
+batched in MJX; a rerun skips episodes already on disk, and files appear under their final names
+only when complete.
+"""
+
+from __future__ import annotations
+
+import pathlib
+import shutil
+import sys
+import time
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+from absl import app, flags
+from ml_collections import config_flags
+from tqdm import tqdm
+
+from data_pipelines.aloha import hdf5_writer
+from egomimic_jax.robots import viperx
+from egomimic_jax.sim import cameras as cam_lib
+from egomimic_jax.sim import env as env_lib
+from egomimic_jax.sim import objects, robot_expert, scene
+from experiments import config_loading
+
+_CONFIG = config_flags.DEFINE_config_file("config", None, "Task config (bowl.py[:smoke]).")
+_EMBODIMENT = flags.DEFINE_enum("embodiment", "robot", ["robot", "hand"], "Who demonstrates.")
+_EPISODES = flags.DEFINE_integer("episodes", 10, "Number of episodes (ids 0..N-1).")
+_OUT = flags.DEFINE_string("out", None, "Output folder.")
+
+_BAR = "{l_bar}{bar}| {n:.1f}/{total} episodes [{elapsed}<{remaining}{postfix}]"
+HEAD_OFFSETS = (0, 2, 3)  # head frames in each 5-step (100 ms) block: 30 fps on the 50 Hz clock
+
+
+def rig_calibration(env: env_lib.BowlEnv, head_hw) -> dict:
+  """Nominal rig calibration (the per-episode mount perturbation is, as in a lab, not in it)."""
+  m = env.mj_model
+  d = mujoco.MjData(m)
+  mujoco.mj_forward(m, d)  # cameras are placed by mj_camlight, which mj_kinematics skips
+  cid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_CAMERA, cam_lib.HEAD)
+  T_world_cam = cam_lib.T_world_camera_cv(d.cam_xpos[cid], d.cam_xmat[cid])
+  out = dict(head_camera=dict(
+      name=cam_lib.HEAD, model="pinhole", height=head_hw[0], width=head_hw[1],
+      K=cam_lib.intrinsics(m.cam_fovy[cid], *head_hw).tolist(), distortion=[0.0] * 5,
+      frame="OpenCV (x right, y down, z forward)"))
+  for arm in scene.ARMS:
+    T_world_base = viperx.T_world_base_from_model(m, arm)
+    out[f"T_camera_base_{arm}"] = (np.linalg.inv(T_world_cam) @ T_world_base).tolist()
+  return out
+
+
+class RobotCollector:
+  def __init__(self, cfg):
+    self.cfg = cfg
+    ecfg = env_lib.EnvConfig(episode_s=cfg.env.episode_s, scene_variant=cfg.env.scene_variant)
+    self.env = env_lib.make(ecfg)
+    self.expert = robot_expert.BowlExpert(self.env)
+    self.rig = cam_lib.CameraRig.build(self.env.mj_model, tuple(cfg.collect.head_hw),
+                                       tuple(cfg.collect.wrist_hw))
+    self.chunk = int(cfg.collect.chunk_steps)
+    if self.chunk % 5 or self.env.cfg.episode_steps % self.chunk:
+      raise ValueError(f"collect.chunk_steps={self.chunk}: expected a multiple of 5 dividing the "
+                       f"episode's {self.env.cfg.episode_steps} steps")
+    self._init = jax.jit(jax.vmap(self._init_one))
+    self._run = jax.jit(jax.vmap(self._chunk_one), donate_argnums=0)
+
+  def _init_one(self, key):
+    k1, k2 = jax.random.split(key)
+    s = self.env.reset(k1)
+    return s, self.expert.init(s, k2)
+
+  def _chunk_one(self, carry):
+    """chunk_steps control steps of one environment, recording observations and images."""
+    env, expert, rig = self.env, self.expert, self.rig
+
+    def block(c, _):
+      s, x = c
+      steps, heads = [], []
+      for k in range(5):
+        if k in HEAD_OFFSETS:
+          rgb, _, _ = rig.render_head(s)
+          heads.append((rgb, s.t))
+        wrist_rgb, _, _ = rig.render_wrists(s)
+        obs = env.observe(s)
+        x, a = expert.act(x, s)
+        steps.append(dict(qpos=obs["qpos"], qvel=obs["qvel"], action=a, t=s.t,
+                          left_wrist=wrist_rgb[0], right_wrist=wrist_rgb[1]))
+        s = env.step(s, a)
+      steps = jax.tree.map(lambda *v: jnp.stack(v), *steps)
+      head = dict(rgb=jnp.stack([h[0] for h in heads]), t=jnp.stack([h[1] for h in heads]))
+      return (s, x), (steps, head)
+
+    carry, (steps, head) = jax.lax.scan(block, carry, None, length=self.chunk // 5)
+    flat = lambda v: v.reshape((-1,) + v.shape[2:])
+    return carry, jax.tree.map(flat, steps), jax.tree.map(flat, head)
+
+  def collect(self, ids, out: pathlib.Path, seed: int, n_real: int | None = None, bar=None):
+    """Simulates episodes `ids` (one compiled batch); the first `n_real` are written to `out`,
+    the rest (padding of a short last batch) to a scratch folder that is removed."""
+    cfg, env = self.cfg, self.env
+    n_real = len(ids) if n_real is None else n_real
+    pad_dir = out / ".pad"
+    keys = jnp.stack([jax.random.fold_in(jax.random.key(seed), i) for i in ids])
+    carry = self._init(keys)
+    scene_info = jax.device_get(dict(toy=carry[0].toy, bowl=carry[0].bowl,
+                                     bowl_pose=carry[0].data.qpos[:, env.bowl_qadr:env.bowl_qadr + 7],
+                                     toy_pose=carry[0].data.qpos[:, env.toy_qadr:env.toy_qadr + 7],
+                                     mount=carry[0].fields["body_pos"][:, [env.mount_body[a]
+                                                                          for a in scene.ARMS]]))
+    if n_real < len(ids):
+      pad_dir.mkdir(exist_ok=True)
+    writers = [hdf5_writer.EpisodeWriter((out if b < n_real else pad_dir) / f"episode_{i:06d}.hdf5",
+                                         head_hw=tuple(cfg.collect.head_hw),
+                                         wrist_hw=tuple(cfg.collect.wrist_hw),
+                                         compression=cfg.collect.compression)
+               for b, i in enumerate(ids)]
+    dt_ns = int(round(1e9 / env.cfg.control_hz))
+    try:
+      n_chunks = env.cfg.episode_steps // self.chunk
+      for _ in range(n_chunks):
+        carry, steps, head = self._run(carry)
+        steps, head = jax.device_get((steps, head))
+        for b, w in enumerate(writers):
+          w.append_steps(qpos=steps["qpos"][b], qvel=steps["qvel"][b], action=steps["action"][b],
+                         timestamp_ns=steps["t"][b].astype(np.int64) * dt_ns,
+                         left_wrist=steps["left_wrist"][b], right_wrist=steps["right_wrist"][b])
+          w.append_head(head["rgb"][b], head["t"][b].astype(np.int64) * dt_ns)
+        if bar is not None:
+          bar.update(n_real / n_chunks)
+      s, x = jax.device_get(carry)
+    except BaseException:
+      for w in writers:
+        w.abort()
+      raise
+    points = []
+    for b, (i, w) in enumerate(zip(ids, writers)):
+      pts = int(s.task.points[b])
+      points.append(pts)
+      w.close(dict(
+          sim=True, embodiment="robot", task=cfg.task, episode=int(i), seed=int(seed),
+          control_hz=float(env.cfg.control_hz), head_fps=30.0, episode_s=float(env.cfg.episode_s),
+          collection_time_s=float(env.cfg.episode_s + cfg.collect.reset_overhead_s),
+          points=pts, n_filled=int(s.task.n_filled[b]), n_emptied=int(s.task.n_emptied[b]),
+          blowup=bool(s.blowup[b]), expert_cycles=int(x.cycles[b]),
+          scene=dict(variant=env.cfg.scene_variant,
+                     toy=objects.TOYS[int(scene_info["toy"][b])].name,
+                     bowl=objects.BOWLS[int(scene_info["bowl"][b])].name,
+                     toy_pose=scene_info["toy_pose"][b].tolist(),
+                     bowl_pose=scene_info["bowl_pose"][b].tolist(),
+                     mount_pos=scene_info["mount"][b].tolist())))
+    if n_real < len(ids):
+      shutil.rmtree(pad_dir)
+    return points[:n_real]
+
+
+def main(argv):
+  del argv
+  cfg = _CONFIG.value
+  if _OUT.value is None:
+    raise app.UsageError("--out is required")
+  if _EMBODIMENT.value != "robot":
+    raise app.UsageError("--embodiment=hand: the simulated human demonstrator is not available "
+                         "yet; only --embodiment=robot can be collected")
+  out = pathlib.Path(_OUT.value)
+  out.mkdir(parents=True, exist_ok=True)
+  for stale in out.glob("*.tmp"):
+    stale.unlink()
+  todo = [i for i in range(_EPISODES.value) if not (out / f"episode_{i:06d}.hdf5").exists()]
+  collector = RobotCollector(cfg)
+  hdf5_writer.write_json_atomic(out / "calibration.json",
+                                rig_calibration(collector.env, tuple(cfg.collect.head_hw)))
+  print(f"{len(todo)} of {_EPISODES.value} episodes to collect into {out} "
+        f"(batch {cfg.collect.batch}, {jax.devices()[0].platform})", flush=True)
+  t0 = time.time()
+  points = []
+  with tqdm(total=len(todo), unit="ep", dynamic_ncols=True, bar_format=_BAR) as bar:
+    for start in range(0, len(todo), cfg.collect.batch):
+      ids = todo[start:start + cfg.collect.batch]
+      # Pad a short last batch to the compiled size; padded episodes are simulated, not written.
+      pad = ids + [10**8 + k for k in range(cfg.collect.batch - len(ids))]
+      points += collector.collect(pad, out, cfg.seed, n_real=len(ids), bar=bar)
+      bar.set_postfix(points=f"{np.mean(points):.2f}")
+  if todo:
+    wall = time.time() - t0
+    print(f"collected {len(todo)} episodes in {wall:.0f} s ({60 * len(todo) / wall:.1f} demos/min); "
+          f"points mean {np.mean(points):.2f}, min {min(points)}, max {max(points)}")
+
+
+if __name__ == "__main__":
+  sys.argv = config_loading.resolve_argv(sys.argv)
+  app.run(main)
