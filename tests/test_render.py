@@ -159,8 +159,7 @@ def test_build_groups_by_type(small_rm, base_model):
 def test_shapes_and_ranges(small_rm, base_model):
   d = posed_data(base_model)
   rgb, depth, seg = ours(small_rm, base_model, d)
-  assert rgb.shape == (n_env, *SMALL, 3)
-  assert np.array_equal(rgb[3], rgb[0]) and np.array_equal(seg[3], seg[0]) and rgb.dtype == np.uint8
+  assert rgb.shape == (3, *SMALL, 3) and rgb.dtype == np.uint8
   assert depth.shape == (3, *SMALL) and depth.dtype == np.float32
   assert seg.shape == (3, *SMALL) and seg.dtype == np.int32
   assert set(np.unique(seg)) <= set(small_rm.geom_ids) | {-1}
@@ -183,12 +182,14 @@ def test_batch_overrides(small_rm, base_model):
   b = lambda x: jnp.broadcast_to(jnp.asarray(x, jnp.float32), (n_env,) + np.shape(x))
   geoms = render.Geoms(b(d.geom_xpos), b(d.geom_xmat), jnp.asarray(size), jnp.asarray(rgba))
   cams = jax.tree.map(b, render.cameras_from_data(small_rm, d, [0]))
+  # Per-environment light as the environment keeps it (a dict of some fields); the rest is shared.
   base = render.as_light(small_rm)
-  light = jax.tree.map(lambda x: b(np.asarray(x)), base)
-  light = light._replace(diffuse=light.diffuse * jnp.array([1.0, 1.0, 0.0, 1.0])[:, None])
+  light = dict(dir=b(base.dir), diffuse=jnp.array([0.6, 0.6, 0.0, 0.6]),
+               ambient=jnp.full((n_env,), 0.35))
   fn = jax.jit(lambda g, c, l: render.render_batch(small_rm, g, c, l, chunk=2))
   rgb, depth, seg = (np.asarray(x)[:, 0] for x in fn(geoms, cams, light))
   assert rgb.shape == (n_env, *SMALL, 3)
+  assert np.array_equal(rgb[3], rgb[0]) and np.array_equal(seg[3], seg[0])
   assert np.array_equal(rgb[3], rgb[0]) and np.array_equal(seg[3], seg[0])
   toy = [np.isin(s, [sphere, capsule]) for s in seg]
   assert toy[0].sum() > 0 and toy[1].sum() > 2 * toy[0].sum() and toy[2].sum() == 0

@@ -9,11 +9,14 @@ a camera pose, lighting), so it jits and vmaps with the physics and never visits
   geoms = render.geoms_from_data(mjx_data, size=fields["geom_size"], rgba=fields["geom_rgba"])
   rgb, depth, seg = render.render_cameras(rm, geoms, render.cameras_from_data(rm, mjx_data), light)
 
-What it matches in MuJoCo's OpenGL renderer (`mujoco.Renderer`): pinhole cameras with vertical
+What it shares with MuJoCo's OpenGL renderer (`mujoco.Renderer`): pinhole cameras with vertical
 field of view `fovy` looking along their -z axis with y up, pixel centers sampled, back faces culled,
-geoms nearer than `znear` along the view axis clipped, MuJoCo's material-or-rgba color rule and its
-visible geom groups (0, 1, 2). Shading is Lambert + ambient with one directional light and a
-headlight along the view axis; no specular, no transparency (alpha only hides a geom when 0).
+geoms nearer than `znear` along the view axis clipped, depth along the view axis, MuJoCo's
+material-or-rgba color rule and its visible geom groups (0, 1, 2). Shading: ambient, Lambert and
+Blinn-Phong for the model's first (directional) light and for the headlight along the view axis,
+evaluated per pixel; shadows from one shadow ray per pixel when `shadows=True`. MuJoCo lights per
+vertex and maps shadows, so colors agree closely but not exactly. No transparency (alpha 0 hides a
+geom), textures or reflections.
 
 Speed: each type group of geoms is one fused elementwise test over (geoms, pixels) feeding a min
 over geoms. The min runs over int32 keys that pack the hit distance's float bits with the geom's
@@ -351,15 +354,16 @@ def render_cameras(rm: RenderModel, geoms: Geoms, cams: Camera, light=None):
 def render_batch(rm: RenderModel, geoms: Geoms, cams: Camera, light=None, *, chunk: int = 0):
   """Environments (leading axis B of every array) x cameras (axis 1 of `cams`).
 
-  `light` is shared, or per environment when its `dir` is (B, 3) (then every field has the batch
-  axis). `chunk` > 0 renders that many environments at a time (lax.map) to bound memory.
-  Returns (B, N, H, W, 3), (B, N, H, W), (B, N, H, W).
+  `light`: None for the model's lighting, else a `Light` or a mapping of some of its fields (the
+  environment's randomized `dir`, `diffuse`, `ambient`) whose every array has the batch axis; fields
+  it leaves out take the model's values. `chunk` > 0 renders that many environments at a time
+  (lax.map) to bound memory. Returns (B, N, H, W, 3), (B, N, H, W), (B, N, H, W).
   """
-  light = as_light(rm, light)
-  n_env = jax.tree.leaves(geoms)[0].shape[0]
-  if jnp.ndim(light.dir) == 1:
-    light = jax.tree.map(lambda x: jnp.broadcast_to(x, (n_env,) + jnp.shape(x)), light)
+  if isinstance(light, Light):
+    light = light._asdict()
+  light = {} if light is None else dict(light)
   one = lambda g, c, l: render_cameras(rm, g, c, l)
+  n_env = jax.tree.leaves(geoms)[0].shape[0]
   if chunk and chunk < n_env:
     return jax.lax.map(lambda a: one(*a), (geoms, cams, light), batch_size=chunk)
   return jax.vmap(one)(geoms, cams, light)
