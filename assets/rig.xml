@@ -44,30 +44,35 @@
             mass="0.034" group="1" material="finger"/>
       <position kp="2500" ctrlrange="0.021 0.057" forcerange="-18 18"/>
     </default>
-    <!-- ALOHA 2 system identification: kp, damping; armature for the servo gearing. -->
+    <!-- Gains from the public ALOHA 2 system identification (kp: waist 43, shoulder 265, elbow 227,
+         forearm_roll 78, wrist_angle 37, wrist_rotate 10.4; damping 5.76, 20, 18.49, 6.78, 6.28, 1.2),
+         made stiffer: kp x3 for waist/shoulder/elbow and x4 for the wrist joints, damping x sqrt of
+         that (same damping ratio). At the identified gains the arm lags a 1.5 rad/s command by
+         0.10-0.18 rad (about 100 ms), which misplaces grasps under 50 Hz control; with these the lag
+         is 0.06-0.11 rad. Armature stands in for the servo gearing. -->
     <default class="waist">
-      <joint armature="0.06" damping="5.76"/>
-      <position kp="43" ctrlrange="-3.14158 3.14158"/>
+      <joint armature="0.06" damping="9.98"/>
+      <position kp="129" ctrlrange="-3.14158 3.14158"/>
     </default>
     <default class="shoulder">
-      <joint armature="0.25" damping="20.0"/>
-      <position kp="265" ctrlrange="-1.85005 1.25664"/>
+      <joint armature="0.25" damping="34.6"/>
+      <position kp="795" ctrlrange="-1.85005 1.25664"/>
     </default>
     <default class="elbow">
-      <joint armature="0.14" damping="18.49"/>
-      <position kp="227" ctrlrange="-1.76278 1.6057"/>
+      <joint armature="0.14" damping="32.0"/>
+      <position kp="681" ctrlrange="-1.76278 1.6057"/>
     </default>
     <default class="forearm_roll">
-      <joint armature="0.06" damping="6.78"/>
-      <position kp="78" ctrlrange="-3.14158 3.14158"/>
+      <joint armature="0.06" damping="13.56"/>
+      <position kp="312" ctrlrange="-3.14158 3.14158"/>
     </default>
     <default class="wrist_angle">
-      <joint armature="0.1" damping="6.28"/>
-      <position kp="37" ctrlrange="-1.8675 2.23402"/>
+      <joint armature="0.1" damping="12.56"/>
+      <position kp="148" ctrlrange="-1.8675 2.23402"/>
     </default>
     <default class="wrist_rotate">
-      <joint armature="0.05" damping="1.2"/>
-      <position kp="10.4" ctrlrange="-3.14158 3.14158"/>
+      <joint armature="0.05" damping="2.4"/>
+      <position kp="41.6" ctrlrange="-3.14158 3.14158"/>
     </default>
     <default class="decor">
       <geom contype="0" conaffinity="0" group="2"/>

@@ -98,7 +98,9 @@ def _quat_mul(a, b):
 def toy_element(toy: Toy, pos=(1.0, 0.0, 0.1)) -> ET.Element:
   body = ET.Element("body", name="toy", pos=_fmt(pos))
   ET.SubElement(body, "freejoint", name="toy")
-  common = dict(contype="2", conaffinity="29", condim="4", friction="1.2 0.02 0.002",
+  # condim 6 with rolling friction: a plush toy stops within a few cm instead of rolling off the
+  # table like a rigid ball (which would end the episode's scoring after the first pour).
+  common = dict(contype="2", conaffinity="29", condim="6", friction="1.2 0.02 0.01",
                 rgba=_fmt(toy.rgba), group="0")
   ET.SubElement(body, "geom", name="toy_sphere", type="sphere", size=_fmt([toy.sphere_r]),
                 pos=_fmt(toy.sphere_pos), mass=f"{toy.mass * 0.6:.6g}", **common)

@@ -43,11 +43,11 @@ PHASES = (
     ("rim_descend", 0.6, OPEN),
     ("rim_close", 0.45, CLOSED),
     ("bowl_lift", 0.8, CLOSED),
-    ("pour", 0.9, CLOSED),
+    ("pour", 1.0, CLOSED),
     ("pour_hold", 0.5, CLOSED),
-    ("unpour", 0.7, CLOSED),
+    ("unpour", 1.0, CLOSED),
     ("bowl_down", 0.8, CLOSED),
-    ("rim_release", 0.35, OPEN),
+    ("rim_release", 0.45, OPEN),
     ("retreat", 0.5, OPEN),
 )
 PHASE = {n: i for i, (n, _, _) in enumerate(PHASES)}
@@ -63,11 +63,11 @@ class ExpertConfig:
   above: float = 0.08  # m above a grasp for approach waypoints
   carry_z: float = 0.14  # TCP height while carrying the toy
   pour_z: float = 0.17  # TCP height while pouring
-  pour_angle: float = 2.0  # rad
+  pour_angle: float = 1.8  # rad
   track_iters: int = 8
   goal_iters: int = 30
   speed: float = 1.0  # >1 is faster
-  max_joint_speed: float = 3.0  # rad/s
+  max_joint_speed: float = 4.0  # rad/s
 
 
 @struct.dataclass
@@ -85,6 +85,7 @@ class ExpertState:
   g0: jax.Array  # () gripper at phase start
   anchor_p: jax.Array  # (3,) rim grasp pose, kept for pouring and setting the bowl down
   anchor_R: jax.Array
+  anchor_q: jax.Array  # (6,) commanded joints holding the lifted bowl, where unpouring returns
   pour_sign: jax.Array  # () +-1
   rng: jax.Array
   cycles: jax.Array  # () int32 completed cycles
@@ -123,15 +124,27 @@ class BowlExpert:
   def _q_right(self, es):
     return es.data.qpos[self.env.arm_qadr["right"]]
 
-  def _solve(self, p, Rs, q_init, T_base):
-    """IK over approach-tilt candidates Rs (K, 3, 3). Returns (q, ok, R) of the first candidate
-    that solves, else the best one."""
-    res = jax.vmap(lambda R: ik_lib.ik(p, R, q_init, T_base, iters=self.cfg.goal_iters,
-                                       wrap=False))(Rs)
+  def _solve(self, p, Rs, q_init, T_base, flip):
+    """IK over rotation candidates Rs (K, 3, 3). Returns (q, ok, R) of the first candidate that
+    solves, else the best one. With `flip`, each candidate's closing axis may also be reversed
+    (a half turn about the approach axis, seeded with wrist_rotate turned by pi): the fingers are
+    symmetric, and the home pose keeps forearm_roll and wrist_rotate near their +-pi limits, so
+    one of the two finger orders is often out of range while the other is easy."""
+    K = Rs.shape[0]
+    flipR = Rs @ jnp.diag(jnp.array([1.0, -1.0, -1.0]))
+    q5 = q_init[5] - jnp.sign(q_init[5]) * jnp.pi
+    Rs_all = jnp.concatenate([Rs, flipR])
+    q_all = jnp.concatenate([jnp.broadcast_to(q_init, (K, 6)),
+                             jnp.broadcast_to(q_init.at[5].set(q5), (K, 6))])
+    res = jax.vmap(lambda R, q0: ik_lib.ik(p, R, q0, T_base, iters=self.cfg.goal_iters,
+                                           wrap=False))(Rs_all, q_all)
+    allowed = jnp.r_[jnp.ones(K, bool), jnp.full(K, flip)]
+    ok = res.ok & allowed
     # Prefer the first ok candidate; among none, the smallest error.
-    score = jnp.where(res.ok, jnp.arange(len(PITCHES)), 100 + res.pos_err * 1e3 + res.rot_err)
+    score = jnp.where(ok, jnp.arange(2 * K), 100 + res.pos_err * 1e3 + res.rot_err
+                      + jnp.where(allowed, 0.0, 1e6))
     i = jnp.argmin(score)
-    return res.q[i], res.ok[i], Rs[i]
+    return res.q[i], ok[i], Rs_all[i]
 
   def _down_rot(self, p, closing_hint, shoulder_xy, cur_R):
     """R_fn for a downward approach at p leaning away from the shoulder, fingers along ±hint
@@ -168,8 +181,13 @@ class BowlExpert:
     def wp_toy_above():
       return down(jnp.r_[toy_p[:2], grasp_z + cfg.above] + noise, toy_close)
 
+    def keep_R(p, hint):
+      # The approach's rotation first, so the hand does not turn while closing in on an object.
+      R_fn = self._down_rot(p, hint, shoulder[:2], x.R1)
+      return p, (lambda pitch: jnp.where(pitch == PITCHES[0], x.R1, R_fn(pitch)))
+
     def wp_toy_descend():
-      return down(jnp.r_[x.p1[:2], grasp_z], toy_close)
+      return keep_R(jnp.r_[x.p1[:2], grasp_z], toy_close)
 
     def wp_hold():
       return x.p1, (lambda pitch: x.R1)
@@ -188,21 +206,25 @@ class BowlExpert:
       return down(rim_grasp.at[2].add(cfg.above) + noise * jnp.array([1, 1, 0]), v)
 
     def wp_rim_descend():
-      return down(jnp.r_[x.p1[:2], rim_grasp[2]], v)
+      return keep_R(jnp.r_[x.p1[:2], rim_grasp[2]], v)
 
     def wp_bowl_lift():
       return x.p1.at[2].set(cfg.pour_z), (lambda pitch: x.R1)
 
     def wp_pour():
       axis = x.R1[:, 1]  # the closing axis: along the bowl's diameter through the grasp
-      R = geometry.axis_angle_to_mat(axis, x.pour_sign * cfg.pour_angle) @ x.R1
-      return x.p1, (lambda pitch: R)
+      # Candidates (in the slots of the approach tilts): the preferred direction, the other one,
+      # then both a little less far; the first one IK reaches wins.
+      ang = cfg.pour_angle * x.pour_sign * jnp.array([1.0, 0.8, -1.0, -0.8])
+      return x.p1, (lambda a: geometry.axis_angle_to_mat(axis, a) @ x.R1), ang
 
     def wp_unpour():
       return x.anchor_p.at[2].set(cfg.pour_z), (lambda pitch: x.anchor_R)
 
     def wp_bowl_down():
-      return x.anchor_p, (lambda pitch: x.anchor_R)
+      # Below the grasp height: the bowl slips a little in the fingers while tipped, and a bowl let
+      # go above the table lands tilted; pressing down seats it flat (the rim slides in the pads).
+      return x.anchor_p.at[2].add(-0.015), (lambda pitch: x.anchor_R)
 
     def wp_retreat():
       return x.p1.at[2].add(cfg.above), (lambda pitch: x.R1)
@@ -219,11 +241,18 @@ class BowlExpert:
     branches = []
     for name, _, _ in PHASES:
       def branch(_, fn=table[name]):
-        p, R_fn = fn()
-        return p, jax.vmap(R_fn)(PITCHES)
+        p, R_fn, *args = fn()
+        return p, jax.vmap(R_fn)(args[0] if args else PITCHES)
       branches.append(branch)
     p, Rs = jax.lax.switch(phase, branches, None)
-    q, ok, R = self._solve(p, Rs, x.q_cmd, T_base)
+    flip = ((phase == PHASE["toy_above"]) | (phase == PHASE["rim_above"])
+            | (phase == PHASE["bowl_above"]))
+    q, ok, R = self._solve(p, Rs, x.q_cmd, T_base, flip)
+    # Unpouring retraces the pour in joint space: IK from the tipped wrist may land on another
+    # branch, and a wrong branch swings the bowl high and sets it down tilted (it then flips).
+    unpour = phase == PHASE["unpour"]
+    q = jnp.where(unpour, x.anchor_q, q)
+    ok = ok | unpour
     return p, R, q, ok
 
   # ---- public API --------------------------------------------------------------------------------
@@ -235,7 +264,7 @@ class BowlExpert:
         phase=jnp.int32(-1), t0=es.t, dur=jnp.int32(0), p0=out.tcp_pos, R0=out.tcp_rot,
         p1=out.tcp_pos, R1=out.tcp_rot, q_start=q, q_goal=q, q_cmd=q,
         g0=jnp.float32(env_lib.scene.HOME_FINGER), anchor_p=out.tcp_pos, anchor_R=out.tcp_rot,
-        pour_sign=jnp.float32(1.0), rng=rng, cycles=jnp.int32(0), ik_fail=jnp.int32(0))
+        anchor_q=q,        pour_sign=jnp.float32(1.0), rng=rng, cycles=jnp.int32(0), ik_fail=jnp.int32(0))
     return self._next_phase(x, es, jnp.int32(0))
 
   def _next_phase(self, x: ExpertState, es, phase) -> ExpertState:
@@ -245,15 +274,14 @@ class BowlExpert:
     scale = jax.random.uniform(k_t, (), minval=1 - cfg.timing_jitter, maxval=1 + cfg.timing_jitter)
     dur = jnp.maximum(1, jnp.round(DURATIONS[phase] * scale / cfg.speed / self.dt)).astype(jnp.int32)
     is_rim = phase == PHASE["rim_descend"]
-    # Pour away from the shoulder when the bowl is near, toward it when far (the toy stays in reach).
-    bowl_p = es.data.xpos[self.env.bowl_body]
-    far = jnp.linalg.norm(bowl_p[:2] - self._T_base(es)[:2, 3]) > 0.38
+    is_pour = phase == PHASE["pour"]
     g_now = jnp.where(x.phase >= 0, GRIPS[jnp.maximum(x.phase, 0)], x.g0)
     return x.replace(
         phase=phase, t0=es.t, dur=dur, p0=x.p1, R0=x.R1, p1=p1, R1=R1, q_start=x.q_cmd,
         q_goal=q_goal, g0=g_now,
         anchor_p=jnp.where(is_rim, p1, x.anchor_p), anchor_R=jnp.where(is_rim, R1, x.anchor_R),
-        pour_sign=jnp.where(is_rim, jnp.where(far, -1.0, 1.0), x.pour_sign),
+        pour_sign=jnp.where(is_rim, 1.0, x.pour_sign),
+        anchor_q=jnp.where(is_pour, x.q_cmd, x.anchor_q),
         rng=rng, ik_fail=x.ik_fail + (~ok).astype(jnp.int32))
 
   def act(self, x: ExpertState, es: env_lib.EnvState):
@@ -267,7 +295,10 @@ class BowlExpert:
     T_base = self._T_base(es)
     res = ik_lib.ik(p, R, x.q_cmd, T_base, iters=cfg.track_iters, wrap=False)
     q_blend = x.q_start + a * (x.q_goal - x.q_start)
-    q = jnp.where(res.ok, res.q, q_blend)
+    # Tipping the bowl and back moves in joint space: the wrist turns far, and a Cartesian path
+    # through it is where step-wise IK jumps between branches.
+    joint_space = (x.phase == PHASE["pour"]) | (x.phase == PHASE["unpour"])
+    q = jnp.where(res.ok & ~joint_space, res.q, q_blend)
     # Like a teleoperator's joint-speed limit: no command jumps, whatever the IK returned.
     step = cfg.max_joint_speed * self.dt
     q = x.q_cmd + jnp.clip(q - x.q_cmd, -step, step)

@@ -1,0 +1,80 @@
+"""Quality of the scripted bowl-task teleoperator: N seeded episodes, batched in MJX.
+
+Writes a JSON with per-seed points, blow-ups, IK misses and completed cycles, and prints the points
+histogram. On a CPU keep N small (each 40 s episode is 2000 control steps of 5 physics substeps);
+on a GPU, N=100 runs in one batch.
+
+  python bench/expert_quality.py --n 100 --out expert_quality.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import collections
+import json
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from egomimic_jax.sim import env as env_lib
+from egomimic_jax.sim import robot_expert
+
+
+def run(n: int, seed: int = 0, steps: int | None = None, batch: int | None = None) -> dict:
+  env = env_lib.make()
+  ex = robot_expert.BowlExpert(env)
+  steps = steps or env.cfg.episode_steps
+  batch = batch or n
+
+  def rollout(rng):
+    k1, k2 = jax.random.split(rng)
+    s = env.reset(k1)
+    x = ex.init(s, k2)
+
+    def body(c, _):
+      s, x = c
+      x, a = ex.act(x, s)
+      return (env.step(s, a), x), None
+
+    (s, x), _ = jax.lax.scan(body, (s, x), None, length=steps)
+    return dict(points=s.task.points, filled=s.task.n_filled, emptied=s.task.n_emptied,
+                blowup=s.blowup, ik_fail=x.ik_fail, cycles=x.cycles, toy=s.toy, bowl=s.bowl)
+
+  f = jax.jit(jax.vmap(rollout))
+  keys = jax.random.split(jax.random.key(seed), n)
+  t0 = time.time()
+  outs = []
+  for i in range(0, n, batch):
+    outs.append(jax.tree.map(np.asarray, f(keys[i:i + batch])))
+  wall = time.time() - t0
+  res = {k: np.concatenate([o[k] for o in outs]).tolist() for k in outs[0]}
+  pts = np.asarray(res["points"])
+  return dict(n=n, seed=seed, steps=steps, episode_s=steps / env.cfg.control_hz, wall_s=wall,
+              device=str(jax.devices()[0]), mean_points=float(pts.mean()),
+              histogram={int(k): int(v) for k, v in sorted(collections.Counter(pts.tolist()).items())},
+              blowup_frac=float(np.mean(res["blowup"])),
+              mean_ik_fail=float(np.mean(res["ik_fail"])), per_seed=res)
+
+
+def main():
+  ap = argparse.ArgumentParser()
+  ap.add_argument("--n", type=int, default=20)
+  ap.add_argument("--seed", type=int, default=0)
+  ap.add_argument("--steps", type=int, default=None, help="control steps (default: a full episode)")
+  ap.add_argument("--batch", type=int, default=None, help="episodes per compiled batch")
+  ap.add_argument("--out", default="expert_quality.json")
+  a = ap.parse_args()
+  r = run(a.n, a.seed, a.steps, a.batch)
+  with open(a.out, "w") as fh:
+    json.dump(r, fh, indent=1)
+  print(f"{r['n']} episodes of {r['episode_s']:.0f} s on {r['device']} ({r['wall_s']:.0f} s wall)")
+  print(f"mean points {r['mean_points']:.2f}  blow-ups {r['blowup_frac']:.0%}  "
+        f"IK misses/episode {r['mean_ik_fail']:.1f}")
+  for k, v in r["histogram"].items():
+    print(f"  {k:2d} points: {'#' * v} {v}")
+
+
+if __name__ == "__main__":
+  main()
