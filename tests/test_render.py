@@ -45,10 +45,14 @@ def posed_data(m, toy_xy=(0.35, -0.12), bowl_xy=(0.38, 0.08), yaw=(0.3, 0.0), ar
 
 
 def toy_under_tcp(m, arm="right"):
-  """Data with the toy on the table right below `arm`'s TCP (the gripper above the toy)."""
+  """Data with the toy on the table where `arm`'s gripper points (its approach axis meets the
+  table): the gripper is above the toy, as just before a grasp."""
   d = posed_data(m)
-  tcp = d.site_xpos[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, f"{arm}/tcp")]
-  return posed_data(m, toy_xy=tuple(tcp[:2]), bowl_xy=(0.40, 0.10))
+  site = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, f"{arm}/tcp")
+  tcp, approach = d.site_xpos[site], d.site_xmat[site].reshape(3, 3)[:, 0]
+  rest_z = d.qpos[_adr(m, "toy") + 2]
+  p = tcp + (rest_z - tcp[2]) / approach[2] * approach
+  return posed_data(m, toy_xy=tuple(p[:2]), bowl_xy=(0.40, 0.10))
 
 
 def ours(rm, m, d):
