@@ -96,11 +96,11 @@
     <geom name="back_wall" class="decor" type="box" pos="1.6 0 0.6" size="0.02 2.0 0.6" material="wall"/>
     <body name="torso" pos="-0.14 0 0">
       <geom name="torso" class="decor" type="box" pos="0 0 0.22" size="0.07 0.17 0.22" material="torso"/>
-      <geom name="neck" class="decor" type="box" pos="-0.02 0 0.5" size="0.04 0.05 0.06" material="torso"/>
+      <geom name="neck" class="decor" type="box" pos="0.04 0 0.5" size="0.04 0.05 0.06" material="torso"/>
     </body>
-    <!-- Aria-like head camera: eye height, pitched down toward the workspace. The pinhole's field of
+    <!-- Aria-like head camera: eye height, pitched 62 deg down so the workspace fills the image. The pinhole's field of
          view matches EgoMimic's rectified Aria RGB (480x640, f = 266.5 px: fovy = 2 atan(240/266.5)). -->
-    <camera name="cam_high" pos="-0.05 0 0.62" xyaxes="0 -1 0 0.809 0 0.588" fovy="84.0"/>
+    <camera name="cam_high" pos="-0.03 0 0.62" xyaxes="0 -1 0 0.883 0 0.469" fovy="84.0"/>
     <body name="left/mount" pos="-0.02 0.22 0.40" quat="0 1 0 0"/>
     <body name="right/mount" pos="-0.02 -0.22 0.40" quat="0 1 0 0"/>
   </worldbody>

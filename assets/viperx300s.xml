@@ -25,22 +25,24 @@
           <body name="upper_forearm_link" pos="0.05955 0 0.3" gravcomp="1">
             <joint name="elbow" class="elbow" axis="0 1 0" range="-1.76278 1.6057"/>
             <geom class="arm_visual" type="capsule" fromto="0 0 0 0.2 0 0" size="0.028" mass="0.42"/>
-            <site name="elbow_kp" pos="0 0 0"/>
+            <site name="elbow_kp" pos="0 0 0" group="4"/>
             <body name="lower_forearm_link" pos="0.2 0 0" gravcomp="1">
               <joint name="forearm_roll" class="forearm_roll" axis="1 0 0" range="-3.14158 3.14158"/>
               <geom class="arm_visual" type="capsule" fromto="0 0 0 0.1 0 0" size="0.025" mass="0.25"/>
-              <site name="forearm_kp" pos="0 0 0"/>
+              <site name="forearm_kp" pos="0 0 0" group="4"/>
               <body name="wrist_link" pos="0.1 0 0" gravcomp="1">
                 <joint name="wrist_angle" class="wrist_angle" axis="0 1 0" range="-1.8675 2.23402"/>
                 <geom class="arm_visual" type="capsule" fromto="0 0 0 0.06 0 0" size="0.024" mass="0.1"/>
-                <site name="wrist_kp" pos="0 0 0"/>
+                <site name="wrist_kp" pos="0 0 0" group="4"/>
                 <body name="gripper_link" pos="0.069744 0 0" gravcomp="1">
                   <joint name="wrist_rotate" class="wrist_rotate" axis="1 0 0" range="-3.14158 3.14158"/>
                   <geom name="gripper_housing" class="gripper_visual" type="box" pos="0.032 0 0" size="0.034 0.046 0.022" mass="0.22"/>
                   <geom class="gripper_visual" type="box" pos="-0.004 0 0.032" size="0.01 0.018 0.01" mass="0.01"/>
-                  <site name="gripper_kp" pos="0.045 0 0"/>
-                  <site name="tcp" pos="0.1 0 0"/>
-                  <camera name="wrist_cam" pos="0.0 0 0.05" xyaxes="0 -1 0 0.42 0 0.9" fovy="58"/>
+                  <site name="gripper_kp" pos="0.045 0 0" group="4"/>
+                  <site name="tcp" pos="0.1 0 0" group="4"/>
+                  <!-- D405-like wrist camera above the housing's front edge, 45 deg down: the fingers at the
+                       bottom of the image, the grasped object in the middle. -->
+                  <camera name="wrist_cam" pos="0.052 0 0.045" xyaxes="0 -1 0 0.707 0 0.707" fovy="58"/>
                   <body name="left_finger_link" pos="0.066 0 0" gravcomp="1">
                     <joint name="left_finger" class="finger" axis="0 1 0"/>
                     <geom name="left_pad" class="finger" pos="0.022 -0.016 0"/>

@@ -1,0 +1,105 @@
+"""The MJX world: reset/step/observe under jit and vmap, randomization, blow-up handling."""
+
+import chex
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+import pytest
+
+from egomimic_jax.sim import env as env_lib
+from egomimic_jax.sim import objects, variants
+
+B = 3
+
+
+@pytest.fixture(scope="module")
+def env():
+  return env_lib.make()
+
+
+@pytest.fixture(scope="module")
+def fns(env):
+  reset = jax.jit(jax.vmap(env.reset))
+
+  @jax.jit
+  @chex.assert_max_traces(n=1)
+  def step(s, a):
+    return jax.vmap(env.step)(s, a)
+
+  return reset, step
+
+
+@pytest.fixture(scope="module")
+def rolled(env, fns):
+  reset, step = fns
+  s0 = reset(jax.random.split(jax.random.key(0), B))
+  s = s0
+  a = jnp.tile(env.home_q14, (B, 1))
+  for _ in range(4):  # a second, third... call must not retrace
+    s = step(s, a)
+  return s0, s
+
+
+def test_reset_randomizes_and_is_reproducible(env, fns, rolled):
+  reset, _ = fns
+  s0, _ = rolled
+  again = reset(jax.random.split(jax.random.key(0), B))
+  np.testing.assert_array_equal(np.asarray(s0.data.qpos), np.asarray(again.data.qpos))
+  toy_xy = np.asarray(s0.data.qpos[:, env.toy_qadr:env.toy_qadr + 2])
+  assert len({tuple(np.round(p, 4)) for p in toy_xy}) == B
+  lo = np.array([env.cfg.area_x[0], env.cfg.area_y[0]])
+  hi = np.array([env.cfg.area_x[1], env.cfg.area_y[1]])
+  assert np.all(toy_xy >= lo) and np.all(toy_xy <= hi)
+  # Mount perturbation stays within the configured bound.
+  mounts = np.asarray(s0.fields["body_pos"])[:, env.mount_body["right"]]
+  nominal = env.mj_model.body_pos[env.mount_body["right"]]
+  assert np.all(np.abs(mounts - nominal) <= env.cfg.base_perturb + 1e-6)
+
+
+def test_step_finite_shapes_and_resting_objects(env, rolled):
+  _, s = rolled
+  obs = jax.vmap(env.observe)(s)
+  chex.assert_shape(obs["qpos"], (B, 14))
+  chex.assert_shape(obs["qvel"], (B, 14))
+  chex.assert_shape(obs["T_world_base"], (B, 2, 4, 4))
+  for v in jax.tree.leaves(obs):
+    assert np.all(np.isfinite(np.asarray(v)))
+  assert not np.any(np.asarray(s.blowup))
+  assert np.all(np.asarray(s.t) == 4)
+  # Toy and bowl rest on the table where they were put.
+  assert np.all(np.abs(np.asarray(obs["toy_pose"][:, 2]) - 0.025) < 0.02)
+  assert np.all(np.abs(np.asarray(obs["bowl_pose"][:, 2])) < 0.005)
+
+
+def test_action_to_ctrl_drives_both_fingers(env):
+  a = jnp.arange(14.0)
+  c = env.action_to_ctrl(a)
+  assert c.shape == (16,)
+  np.testing.assert_array_equal(np.asarray(c[6:8]), [6, 6])
+  np.testing.assert_array_equal(np.asarray(c[14:16]), [13, 13])
+
+
+def test_blowup_is_flagged_and_frozen(env, fns, rolled):
+  _, step = fns
+  _, s = rolled
+  qvel = s.data.qvel.at[1, env.toy_vadr].set(jnp.nan)
+  bad = s.replace(data=s.data.replace(qvel=qvel))
+  out = step(bad, jnp.tile(env.home_q14, (B, 1)))
+  blow = np.asarray(out.blowup)
+  assert blow[1] and not blow[0] and not blow[2]
+  assert np.all(np.isfinite(np.asarray(out.data.qpos)))
+  for v in jax.tree.leaves(out.task):
+    assert np.all(np.isfinite(np.asarray(v)))
+
+
+def test_variant_fields_match_a_compiled_model():
+  """The (toy, bowl) model assembled from tables equals MuJoCo's compile of that pair."""
+  tables = variants.bowl_variant_tables()
+  from egomimic_jax.sim import scene
+  for toy, bowl in [(1, 2), (4, 1)]:
+    ref = scene.bowl_model(toy, bowl)
+    got = variants.select(tables, jnp.int32(toy), jnp.int32(bowl))
+    for f, v in got.items():
+      np.testing.assert_allclose(np.asarray(v), getattr(ref, f), rtol=1e-5, atol=1e-6,
+                                 err_msg=f"field {f} of toy {toy} bowl {bowl}")
