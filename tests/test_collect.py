@@ -1,0 +1,77 @@
+"""Robot collection end to end: a tiny episode written as ALOHA HDF5, read back with h5py."""
+
+import json
+
+import h5py
+import numpy as np
+import pytest
+
+from experiments import collect, config_loading
+from experiments.configs import bowl
+
+
+@pytest.fixture(scope="module")
+def collected(tmp_path_factory):
+  cfg = bowl.get_config("smoke")
+  cfg.env.episode_s = 0.4  # 20 control steps
+  cfg.collect.chunk_steps = 10
+  cfg.collect.batch = 2
+  cfg.collect.head_hw = (12, 16)
+  cfg.collect.wrist_hw = (8, 10)
+  out = tmp_path_factory.mktemp("robot")
+  c = collect.RobotCollector(cfg)
+  points = c.collect([0, 7], out, seed=3, n_real=1)  # episode 7 is padding: not written
+  return cfg, out, points
+
+
+def test_files_are_complete_and_only_real_episodes_written(collected):
+  _, out, points = collected
+  assert sorted(p.name for p in out.iterdir()) == ["episode_000000.hdf5"]
+  assert len(points) == 1
+
+
+def test_aloha_layout_shapes_and_rates(collected):
+  cfg, out, _ = collected
+  with h5py.File(out / "episode_000000.hdf5") as f:
+    T = 20
+    assert f["/observations/qpos"].shape == (T, 14)
+    assert f["/observations/qvel"].shape == (T, 14)
+    assert f["/action"].shape == (T, 14)
+    assert f["/observations/images/cam_left_wrist"].shape == (T, 8, 10, 3)
+    assert f["/observations/images/cam_right_wrist"].dtype == np.uint8
+    head = f["/observations/images/cam_high"]
+    ts = f["/observations/images/cam_high_timestamp_ns"][:]
+    assert head.shape == (12, 12, 16, 3)  # 30 fps over 0.4 s
+    assert np.all(np.diff(ts) > 0)
+    np.testing.assert_allclose(np.mean(np.diff(ts)) / 1e9, 1 / 30, rtol=0.2)
+    steps = f["/observations/timestamp_ns"][:]
+    np.testing.assert_array_equal(np.diff(steps), 20_000_000)  # 50 Hz
+    assert f.attrs["control_hz"] == 50.0 and f.attrs["head_fps"] == 30.0
+    assert f.attrs["task"] == "bowl" and f.attrs["embodiment"] == "robot"
+    scene = json.loads(f.attrs["scene"])
+    assert {"toy", "bowl", "toy_pose", "bowl_pose", "mount_pos"} <= set(scene)
+    assert f.attrs["collection_time_s"] == pytest.approx(cfg.env.episode_s
+                                                        + cfg.collect.reset_overhead_s)
+    # The first observation is the reset pose, the gripper open.
+    q = f["/observations/qpos"][:]
+    assert np.all(np.isfinite(q)) and abs(q[0, 13] - 0.045) < 1e-3
+    assert head[:].std() > 0  # something was rendered
+
+
+def test_rig_calibration(collected):
+  cfg, _, _ = collected
+  c = collect.RobotCollector(cfg)
+  cal = collect.rig_calibration(c.env, (480, 640))
+  K = np.array(cal["head_camera"]["K"])
+  assert K[0, 0] == pytest.approx(266.5, abs=0.5)  # EgoMimic's rectified Aria pinhole
+  for arm in ("left", "right"):
+    T = np.array(cal[f"T_camera_base_{arm}"])
+    np.testing.assert_allclose(T[:3, :3] @ T[:3, :3].T, np.eye(3), atol=1e-9)
+    assert T[2, 3] > 0.1  # the arm's base is in front of the camera
+
+
+def test_config_names_resolve():
+  path = config_loading.resolve("bowl.py:smoke")
+  assert path.endswith("experiments/configs/bowl.py:smoke")
+  with pytest.raises(SystemExit, match="no such file"):
+    config_loading.resolve("nope.py")
