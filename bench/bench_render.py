@@ -78,8 +78,8 @@ def random_states(mj_model, batch: int, seed: int = 0):
   return jax.block_until_ready((geoms, cams, light))
 
 
-def bench_one(mj_model, states, height, width, iters, chunk, shadows, unroll, hlo_path=None):
-  rm = render.build(mj_model, height, width, shadows=shadows, unroll=unroll)
+def bench_one(mj_model, states, height, width, iters, chunk, shadows, hlo_path=None):
+  rm = render.build(mj_model, height, width, shadows=shadows)
   fn = jax.jit(lambda g, c, l: render.render_batch(rm, g, c, l, chunk=chunk))
   t0 = time.perf_counter()
   compiled = fn.lower(*states).compile()
@@ -94,9 +94,11 @@ def bench_one(mj_model, states, height, width, iters, chunk, shadows, unroll, hl
     times.append(time.perf_counter() - t0)
   batch, n_cam = states[1].fovy.shape
   sec = float(np.median(times))
+  stats = jax.devices()[0].memory_stats() or {}
   return dict(batch=batch, cameras=n_cam, height=height, width=width, chunk=chunk,
-              shadows=shadows, unroll=unroll, compile_s=compile_s, call_s=sec,
-              frames_per_s=batch * n_cam / sec, rays_per_s=batch * n_cam * height * width / sec)
+              shadows=shadows, compile_s=compile_s, call_s=sec,
+              frames_per_s=batch * n_cam / sec, rays_per_s=batch * n_cam * height * width / sec,
+              peak_gib=stats.get("peak_bytes_in_use", 0) / 2**30)
 
 
 def main(argv=None):
@@ -106,7 +108,6 @@ def main(argv=None):
   p.add_argument("--iters", type=int, default=10)
   p.add_argument("--chunk", type=int, default=0, help="environments per lax.map step (0: all)")
   p.add_argument("--shadows", action="store_true")
-  p.add_argument("--unroll", action="store_true", help="one elementwise pass per geom")
   p.add_argument("--toy", type=int, default=0)
   p.add_argument("--bowl", type=int, default=0)
   p.add_argument("--hlo", default="", help="write the last config's optimized HLO here")
@@ -121,7 +122,7 @@ def main(argv=None):
     states = random_states(m, b)
     for res in args.res:
       h, w = (int(x) for x in res.lower().split("x"))
-      r = bench_one(m, states, h, w, args.iters, args.chunk, args.shadows, args.unroll,
+      r = bench_one(m, states, h, w, args.iters, args.chunk, args.shadows,
                     args.hlo or None)
       rows.append(r)
       print(f"batch {b:5d}  {h:4d}x{w:<4d}  cams {r['cameras']}  {r['frames_per_s']:10.1f} frames/s"

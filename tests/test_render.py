@@ -305,3 +305,14 @@ def test_wrist_camera_sees_fingers_and_toy(full_rm, mj_renderer, base_model):
   for other in ("cam_high", "left/wrist_cam"):
     compare(full_rm, mj_renderer, m, d, mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_CAMERA, other),
             other.replace("/", "_") + "_over_toy")
+
+
+def test_no_host_transfers(small_rm, base_model):
+  """Once compiled, rendering device arrays moves nothing between host and device."""
+  m, d = base_model, posed_data(base_model)
+  geoms = jax.device_put(render.Geoms(d.geom_xpos.astype(np.float32), d.geom_xmat.astype(
+      np.float32), m.geom_size.astype(np.float32), m.geom_rgba.astype(np.float32)))
+  cams = jax.device_put(jax.tree.map(np.asarray, render.cameras_from_data(small_rm, d)))
+  jax.block_until_ready(_render(small_rm, geoms, cams))
+  with jax.transfer_guard("disallow"):
+    jax.block_until_ready(_render(small_rm, geoms, cams))

@@ -88,7 +88,6 @@ class RenderModel:
   light: tuple  # default Light as nested tuples
   background: tuple[float, float, float] = (0.0, 0.0, 0.0)
   shadows: bool = False
-  unroll: bool = False
 
   @property
   def id_bits(self) -> int:
@@ -96,7 +95,6 @@ class RenderModel:
 
 
 def build(mj_model: mujoco.MjModel, height: int, width: int, *, shadows: bool = False,
-          unroll: bool = False,
           geom_groups=(0, 1, 2), background=(0.0, 0.0, 0.0)) -> RenderModel:
   """The static description of `mj_model`'s drawn geoms for images of `height` x `width`.
 
@@ -134,8 +132,7 @@ def build(mj_model: mujoco.MjModel, height: int, width: int, *, shadows: bool = 
       mat_rgba=mat_rgba, mat_shading=mat_shading, znear=float(m.vis.map.znear) * extent,
       zfar=float(m.vis.map.zfar) * extent, cam_fovy=tuple(float(f) for f in m.cam_fovy),
       light=tuple(tuple(np.atleast_1d(np.asarray(x, float)).tolist()) for x in light),
-      background=tuple(float(c) for c in background), shadows=bool(shadows),
-      unroll=bool(unroll))
+      background=tuple(float(c) for c in background), shadows=bool(shadows))
 
 
 def _resolve_rgba_np(m: mujoco.MjModel) -> np.ndarray:
@@ -198,13 +195,6 @@ def _pixel_rays(rm: RenderModel, fovy):
   inv_f = jnp.tan(jnp.deg2rad(fovy) / 2) / (0.5 * h)
   jj, ii = np.meshgrid(np.arange(w) + 0.5 - w / 2, h / 2 - np.arange(h) - 0.5)
   return (jnp.asarray(jj.ravel(), jnp.float32) * inv_f, jnp.asarray(ii.ravel(), jnp.float32) * inv_f)
-
-
-def _passes(rm: RenderModel):
-  """(type, start, stop) slices of drawn geoms, one reduction each (or one geom each: unrolled)."""
-  if not rm.unroll:
-    return rm.groups
-  return tuple((t, g, g + 1) for t, a, b in rm.groups for g in range(a, b))
 
 
 def _group_t(typ, oc, R, size, d, dd, inv_dd, tmin):
@@ -274,7 +264,7 @@ def render(rm: RenderModel, geoms: Geoms, cam: Camera, light=None):
   inv_dd = 1.0 / dd
   id_mask = (1 << rm.id_bits) - 1
   key = None
-  for typ, a, b in _passes(rm):
+  for typ, a, b in rm.groups:
     oc = _cols(-pos[a:b])
     t = _group_t(typ, oc, _mat_cols(mat[a:b]), _cols(size[a:b]), d, dd, inv_dd, tmin[a:b])  # (Gk, P)
     gid = np.arange(a, b, dtype=np.int32)[:, None]
@@ -337,7 +327,7 @@ def _lit(rm, x, n, to_light, pos, mat, size, tmin):
   d = tuple(jnp.full((1,), c) for c in to_light)
   hidden = jnp.where(jnp.isfinite(tmin), 0.0, rc.INF)  # per-environment hidden geoms stay hidden
   t_any = None
-  for typ, a, b in _passes(rm):
+  for typ, a, b in rm.groups:
     oc = tuple(o[i][None, :] - pos[a:b, i:i + 1] for i in range(3))
     t = _group_t(typ, oc, _mat_cols(mat[a:b]), _cols(size[a:b]), d, 1.0, 1.0, hidden[a:b])
     t = jnp.min(t, axis=0)
