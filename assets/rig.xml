@@ -27,6 +27,9 @@
   </custom>
   <visual>
     <global offwidth="640" offheight="480"/>
+    <!-- Near plane at 8 mm (0.002 x extent): the wrist camera sits 4 cm behind the housing's
+         front face, which the default near plane (4 cm) would clip. -->
+    <map znear="0.002"/>
     <headlight ambient="0.35 0.35 0.35" diffuse="0.5 0.5 0.5" specular="0 0 0"/>
   </visual>
 

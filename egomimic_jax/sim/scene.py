@@ -71,9 +71,11 @@ def arm_joint_names(arm: str) -> list[str]:
 
 
 # A rest pose of each arm: TCP about (0.30, +-0.20, 0.12) m, gripper pitched 0.6 rad forward of
-# straight down, fingers closing along world y. Found by least squares on MuJoCo's kinematics.
+# straight down, fingers closing along world y, wrist camera on top of the gripper. Found by least
+# squares on MuJoCo's kinematics; the right arm's wrist_rotate then turned by pi (same grasp, the
+# camera up instead of down).
 HOME_ARM_QPOS = {
     "left": (0.089, 0.152, 1.005, -3.082, 2.129, -0.042),
-    "right": (-0.089, 0.152, 1.005, 3.082, 2.129, -3.099),
+    "right": (-0.089, 0.152, 1.005, 3.082, 2.129, 0.0426),
 }
 HOME_FINGER = 0.045
