@@ -9,9 +9,10 @@ a joint-space minimum-jerk blend toward the waypoint's own IK solution if a step
 actuators execute the joint targets through contact physics: no welds, no teleporting.
 
 Demos differ through timing jitter (each phase's duration scaled by U(1 - j, 1 + j)), approach noise
-on waypoints, and the per-episode scene. The bowl is grasped at the rim point on its side as seen
-from the shoulder, closing across the rim toward the bowl's center: the wrist pitch axis then lies
-along the bowl's diameter through the grasp, so rolling the wrist pours the toy out.
+on waypoints, and the per-episode scene. The bowl is grasped at the middle of one octagon wall on its
+side as seen from the shoulder, pads flush with the flared wall, closing across the wall toward the
+bowl's center; it is carried to a pour spot chosen so the dumped toy lands clear of where the bowl
+returns, tipped about the closing axis, brought back and set down where it was picked up.
 """
 
 from __future__ import annotations
@@ -27,8 +28,12 @@ from egomimic_jax import geometry
 from egomimic_jax.robots import ik as ik_lib
 from egomimic_jax.robots import viperx
 from egomimic_jax.sim import env as env_lib
+from egomimic_jax.sim import objects
 
 OPEN, CLOSED = 0.057, 0.021
+# Fingers around the bowl's wall open only this far: the inner pad then stays clear of a toy
+# resting against the wall inside the bowl, and closing on the 8 mm wall takes less time.
+RIM_OPEN = 0.040
 
 # (name, base duration s, gripper target)
 PHASES = (
@@ -39,20 +44,25 @@ PHASES = (
     ("bowl_above", 1.0, CLOSED),
     ("bowl_lower", 0.4, CLOSED),
     ("toy_release", 0.35, OPEN),
-    ("rim_above", 1.0, OPEN),
-    ("rim_descend", 0.6, OPEN),
+    ("rim_above", 1.0, RIM_OPEN),
+    ("rim_descend", 0.6, RIM_OPEN),
     ("rim_close", 0.45, CLOSED),
     ("bowl_lift", 0.8, CLOSED),
+    ("bowl_carry", 0.8, CLOSED),
     ("pour", 1.0, CLOSED),
     ("pour_hold", 0.5, CLOSED),
     ("unpour", 1.0, CLOSED),
+    ("bowl_return", 0.8, CLOSED),
     ("bowl_down", 0.8, CLOSED),
-    ("rim_release", 0.45, OPEN),
-    ("retreat", 0.5, OPEN),
+    ("bowl_settle", 0.2, CLOSED),
+    ("rim_release", 0.35, RIM_OPEN),
+    ("retreat", 0.5, RIM_OPEN),
 )
 PHASE = {n: i for i, (n, _, _) in enumerate(PHASES)}
 DURATIONS = jnp.array([d for _, d, _ in PHASES])
 GRIPS = jnp.array([g for _, _, g in PHASES])
+# Bowl carries before pouring, (outward along the grasp's radius, along the rim's tangent) m.
+CARRIES = jnp.array([[-0.09, 0.0], [-0.05, 0.13], [-0.05, -0.13], [0.04, 0.17], [0.04, -0.17]])
 PITCHES = jnp.array([0.5, 0.3, 0.75, 1.0])  # approach tilt candidates, rad from vertical
 
 
@@ -64,6 +74,7 @@ class ExpertConfig:
   carry_z: float = 0.14  # TCP height while carrying the toy
   pour_z: float = 0.17  # TCP height while pouring
   pour_angle: float = 1.8  # rad
+  rim_depth: float = 0.018  # m along the wall from the rim's top to the TCP
   track_iters: int = 8
   goal_iters: int = 30
   speed: float = 1.0  # >1 is faster
@@ -115,6 +126,7 @@ class BowlExpert:
     self.env = env
     self.cfg = cfg
     self.dt = 1.0 / env.cfg.control_hz
+    self.flare = jnp.array([b.flare for b in objects.BOWLS], jnp.float32)
 
   # ---- helpers ---------------------------------------------------------------------------------
   def _T_base(self, es):
@@ -167,12 +179,50 @@ class BowlExpert:
     noise = jax.random.uniform(rng, (3,), minval=-cfg.pos_noise, maxval=cfg.pos_noise)
     toy_close = _horizontal(toy_R[:, 1])  # across the toy's long axis
     grasp_z = jnp.maximum(toy_p[2] - 0.002, 0.02)
-    # Rim grasp: the bowl's side as seen from the shoulder, nearer the table's center line.
+    # Rim grasp: the bowl's side as seen from the shoulder, on the side toward the right arm, at
+    # the middle of the octagon's nearest wall (a seam between two walls would give the pads two
+    # faces at an angle, and its radius is 8% larger). The pads lie flush with the flared wall:
+    # vertical pads touch a wall leaning 0.3 rad outward along one line only, and the bowl then
+    # pivots about that line until the wall is flat against them (tilting the bowl by the flare).
+    bowl_R = d.xmat[env.bowl_body]
+    flare = self.flare[es.bowl]
     u = _horizontal(bowl_p - shoulder)
     v = jnp.array([-u[1], u[0], 0.0])
-    v = jnp.where(v[1] > 0, v, -v)  # rim point on the +y side (toward the table center)
-    rim_pt = bowl_p - v * rim_r  # closing along v points from the rim to the center
-    rim_grasp = jnp.r_[rim_pt[:2], bowl_p[2] + rim_z - 0.012]
+    v = jnp.where(v[1] < 0, v, -v)  # from the grasp toward the center
+    db = bowl_R.T @ -v
+    step = 2 * math.pi / objects.N_BOWL_WALLS
+    phi = jnp.round(jnp.arctan2(db[1], db[0]) / step) * step
+    e = bowl_R @ jnp.array([jnp.cos(phi), jnp.sin(phi), 0.0])  # outward through the wall's middle
+    zb = bowl_R[:, 2]
+    rim_top = bowl_p + rim_r * e + rim_z * zb
+    wall_down = -jnp.sin(flare) * e - jnp.cos(flare) * zb  # along the wall, toward its foot
+    wall_in = -jnp.cos(flare) * e + jnp.sin(flare) * zb  # the wall's inward normal
+    tang = jnp.cross(zb, e)
+    tang = jnp.where(jnp.dot(tang, u) > 0, tang, -tang)  # leaning away from the shoulder
+    rim_grasp = rim_top + cfg.rim_depth * wall_down
+    hint_in = jnp.where(jnp.dot(wall_in, x.R1[:, 1]) < 0, -wall_in, wall_in)
+
+    def rim_rot(pitch):
+      return ik_lib.approach_rot(jnp.cos(pitch) * wall_down + jnp.sin(pitch) * tang, hint_in)
+
+    # Where the bowl is poured. Tipped about the closing axis, the bowl swings over the hand and
+    # the toy lands on the grasp's far side, about a rim radius and a few cm beyond the bowl's
+    # center (against e); set down again on top of the toy the bowl lands tilted and is knocked
+    # over by the next pick. Of a few carries (in the grasp's radial/tangent frame), take the one
+    # whose predicted landing spot is clear of the bowl's return spot and inside the placement
+    # area, with the pour spot in reach.
+    e_h = _horizontal(e)
+    t_h = jnp.array([-e_h[1], e_h[0], 0.0])
+    lo = jnp.array([env.cfg.area_x[0], env.cfg.area_y[0]])
+    hi = jnp.array([env.cfg.area_x[1], env.cfg.area_y[1]])
+    carries = CARRIES[:, :1] * e_h[None, :2] + CARRIES[:, 1:] * t_h[None, :2]  # (C, 2)
+    spots = bowl_p[None, :2] + carries
+    land = spots - (rim_r + 0.04) * e_h[None, :2]
+    clear = jnp.linalg.norm(land - bowl_p[None, :2], axis=-1) - (rim_r + 0.09)
+    in_area = jnp.minimum(jnp.min(land - lo, -1), jnp.min(hi - land, -1))
+    reach = 0.55 - jnp.linalg.norm(spots - shoulder[None, :2], axis=-1)
+    score = jnp.minimum(jnp.minimum(clear, in_area + 0.03), reach) - 0.01 * jnp.arange(len(CARRIES))
+    carry = jnp.r_[carries[jnp.argmax(score)], 0.0]
 
     def down(p, hint):
       return p, self._down_rot(p, hint, shoulder[:2], x.R1)
@@ -203,13 +253,17 @@ class BowlExpert:
       return x.p1.at[2].set(bowl_p[2] + rim_z + 0.045), (lambda pitch: x.R1)
 
     def wp_rim_above():
-      return down(rim_grasp.at[2].add(cfg.above) + noise * jnp.array([1, 1, 0]), v)
+      return rim_grasp - cfg.above * wall_down + noise * jnp.array([1, 1, 0]), rim_rot
 
     def wp_rim_descend():
-      return keep_R(jnp.r_[x.p1[:2], rim_grasp[2]], v)
+      # Along the wall, keeping the approach's rotation (the pads slide parallel to the wall).
+      return rim_grasp, (lambda pitch: x.R1)
 
     def wp_bowl_lift():
       return x.p1.at[2].set(cfg.pour_z), (lambda pitch: x.R1)
+
+    def wp_bowl_carry():
+      return x.p1 + carry, (lambda pitch: x.R1)
 
     def wp_pour():
       axis = x.R1[:, 1]  # the closing axis: along the bowl's diameter through the grasp
@@ -219,22 +273,26 @@ class BowlExpert:
       return x.p1, (lambda a: geometry.axis_angle_to_mat(axis, a) @ x.R1), ang
 
     def wp_unpour():
-      return x.anchor_p.at[2].set(cfg.pour_z), (lambda pitch: x.anchor_R)
+      return x.p1, (lambda pitch: x.anchor_R)
+
+    def wp_bowl_return():
+      return x.anchor_p.at[2].set(x.p1[2]), (lambda pitch: x.anchor_R)
 
     def wp_bowl_down():
-      # Below the grasp height: the bowl slips a little in the fingers while tipped, and a bowl let
-      # go above the table lands tilted; pressing down seats it flat (the rim slides in the pads).
-      return x.anchor_p.at[2].add(-0.015), (lambda pitch: x.anchor_R)
+      # A little below the grasp height, so the bowl seats flat on the table before the fingers open.
+      return x.anchor_p.at[2].add(-0.004), (lambda pitch: x.anchor_R)
 
     def wp_retreat():
-      return x.p1.at[2].add(cfg.above), (lambda pitch: x.R1)
+      # Back out along the approach: straight up, the flared wall would run into the outer pad.
+      return x.p1 - cfg.above * x.R1[:, 0], (lambda pitch: x.R1)
 
     table = {
         "toy_above": wp_toy_above, "toy_descend": wp_toy_descend, "toy_close": wp_hold,
         "toy_lift": wp_toy_lift, "bowl_above": wp_bowl_above, "bowl_lower": wp_bowl_lower,
         "toy_release": wp_hold, "rim_above": wp_rim_above, "rim_descend": wp_rim_descend,
-        "rim_close": wp_hold, "bowl_lift": wp_bowl_lift, "pour": wp_pour, "pour_hold": wp_hold,
-        "unpour": wp_unpour, "bowl_down": wp_bowl_down, "rim_release": wp_hold,
+        "rim_close": wp_hold, "bowl_lift": wp_bowl_lift, "bowl_carry": wp_bowl_carry,
+        "pour": wp_pour, "pour_hold": wp_hold, "unpour": wp_unpour, "bowl_return": wp_bowl_return,
+        "bowl_down": wp_bowl_down, "bowl_settle": wp_hold, "rim_release": wp_hold,
         "retreat": wp_retreat,
     }
     # Under vmap every branch runs, so branches only build candidates; one IK solves the chosen.
@@ -264,7 +322,7 @@ class BowlExpert:
         phase=jnp.int32(-1), t0=es.t, dur=jnp.int32(0), p0=out.tcp_pos, R0=out.tcp_rot,
         p1=out.tcp_pos, R1=out.tcp_rot, q_start=q, q_goal=q, q_cmd=q,
         g0=jnp.float32(env_lib.scene.HOME_FINGER), anchor_p=out.tcp_pos, anchor_R=out.tcp_rot,
-        anchor_q=q,        pour_sign=jnp.float32(1.0), rng=rng, cycles=jnp.int32(0), ik_fail=jnp.int32(0))
+        anchor_q=q, pour_sign=jnp.float32(1.0), rng=rng, cycles=jnp.int32(0), ik_fail=jnp.int32(0))
     return self._next_phase(x, es, jnp.int32(0))
 
   def _next_phase(self, x: ExpertState, es, phase) -> ExpertState:
