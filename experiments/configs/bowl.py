@@ -5,6 +5,14 @@ Collect robot demonstrations (scripted teleoperator, ALOHA HDF5):
 A CPU-sized run (2 short episodes at small images, about 5 minutes on 2 cores, mostly compilation):
   python -m experiments.collect --config=bowl.py:smoke --embodiment=robot --episodes=2 --out=data/smoke
 
+Train a policy (methods: egomimic, egomimic_no_human, act, mimicplay, no_line, no_line_no_mask,
+no_action_norm, no_hand_data; see egomimic_jax/train/methods.py):
+  python -m experiments.cotrain --config=bowl.py --config.method=egomimic --workdir=runs/egomimic
+A CPU-sized run (tiny model, 32x32 images, 20 steps; about a minute on 2 cores, mostly compilation):
+  python -m experiments.cotrain --config=bowl.py:smoke --workdir=/tmp/smoke
+Until the TFDS datasets exist, training reads synthetic batches (data.source="synthetic"): the run
+exercises the whole pipeline but learns nothing about the task.
+
 Expected: the teleoperator scores about 4+ points per 40 s episode (see docs/PERFORMANCE.md for the
 measured distribution); on one H100 collection runs a batch of 64 episodes at a time.
 """
@@ -31,12 +39,95 @@ def get_config(arg: str | None = None) -> ml_collections.ConfigDict:
   c.collect.compression = 4  # gzip level of the image datasets (0: none)
   c.collect.reset_overhead_s = 10.0  # teleoperator's time to reset a robot episode
 
+  _add_training(c)
+
   if arg == "smoke":
     c.env.episode_s = 6.0
     c.collect.batch = 2
     c.collect.chunk_steps = 100
     c.collect.head_hw = (48, 64)
     c.collect.wrist_hw = (32, 40)
+    _shrink_training(c)
   elif arg not in (None, ""):
     raise ValueError(f"bowl.py: unknown variant {arg!r}; expected '' or 'smoke'")
   return c
+
+
+def _add_training(c: ml_collections.ConfigDict) -> None:
+  """Fields of experiments.cotrain. Paper architecture and optimizer; sim-sized data.
+
+  The paper trains 120k steps at batch 128 on 480x640 Aria frames; the simulated lab's budget is
+  about 5 minutes of one H100 per policy (DESIGN.md 3.3), hence smaller images, batch and steps
+  here. These sim sizes are a first guess, not yet timed on the GPU.
+  """
+  placeholder = ml_collections.config_dict.placeholder
+  c.method = "egomimic"
+
+  c.model = ml_collections.ConfigDict()
+  c.model.hidden = 512
+  c.model.heads = 8
+  c.model.ff = 3200
+  c.model.enc_layers = 4
+  c.model.dec_layers = 7
+  c.model.cvae_layers = 4
+  c.model.latent = 32
+  c.model.dropout = 0.1
+  c.model.backbone_widths = (64, 128, 256, 512)  # ResNet18
+  c.model.backbone_blocks = (2, 2, 2, 2)
+  c.model.backbone_norm = "group"  # "frozen_bn" with ImageNet weights (models/torch_import.py)
+  c.model.backbone_groups = 32
+  c.model.dtype = "auto"  # bfloat16 compute (params float32) on accelerators, float32 on CPU
+  c.model.planner = ml_collections.ConfigDict()  # MimicPlay's stage 1
+  c.model.planner.modes = 5
+  c.model.planner.waypoints = 10
+  c.model.planner.mlp = (400, 400)
+
+  c.loss = ml_collections.ConfigDict()
+  c.loss.kl_weight = 10.0
+  c.loss.hand_weight = 1.0
+
+  c.data = ml_collections.ConfigDict()
+  c.data.source = "synthetic"  # "tfds": the episode datasets (not available yet)
+  c.data.chunk = 100
+  c.data.head_hw = (120, 160)
+  c.data.wrist_hw = (120, 160)
+  c.data.robot_batch = 64
+  c.data.hand_batch = 64
+  # None: the method decides (methods.py); set to override. Honoured by the dataset loader.
+  c.data.hand = placeholder(bool)
+  c.data.mask = placeholder(bool)
+  c.data.line = placeholder(bool)
+  c.data.action_norm = placeholder(bool)
+
+  c.train = ml_collections.ConfigDict()
+  c.train.steps = 5000
+  c.train.planner_steps = 5000  # MimicPlay's first stage
+  c.train.log_every = 50
+  c.train.checkpoint_every = 1000
+  c.train.keep_checkpoints = 3
+  c.train.async_checkpoints = True
+  c.train.tensorboard = True  # only if tensorboardX or torch's SummaryWriter is installed
+  c.train.distributed = "auto"  # jax.distributed.initialize(): "auto" (when JAX_COORDINATOR_ADDRESS
+  #                               is set), True or False
+  c.train.transfer_guard = True  # disallow implicit host<->device copies inside the hot loop
+  c.train.optimizer = ml_collections.ConfigDict()
+  c.train.optimizer.lr = 5e-5
+  c.train.optimizer.weight_decay = 1e-4
+  c.train.optimizer.warmup_steps = 0
+  c.train.optimizer.decay_factor = 1.0  # robomimic's "linear" schedule; 1 = constant (the paper)
+  c.train.optimizer.clip_norm = 10.0
+  c.train.color_jitter = ml_collections.ConfigDict()
+  c.train.color_jitter.enabled = True
+  c.train.color_jitter.brightness = 0.3
+  c.train.color_jitter.contrast = 0.3
+  c.train.color_jitter.saturation = 0.3
+  c.train.color_jitter.hue = 0.05
+
+
+def _shrink_training(c: ml_collections.ConfigDict) -> None:
+  c.model.update(hidden=32, heads=4, ff=64, enc_layers=1, dec_layers=2, cvae_layers=1, latent=8,
+                 backbone_widths=(8, 16), backbone_blocks=(1, 1), backbone_groups=8)
+  c.model.planner.update(modes=2, waypoints=4, mlp=(32, 32))
+  c.data.update(chunk=8, head_hw=(32, 32), wrist_hw=(32, 32), robot_batch=4, hand_batch=4)
+  c.train.update(steps=20, planner_steps=10, log_every=5, checkpoint_every=10)
+  c.train.optimizer.lr = 1e-3  # a visible loss drop within 20 steps

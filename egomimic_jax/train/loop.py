@@ -1,0 +1,242 @@
+"""The training loop: stages, batches, the jitted step, logging, checkpoints, resume.
+
+  summary = train(config, workdir)
+
+writes
+  workdir/config.json          the resolved config (methods.resolve)
+  workdir/metrics.jsonl        one line per log interval: stage, step, interval means, steps/s
+  workdir/checkpoints/<stage>/ orbax steps (state + meta); MimicPlay: planner/ then lowlevel/
+  workdir/summary.md           what ran, final losses, throughput, where the checkpoints are
+  workdir/tensorboard/         only if a SummaryWriter (tensorboardX or torch) is installed
+
+Resume: a stage with a checkpoint continues from its latest step; a finished stage is skipped. The
+batch of step i is source.get(i) and the step key fold_in(key(seed), i), so 2 + 2 steps equal 4.
+Metrics of each step stay on device until the next log (or checkpoint) step, then are fetched in one
+transfer; a non-finite loss or gradient norm raises NonFiniteLossError naming the first bad step,
+before anything from that interval is saved.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import math
+import pathlib
+import time
+from typing import Mapping
+
+import jax
+import numpy as np
+from tqdm import tqdm
+
+from egomimic_jax.data import batch_source
+from egomimic_jax.data.schema import HAND, ROBOT
+from egomimic_jax.train import checkpoint as ckpt_lib
+from egomimic_jax.train import methods, sharding
+
+log = logging.getLogger(__name__)
+
+SYNTHETIC_WARNING = ("data.source=synthetic: training on random batches of the schema's shapes, "
+                     "not on recorded episodes; the policy learns nothing about the task")
+
+
+class NonFiniteLossError(FloatingPointError):
+  pass
+
+
+def make_sources(config, mesh) -> dict:
+  """{ROBOT: source, HAND: source} for config.data.source."""
+  if config.data.source == "tfds":
+    raise NotImplementedError(
+        "data.source=tfds: the episode datasets (data_pipelines/, DESIGN.md 3.2) are not built "
+        "yet; use data.source=synthetic until their loader implements data/batch_source.py's "
+        "BatchSource (get(step) -> batch)")
+  if config.data.source != "synthetic":
+    raise ValueError(f"data.source={config.data.source!r}: expected 'synthetic' or 'tfds'")
+  d = config.data
+  out = {}
+  for emb, b in ((ROBOT, d.robot_batch), (HAND, d.hand_batch)):
+    sharding.local_batch_size(b, mesh)
+    out[emb] = batch_source.SyntheticSource(emb, b, tuple(d.head_hw), tuple(d.wrist_hw), d.chunk,
+                                            config.seed, jax.process_index(), jax.process_count())
+  return out
+
+
+def _json_safe(tree):
+  return json.loads(json.dumps(tree, default=lambda x: list(x) if isinstance(x, tuple) else str(x)))
+
+
+class _Writer:
+  """metrics.jsonl (+ TensorBoard if installed), on process 0 only."""
+
+  def __init__(self, workdir: pathlib.Path, tensorboard: bool):
+    self.active = jax.process_index() == 0
+    self.jsonl = open(workdir / "metrics.jsonl", "a") if self.active else None
+    self.tb = None
+    if self.active and tensorboard:
+      try:
+        from tensorboardX import SummaryWriter
+      except ImportError:
+        try:
+          from torch.utils.tensorboard import SummaryWriter
+        except ImportError:
+          SummaryWriter = None
+          log.info("TensorBoard: no SummaryWriter installed (tensorboardX or torch); skipped")
+      if SummaryWriter is not None:
+        self.tb = SummaryWriter(str(workdir / "tensorboard"))
+
+  def write(self, stage: str, step: int, scalars: Mapping[str, float]) -> None:
+    if not self.active:
+      return
+    self.jsonl.write(json.dumps({"stage": stage, "step": step, **scalars}) + "\n")
+    self.jsonl.flush()
+    if self.tb is not None:
+      for k, v in scalars.items():
+        self.tb.add_scalar(f"{stage}/{k}", v, step)
+
+  def close(self) -> None:
+    if self.jsonl:
+      self.jsonl.close()
+    if self.tb is not None:
+      self.tb.close()
+
+
+def _check_and_reduce(stage: str, pending: list) -> dict:
+  """[(step, device metrics)] -> interval means; raises at the first non-finite loss/grad norm."""
+  steps = [s for s, _ in pending]
+  host = jax.device_get([m for _, m in pending])
+  for s, m in zip(steps, host):
+    bad = {k: float(m[k]) for k in ("loss", "grad_norm") if not np.isfinite(m[k])}
+    if bad:
+      raise NonFiniteLossError(f"{stage}: non-finite {bad} at step {s} (0-based; the update that "
+                               f"would make state.step={s + 1}); nothing after the last checkpoint "
+                               "was saved")
+  return {k: float(np.mean([m[k] for m in host])) for k in host[0]}
+
+
+def _meta(config, stage: methods.Stage, sources: dict, step: int) -> dict:
+  return {"config": _json_safe(config.to_dict()), "stage": stage.name, "step": int(step),
+          "norm_stats": {n: sources[e].norm_stats() for e, n in ((ROBOT, "robot"), (HAND, "hand"))
+                         if stage.uses_hand or e == ROBOT},
+          "data_fingerprints": {n: sources[e].fingerprint() for e, n in ((ROBOT, "robot"),
+                                                                         (HAND, "hand"))
+                                if stage.uses_hand or e == ROBOT}}
+
+
+def run_stage(config, stage: methods.Stage, stage_index: int, workdir: pathlib.Path, mesh,
+              sources: dict, writer: _Writer, planner_variables=None) -> dict:
+  """Trains one stage to stage.steps (resuming if it has checkpoints) -> its summary dict."""
+  prog = methods.program(config, stage)
+  specs = {e: s.spec() for e, s in sources.items()}
+  init_fn = methods.make_init_fn(prog, specs)
+  init_key = jax.random.fold_in(jax.random.key(config.seed), 1000 + stage_index)
+  rng = jax.device_put(jax.random.fold_in(jax.random.key(config.seed), stage_index),
+                       sharding.replicated(mesh))
+  ckpt = ckpt_lib.Checkpointer(workdir / "checkpoints" / stage.name, config.train.keep_checkpoints,
+                               config.train.async_checkpoints)
+  args = (init_key,) if planner_variables is None else (init_key, planner_variables)
+  start = ckpt.latest_step()
+  if start is None:
+    state, abstract = sharding.init_replicated(init_fn, mesh, *args)
+    start = 0
+  else:
+    abstract = jax.eval_shape(init_fn, *args)
+    abstract = sharding.with_shardings(abstract, jax.tree.map(lambda _: sharding.replicated(mesh),
+                                                              abstract))
+    state, _ = ckpt.restore(abstract, start)
+    log.info("%s: resumed from %s at step %d", stage.name, ckpt.directory, start)
+  step_fn = methods.compiled_step(prog, sharding.replicated(mesh))
+  robot, hand = sources[ROBOT], (sources[HAND] if stage.uses_hand else None)
+  log_every, ckpt_every = config.train.log_every, config.train.checkpoint_every
+  n_params = sum(int(np.prod(x.shape)) for x in jax.tree.leaves(abstract.params))
+  log.info("%s: %d parameters, steps %d..%d, robot batch %d, hand batch %s", stage.name,
+               n_params, start, stage.steps, config.data.robot_batch,
+               config.data.hand_batch if hand else "none")
+
+  guard = "disallow" if config.train.transfer_guard else "allow"
+  pending, last, t_log, s_log = [], {}, time.perf_counter(), start
+  t0, timed_from = None, None
+  bar = tqdm(total=stage.steps, initial=start, desc=stage.name, unit="step",
+             disable=jax.process_index() != 0, dynamic_ncols=True)
+  try:
+    for s in range(start, stage.steps):
+      rb = sharding.put_batch(robot.get(s), mesh)
+      hb = sharding.put_batch(hand.get(s), mesh) if hand is not None else None
+      with jax.transfer_guard(guard):
+        state, metrics = step_fn(state, rb, hb, rng)
+      pending.append((s, metrics))
+      done = s + 1
+      save = done % ckpt_every == 0 or done == stage.steps
+      if done % log_every == 0 or save:
+        last = _check_and_reduce(stage.name, pending)
+        now = time.perf_counter()
+        last["steps_per_s"] = (done - s_log) / (now - t_log)
+        if t0 is None:  # the first interval holds the compilation; time from its end
+          t0, timed_from = now, done
+        writer.write(stage.name, done, last)
+        bar.set_postfix(loss=f"{last['loss']:.4f}")
+        pending, t_log, s_log = [], now, done
+      if save:
+        ckpt.save(done, state, _meta(config, stage, sources, done))
+      bar.update(1)
+  finally:
+    bar.close()
+    ckpt.close()
+  steady = None
+  if t0 is not None and stage.steps > timed_from:
+    steady = (stage.steps - timed_from) / (time.perf_counter() - t0)
+  return {"stage": stage.name, "steps": stage.steps, "resumed_from": start,
+          "final": last, "steps_per_s": steady, "checkpoints": str(ckpt.directory),
+          "state": state}
+
+
+def train(config, workdir, sources: dict | None = None) -> dict:
+  """Runs every stage of config.method in workdir -> {'stages': [...], 'config': resolved}.
+
+  sources: {ROBOT: BatchSource, HAND: BatchSource} to train on instead of config.data.source.
+  """
+  sharding.maybe_initialize_distributed(config.train.distributed)
+  config = methods.resolve(config)
+  workdir = pathlib.Path(workdir)
+  workdir.mkdir(parents=True, exist_ok=True)
+  mesh = sharding.make_mesh()
+  if sources is None:
+    sources = make_sources(config, mesh)
+    if config.data.source == "synthetic":
+      log.warning(SYNTHETIC_WARNING)
+  if jax.process_index() == 0:
+    (workdir / "config.json").write_text(json.dumps(_json_safe(config.to_dict()), indent=2))
+  log.info("method %s on %d %s device(s), mesh %s, compute dtype %s", config.method,
+               jax.device_count(), jax.default_backend(), dict(mesh.shape), config.model.dtype)
+  writer = _Writer(workdir, config.train.tensorboard)
+  results, planner_variables, t_start = [], None, time.perf_counter()
+  try:
+    for i, stage in enumerate(methods.stages(config)):
+      r = run_stage(config, stage, i, workdir, mesh, sources, writer, planner_variables)
+      if stage.name == "planner":
+        planner_variables = r["state"].variables()
+      results.append(r)
+  finally:
+    writer.close()
+  wall = time.perf_counter() - t_start
+  if jax.process_index() == 0:
+    (workdir / "summary.md").write_text(_summary_md(config, results, wall))
+  return {"stages": results, "config": config, "wall_s": wall}
+
+
+def _summary_md(config, results, wall_s: float) -> str:
+  lines = [f"# {config.method} on {config.task}", "",
+           f"- data source: {config.data.source}"
+           + (f" ({SYNTHETIC_WARNING})" if config.data.source == "synthetic" else ""),
+           f"- data flags: hand={config.data.hand} mask={config.data.mask} "
+           f"line={config.data.line} action_norm={config.data.action_norm}",
+           f"- devices: {jax.device_count()} x {jax.default_backend()}, compute dtype "
+           f"{config.model.dtype}", f"- wall time: {wall_s:.1f} s", "",
+           "| stage | steps | resumed from | final loss | steps/s (after compile) | checkpoints |",
+           "|---|---|---|---|---|---|"]
+  for r in results:
+    loss = r["final"].get("loss", math.nan)
+    sps = f"{r['steps_per_s']:.2f}" if r["steps_per_s"] else "-"
+    lines.append(f"| {r['stage']} | {r['steps']} | {r['resumed_from']} | {loss:.4f} | {sps} | "
+                 f"`{r['checkpoints']}` |")
+  return "\n".join(lines) + "\n"

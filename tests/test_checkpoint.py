@@ -1,0 +1,102 @@
+"""Checkpoints: a killed run resumes to the same result, NaN stops with the last good checkpoint
+intact, a mismatched checkpoint names its leaf, and a checkpoint alone rebuilds the policy."""
+
+import jax
+import numpy as np
+import pytest
+
+import train_setup
+from egomimic_jax.data import batch_source
+from egomimic_jax.data.schema import HAND, ROBOT
+from egomimic_jax.train import checkpoint, loop, methods
+
+METHOD = "egomimic_no_human"  # the step test_train_step compiles too: one compilation for both
+
+
+class _Killed(Exception):
+  pass
+
+
+class _Wrapped:
+  """A robot source that dies at `kill_at` (a killed job) or returns NaN proprio from `nan_at`."""
+  embodiment = ROBOT
+
+  def __init__(self, real, kill_at=None, nan_at=None):
+    self.real, self.kill_at, self.nan_at = real, kill_at, nan_at
+
+  def get(self, step):
+    if step == self.kill_at:
+      raise _Killed(step)
+    b = self.real.get(step)
+    if self.nan_at is not None and step >= self.nan_at:
+      b["proprio"] = np.full_like(b["proprio"], np.nan)
+    return b
+
+  def __getattr__(self, name):
+    return getattr(self.real, name)
+
+
+def _sources(c, **kw):
+  c = methods.resolve(c)
+  d = c.data
+  src = {e: batch_source.SyntheticSource(e, b, d.head_hw, d.wrist_hw, d.chunk, c.seed)
+         for e, b in ((ROBOT, d.robot_batch), (HAND, d.hand_batch))}
+  src[ROBOT] = _Wrapped(src[ROBOT], **kw)
+  return src
+
+
+@pytest.fixture(scope="module")
+def straight(tmp_path_factory):
+  d = tmp_path_factory.mktemp("straight")
+  c = train_setup.config(METHOD, steps=4)
+  return d, loop.train(c, d, sources=_sources(c))["stages"][0]["state"]
+
+
+def test_resume_2_plus_2_equals_4(straight, tmp_path):
+  _, four = straight
+  c = train_setup.config(METHOD, steps=4)
+  with pytest.raises(_Killed):
+    loop.train(c, tmp_path, sources=_sources(c, kill_at=2))
+  assert checkpoint.Checkpointer(tmp_path / "checkpoints" / "policy").all_steps() == [2]
+  out = loop.train(c, tmp_path, sources=_sources(c))["stages"][0]
+  assert out["resumed_from"] == 2
+  assert int(out["state"].step) == 4
+  jax.tree.map(lambda a, b: np.testing.assert_allclose(a, b, rtol=1e-6, atol=1e-7),
+               jax.device_get(out["state"].params), jax.device_get(four.params))
+
+
+def test_nonfinite_loss_stops_with_the_step_and_keeps_the_last_good_checkpoint(tmp_path):
+  c = train_setup.config(METHOD, steps=4)
+  with pytest.raises(loop.NonFiniteLossError, match="at step 3"):
+    loop.train(c, tmp_path, sources=_sources(c, nan_at=3))
+  ckpt = checkpoint.Checkpointer(tmp_path / "checkpoints" / "policy")
+  assert ckpt.all_steps() == [2]
+  _, variables, meta = checkpoint.load_policy(tmp_path / "checkpoints" / "policy")
+  assert meta["step"] == 2
+  assert all(np.isfinite(x).all() for x in jax.tree.leaves(variables))
+
+
+def test_checkpoint_alone_rebuilds_the_policy(straight):
+  d, four = straight
+  module, variables, meta = checkpoint.load_policy(d / "checkpoints" / "policy")
+  assert meta["config"]["method"] == METHOD and meta["stage"] == "policy"
+  assert set(meta["norm_stats"]) == {"robot"} and meta["data_fingerprints"]["robot"]
+  assert module.config == methods.act_config(methods.resolve(train_setup.config(METHOD)))
+  jax.tree.map(np.testing.assert_array_equal, jax.device_get(variables["params"]),
+               jax.device_get(four.params))
+
+
+def test_mismatched_checkpoint_names_the_leaf(straight):
+  d, _ = straight
+  c = train_setup.config(METHOD)
+  c.model.latent = 4  # the smoke model has 8
+  c = methods.resolve(c)
+  stage = methods.stages(c)[0]
+  prog = methods.program(c, stage)
+  specs = {e: s.spec() for e, s in _sources(c).items()}
+  abstract = jax.eval_shape(methods.make_init_fn(prog, specs), jax.random.key(0))
+  with pytest.raises(checkpoint.CheckpointMismatchError) as err:
+    checkpoint.Checkpointer(d / "checkpoints" / "policy").restore(abstract)
+  msg = str(err.value)
+  assert "leaf 'params/latent_out_proj/kernel' expected shape (4, 32)" in msg
+  assert "found shape (8, 32)" in msg

@@ -1,0 +1,76 @@
+"""Data parallelism on 8 fake CPU devices gives the single-device step's result.
+
+XLA_FLAGS must be set before JAX starts, so the comparison runs in a fresh interpreter. Dropout and
+latent noise stay on: with jax_threefry_partitionable (the default) random bits depend on the key
+and the global shape only, not on how the batch is split, so both runs draw the same masks.
+"""
+
+import os
+import subprocess
+import sys
+import textwrap
+
+import jax
+import pytest
+
+from egomimic_jax.train import sharding
+
+_SCRIPT = textwrap.dedent("""
+  import jax, numpy as np
+  import train_setup
+  from egomimic_jax.data import batch_source
+  from egomimic_jax.data.schema import ROBOT
+  from egomimic_jax.train import methods, sharding
+  assert jax.device_count() == 8, jax.devices()
+  assert jax.config.jax_threefry_partitionable
+  c = methods.resolve(train_setup.config("act"))
+  prog = methods.program(c, methods.stages(c)[0])
+  d = c.data
+  src = batch_source.SyntheticSource(ROBOT, 8, d.head_hw, d.wrist_hw, d.chunk, 0)
+  init_fn = methods.make_init_fn(prog, {ROBOT: src.spec()})
+  results = []
+  for devices in (jax.devices()[:1], jax.devices()):
+    mesh = sharding.make_mesh(devices)
+    state, _ = sharding.init_replicated(init_fn, mesh, jax.random.key(0))
+    step = methods.compiled_step(prog, sharding.replicated(mesh))
+    rng = jax.device_put(jax.random.key(1), sharding.replicated(mesh))
+    losses = []
+    for s in range(2):
+      batch = sharding.put_batch(src.get(s), mesh)
+      assert len(batch["proprio"].sharding.device_set) == len(devices)
+      state, m = step(state, batch, None, rng)
+      losses.append(float(m["loss"]))
+    assert len(state.params["query_embed"].sharding.device_set) == len(devices)  # replicated
+    results.append((losses, jax.device_get(state.params)))
+  (l1, p1), (l8, p8) = results
+  np.testing.assert_allclose(l1, l8, rtol=1e-5)
+  # Adam divides by sqrt(second moment): where a gradient entry is ~0, summation-order noise can
+  # flip the sign of a full-size (lr) update. So: 99% of entries agree to 1e-5 (99.9% seen), none
+  # differs by more than the two steps could move it (2 * lr).
+  diff = np.concatenate([np.abs(a - b).ravel() for a, b in zip(jax.tree.leaves(p1),
+                                                               jax.tree.leaves(p8))])
+  lr = c.train.optimizer.lr
+  assert diff.max() <= 2 * lr * 1.01, diff.max()
+  assert (diff <= 1e-5).mean() > 0.99, (diff <= 1e-5).mean()
+  print("OK", l1, l8)
+""")
+
+
+def test_eight_devices_equal_one():
+  flags = os.environ.get("XLA_FLAGS", "") + " --xla_force_host_platform_device_count=8"
+  env = dict(os.environ, JAX_PLATFORMS="cpu", XLA_FLAGS=flags)
+  here = os.path.dirname(__file__)
+  env["PYTHONPATH"] = os.pathsep.join([here, os.path.dirname(here), env.get("PYTHONPATH", "")])
+  r = subprocess.run([sys.executable, "-c", _SCRIPT], env=env, capture_output=True, text=True,
+                     timeout=600)
+  assert r.returncode == 0, r.stderr[-4000:]
+  assert "OK" in r.stdout
+
+
+def test_batch_must_split_over_devices():
+  mesh = sharding.make_mesh()
+  n = jax.device_count()
+  assert sharding.local_batch_size(4 * n, mesh) == 4 * n // jax.process_count()
+  if n > 1:
+    with pytest.raises(ValueError, match="does not split"):
+      sharding.local_batch_size(n + 1, mesh)
