@@ -82,6 +82,9 @@ BOWLS = (
 )
 
 N_BOWL_WALLS = 8
+# Smooth plastic. The table (1.2) and the finger pads (2.0) keep their own, larger coefficients in
+# contact with the bowl (MuJoCo uses the larger of the pair), so only the toy slides more easily.
+BOWL_FRICTION = "0.5 0.01 0.001"
 
 
 def _fmt(v) -> str:
@@ -100,7 +103,10 @@ def toy_element(toy: Toy, pos=(1.0, 0.0, 0.1)) -> ET.Element:
   ET.SubElement(body, "freejoint", name="toy")
   # condim 6 with rolling friction: a plush toy stops within a few cm instead of rolling off the
   # table like a rigid ball (which would end the episode's scoring after the first pour).
-  common = dict(contype="2", conaffinity="29", condim="6", friction="1.2 0.02 0.01",
+  # Sliding friction 0.6, like fabric on plastic: MuJoCo takes the larger of two geoms'
+  # coefficients, so this (with the bowl's 0.5) lowers only toy-on-bowl friction, and a toy in a
+  # tipped bowl slides out; against the table (1.2) and the finger pads (2.0) nothing changes.
+  common = dict(contype="2", conaffinity="29", condim="6", friction="0.6 0.02 0.01",
                 rgba=_fmt(toy.rgba), group="0")
   ET.SubElement(body, "geom", name="toy_sphere", type="sphere", size=_fmt([toy.sphere_r]),
                 pos=_fmt(toy.sphere_pos), mass=f"{toy.mass * 0.6:.6g}", **common)
@@ -124,7 +130,8 @@ def bowl_element(bowl: Bowl, pos=(1.0, 0.5, 0.0)) -> ET.Element:
     ET.SubElement(body, "geom", name=f"bowl_bottom{k}", type="box",
                   size=_fmt([half_b, half_b, bowl.bottom / 2]),
                   pos=_fmt([0, 0, bowl.bottom / 2]), euler=_fmt([0, 0, yaw]), contype="4",
-                  conaffinity="3", condim="3", mass=f"{m_bottom:.6g}", rgba=rgba)
+                  conaffinity="3", condim="3", friction=BOWL_FRICTION, mass=f"{m_bottom:.6g}",
+                  rgba=rgba)
   r_mid = bowl.radius + bowl.wall / 2 + 0.5 * bowl.height * math.sin(bowl.flare)
   z_mid = bowl.bottom + 0.5 * bowl.height * math.cos(bowl.flare)
   # Wide enough at the rim to close the octagon where the flare has widened it.
@@ -137,5 +144,6 @@ def bowl_element(bowl: Bowl, pos=(1.0, 0.5, 0.0)) -> ET.Element:
     ET.SubElement(body, "geom", name=f"bowl_wall{k}", type="box",
                   size=_fmt([bowl.wall / 2, half_w, bowl.height / 2]),
                   pos=_fmt([r_mid * math.cos(phi), r_mid * math.sin(phi), z_mid]), quat=_fmt(q),
-                  contype="8", conaffinity="18", condim="3", mass=f"{m_wall:.6g}", rgba=rgba)
+                  contype="8", conaffinity="18", condim="3", friction=BOWL_FRICTION,
+                  mass=f"{m_wall:.6g}", rgba=rgba)
   return body

@@ -27,6 +27,7 @@ from flax import struct
 from egomimic_jax import geometry
 from egomimic_jax.robots import ik as ik_lib
 from egomimic_jax.robots import viperx
+from egomimic_jax.sim import bowl_task
 from egomimic_jax.sim import env as env_lib
 from egomimic_jax.sim import objects
 
@@ -78,6 +79,11 @@ class ExpertConfig:
   track_iters: int = 8
   goal_iters: int = 30
   speed: float = 1.0  # >1 is faster
+  # While the tipped bowl is held it is rocked back by this fraction of the pour, at shake_hz: the
+  # jolts free a toy lying against the down-hill wall.
+  shake: float = 0.15
+  shake_hz: float = 3.0
+  max_pours: int = 2  # pours of one grasp while the toy stays in the bowl
   max_joint_speed: float = 4.0  # rad/s
 
 
@@ -98,6 +104,7 @@ class ExpertState:
   anchor_R: jax.Array
   anchor_q: jax.Array  # (6,) commanded joints holding the lifted bowl, where unpouring returns
   pour_sign: jax.Array  # () +-1
+  pours: jax.Array  # () int32 pours of the current bowl grasp
   rng: jax.Array
   cycles: jax.Array  # () int32 completed cycles
   ik_fail: jax.Array  # () int32 waypoints whose IK missed
@@ -310,7 +317,10 @@ class BowlExpert:
     # branch, and a wrong branch swings the bowl high and sets it down tilted (it then flips).
     unpour = phase == PHASE["unpour"]
     q = jnp.where(unpour, x.anchor_q, q)
-    ok = ok | unpour
+    # Holding the tipped bowl stays where the pour ended, in joint space (the shake rocks about it).
+    hold = phase == PHASE["pour_hold"]
+    q = jnp.where(hold, x.q_cmd, q)
+    ok = ok | unpour | hold
     return p, R, q, ok
 
   # ---- public API --------------------------------------------------------------------------------
@@ -322,7 +332,7 @@ class BowlExpert:
         phase=jnp.int32(-1), t0=es.t, dur=jnp.int32(0), p0=out.tcp_pos, R0=out.tcp_rot,
         p1=out.tcp_pos, R1=out.tcp_rot, q_start=q, q_goal=q, q_cmd=q,
         g0=jnp.float32(env_lib.scene.HOME_FINGER), anchor_p=out.tcp_pos, anchor_R=out.tcp_rot,
-        anchor_q=q, pour_sign=jnp.float32(1.0), rng=rng, cycles=jnp.int32(0), ik_fail=jnp.int32(0))
+        anchor_q=q, pour_sign=jnp.float32(1.0), pours=jnp.int32(0), rng=rng, cycles=jnp.int32(0), ik_fail=jnp.int32(0))
     return self._next_phase(x, es, jnp.int32(0))
 
   def _next_phase(self, x: ExpertState, es, phase) -> ExpertState:
@@ -339,6 +349,7 @@ class BowlExpert:
         q_goal=q_goal, g0=g_now,
         anchor_p=jnp.where(is_rim, p1, x.anchor_p), anchor_R=jnp.where(is_rim, R1, x.anchor_R),
         pour_sign=jnp.where(is_rim, 1.0, x.pour_sign),
+        pours=jnp.where(is_rim, 0, x.pours + is_pour.astype(jnp.int32)),
         anchor_q=jnp.where(is_pour, x.q_cmd, x.anchor_q),
         rng=rng, ik_fail=x.ik_fail + (~ok).astype(jnp.int32))
 
@@ -355,7 +366,11 @@ class BowlExpert:
     q_blend = x.q_start + a * (x.q_goal - x.q_start)
     # Tipping the bowl and back moves in joint space: the wrist turns far, and a Cartesian path
     # through it is where step-wise IK jumps between branches.
-    joint_space = (x.phase == PHASE["pour"]) | (x.phase == PHASE["unpour"])
+    hold = x.phase == PHASE["pour_hold"]
+    joint_space = (x.phase == PHASE["pour"]) | (x.phase == PHASE["unpour"]) | hold
+    tau = (es.t - x.t0 + 1).astype(jnp.float32) * self.dt
+    rock = 0.5 * (1 - jnp.cos(2 * jnp.pi * cfg.shake_hz * tau))
+    q_blend = q_blend - jnp.where(hold, cfg.shake * rock, 0.0) * (x.q_start - x.anchor_q)
     q = jnp.where(res.ok & ~joint_space, res.q, q_blend)
     # Like a teleoperator's joint-speed limit: no command jumps, whatever the IK returned.
     step = cfg.max_joint_speed * self.dt
@@ -369,6 +384,14 @@ class BowlExpert:
     toy_z = es.data.xpos[env.toy_body][2]
     missed = (x.phase == PHASE["toy_lift"]) & (toy_z < env.toy_rest_z[es.toy] + 0.03)
     nxt = jnp.where(missed, PHASE["toy_above"], nxt)
+    # A toy still in the bowl after the pour: tip the bowl again, the other way.
+    d = es.data
+    still_in = bowl_task.toy_in_bowl(d.xpos[env.toy_body], d.xpos[env.bowl_body],
+                                     d.xmat[env.bowl_body], env.rim_radius[es.bowl],
+                                     env.rim_z[es.bowl])
+    again = (x.phase == PHASE["unpour"]) & still_in & (x.pours < cfg.max_pours)
+    nxt = jnp.where(again, PHASE["pour"], nxt)
+    x = x.replace(pour_sign=jnp.where(done & again, -x.pour_sign, x.pour_sign))
     wrapped = nxt >= len(PHASES)
     nxt = jnp.where(wrapped, 0, nxt)
     x = x.replace(cycles=x.cycles + (done & wrapped).astype(jnp.int32))
