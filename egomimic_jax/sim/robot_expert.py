@@ -12,7 +12,9 @@ Demos differ through timing jitter (each phase's duration scaled by U(1 - j, 1 +
 on waypoints, and the per-episode scene. The bowl is grasped at the middle of one octagon wall on its
 side as seen from the shoulder, pads flush with the flared wall, closing across the wall toward the
 bowl's center; it is carried to a pour spot chosen so the dumped toy lands clear of where the bowl
-returns, tipped about the closing axis, brought back and set down where it was picked up.
+returns, tipped about the closing axis and rocked while tipped, tipped again the other way if the
+toy stayed in, brought back and set down where it was picked up (moved away from the toy if the toy
+landed there).
 """
 
 from __future__ import annotations
@@ -134,6 +136,7 @@ class BowlExpert:
     self.cfg = cfg
     self.dt = 1.0 / env.cfg.control_hz
     self.flare = jnp.array([b.flare for b in objects.BOWLS], jnp.float32)
+    self.toy_half = jnp.array([t.half_extent_x for t in objects.TOYS], jnp.float32)
 
   # ---- helpers ---------------------------------------------------------------------------------
   def _T_base(self, es):
@@ -335,8 +338,30 @@ class BowlExpert:
         anchor_q=q, pour_sign=jnp.float32(1.0), pours=jnp.int32(0), rng=rng, cycles=jnp.int32(0), ik_fail=jnp.int32(0))
     return self._next_phase(x, es, jnp.int32(0))
 
+  def _return_spot(self, x: ExpertState, es):
+    """The grasp pose where the bowl is set down: where it was picked up, moved away from the
+    dumped toy if that landed close (a bowl set down on the toy sits tilted and the next pick
+    knocks it over). The toy's landing scatters a few cm, so this reads where it actually lies."""
+    env = self.env
+    d = es.data
+    toy_xy = d.xpos[env.toy_body][:2]
+    # Bowl center at the return spot: the anchor plus the bowl's offset from the hand (rigid grip).
+    center = x.anchor_p[:2] + d.xpos[env.bowl_body][:2] - x.p1[:2]
+    rim = env.rim_radius[es.bowl]
+    need = rim + self.toy_half[es.toy] + 0.03
+    off = center - toy_xy
+    dist = jnp.linalg.norm(off)
+    on_table = d.xpos[env.toy_body][2] < env.toy_rest_z[es.toy] + 0.02
+    push = jnp.where(on_table, jnp.maximum(need - dist, 0.0), 0.0) * off / jnp.maximum(dist, 1e-6)
+    lo = jnp.array([env.cfg.area_x[0], env.cfg.area_y[0]]) + rim
+    hi = jnp.array([env.cfg.area_x[1], env.cfg.area_y[1]]) + jnp.array([-rim, -rim])
+    new_center = jnp.clip(center + push, lo, hi)
+    return x.anchor_p.at[:2].add(new_center - center)
+
   def _next_phase(self, x: ExpertState, es, phase) -> ExpertState:
     cfg = self.cfg
+    x = x.replace(anchor_p=jnp.where(phase == PHASE["bowl_return"], self._return_spot(x, es),
+                                     x.anchor_p))
     rng, k_wp, k_t = jax.random.split(x.rng, 3)
     p1, R1, q_goal, ok = self._waypoint(x, es, phase, k_wp)
     scale = jax.random.uniform(k_t, (), minval=1 - cfg.timing_jitter, maxval=1 + cfg.timing_jitter)
