@@ -1,0 +1,247 @@
+"""TFDS builder of the robot embodiment's episodes (DESIGN.md 3.2): `robot_dataset/<task>`.
+
+One builder config per task (bowl now; laundry and groceries add a config each). Input: a
+collection folder of ALOHA HDF5 episodes (data_pipelines/aloha) and its `calibration.json`,
+given as TFDS's manual_dir. Output: array_record files, readable with `tfds.data_source` or
+`tfds.builder_from_directory(...).as_data_source(split)` without TensorFlow.
+
+Layout: one record per observation step, every feature a flat `Tensor`:
+
+  images/head         (H, W, 3) uint8 zlib  head camera, undistorted pinhole (the calibration's K)
+  images/left_wrist   (h, w, 3) uint8 zlib
+  images/right_wrist  (h, w, 3) uint8 zlib
+  proprio             (20,) float32         unnormalized (schema.ROBOT_PROPRIO)
+  pose_actions        (100, 6) float32      unnormalized, head-camera frame of this step
+  pose_mask           (100, 2) bool
+  joint_actions       (100, 14) float32     unnormalized
+  joint_mask          (100,) bool
+  timestamp_ns        () int64              step time on the episode clock
+  episode_id          () int64              stable id of the episode file (`episode_id`)
+  step                () int32              index of the step in its episode
+
+Why per step and not per episode: training samples single steps uniformly at random, so a record
+must be the unit a batch is made of. A whole-episode record would decode (zlib) every frame of the
+episode to use one; nested `Dataset` features come back as lazy per-step sources, slow to index
+(DESIGN.md 5). A per-step record is one array_record read plus three small zlib inflates. The action
+chunks are stored precomputed (8 KB a step) so the loader does no geometry. Image sizes are
+dynamic in the features (the shape is stored per record), so one config serves every resolution a
+collection is rendered at.
+
+Steps without a valid head frame (before the first frame, or a dropped-frame gap; reader.py) are not
+observations and are left out; their actions still appear in the chunks of earlier steps.
+
+Splits: an episode is in `validation` when the hash of its file name falls in the lowest
+`val_fraction` (10%) of the hash range, else in `train`: adding episodes never moves old ones.
+An empty split is not written.
+
+Episodes that fail validation (RecordingError) are skipped and listed in `builder.report`; the
+normalization statistics of the train split accumulate in `builder.train_stats` while it builds
+(data_pipelines/build.py saves both beside the dataset).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import pathlib
+import zlib
+
+import numpy as np
+import tensorflow_datasets as tfds
+from etils import epath
+
+from data_pipelines.aloha import reader
+from data_pipelines.aloha.rig_calibration import RigCalibration, read_rig_calibration
+from data_pipelines.errors import RecordingError
+from egomimic_jax.data import chunking, schema
+from egomimic_jax.data.normalization import StatsAccumulator
+
+NAME = "robot_dataset"
+CALIBRATION = "calibration.json"
+DEFAULT_VAL_FRACTION = 0.1
+SPLITS = ("train", "validation")
+
+
+@dataclasses.dataclass
+class RobotConfig(tfds.core.BuilderConfig):
+  """task: the `task` attribute the episodes must carry (None: any)."""
+  task: str | None = None
+
+
+def episode_id(path) -> int:
+  """Stable int63 id of an episode from its file name (not its folder: moving a collection keeps
+  ids and splits)."""
+  digest = hashlib.sha256(pathlib.Path(path).name.encode()).digest()
+  return int.from_bytes(digest[:8], "little") >> 1
+
+
+def split_of(path, val_fraction: float = DEFAULT_VAL_FRACTION) -> str:
+  return "validation" if episode_id(path) / 2.0 ** 63 < val_fraction else "train"
+
+
+def undistort(image: np.ndarray, cal: RigCalibration) -> np.ndarray:
+  """(H, W, 3) uint8 frame of the calibrated camera -> the pinhole image with the same K.
+
+  Each output pixel's ray is pushed through the OpenCV distortion (k1, k2, p1, p2[, k3]) and sampled
+  bilinearly; pixels that map outside the frame are black. A camera with zero distortion returns
+  the frame unchanged.
+  """
+  if cal.undistorted:
+    return image
+  d = np.zeros(5)
+  d[:min(5, len(cal.distortion))] = cal.distortion[:5]
+  k1, k2, p1, p2, k3 = d
+  H, W = image.shape[:2]
+  K = cal.K
+  v, u = np.mgrid[0:H, 0:W].astype(np.float64)
+  y = (v - K[1, 2]) / K[1, 1]
+  x = (u - K[0, 2] - K[0, 1] * y) / K[0, 0]
+  r2 = x * x + y * y
+  radial = 1 + k1 * r2 + k2 * r2 ** 2 + k3 * r2 ** 3
+  xd = x * radial + 2 * p1 * x * y + p2 * (r2 + 2 * x * x)
+  yd = y * radial + p1 * (r2 + 2 * y * y) + 2 * p2 * x * y
+  us = K[0, 0] * xd + K[0, 1] * yd + K[0, 2]
+  vs = K[1, 1] * yd + K[1, 2]
+  inside = (us >= 0) & (us <= W - 1) & (vs >= 0) & (vs <= H - 1)
+  u0 = np.clip(np.floor(us), 0, W - 2).astype(int)
+  v0 = np.clip(np.floor(vs), 0, H - 2).astype(int)
+  a = np.clip(us - u0, 0, 1)[..., None]
+  b = np.clip(vs - v0, 0, 1)[..., None]
+  img = image.astype(np.float64)
+  out = ((1 - a) * (1 - b) * img[v0, u0] + a * (1 - b) * img[v0, u0 + 1]
+         + (1 - a) * b * img[v0 + 1, u0] + a * b * img[v0 + 1, u0 + 1])
+  return np.where(inside[..., None], np.round(out), 0).astype(np.uint8)
+
+
+def _image():
+  return tfds.features.Tensor(shape=(None, None, 3), dtype=np.uint8, encoding="zlib")
+
+
+def features() -> tfds.features.FeaturesDict:
+  C = schema.CHUNK
+  return tfds.features.FeaturesDict({
+      "images": {"head": _image(), "left_wrist": _image(), "right_wrist": _image()},
+      "proprio": tfds.features.Tensor(shape=(schema.ROBOT_PROPRIO,), dtype=np.float32),
+      "pose_actions": tfds.features.Tensor(shape=(C, schema.POSE_DIM), dtype=np.float32),
+      "pose_mask": tfds.features.Tensor(shape=(C, 2), dtype=np.bool_),
+      "joint_actions": tfds.features.Tensor(shape=(C, schema.JOINT_DIM), dtype=np.float32),
+      "joint_mask": tfds.features.Tensor(shape=(C,), dtype=np.bool_),
+      "timestamp_ns": tfds.features.Scalar(dtype=np.int64),
+      "episode_id": tfds.features.Scalar(dtype=np.int64),
+      "step": tfds.features.Scalar(dtype=np.int32),
+  })
+
+
+@dataclasses.dataclass
+class EpisodeSteps:
+  """The records of one episode (leading axis N = steps with a head frame) and its unnormalized
+  stats fields."""
+  path: pathlib.Path
+  examples: list
+  stats_fields: dict
+  dropped_steps: int
+  head_bytes: int  # zlib bytes of the episode's head frames, as stored
+  wrist_bytes: int  # zlib bytes of both wrists' frames, as stored
+
+
+def episode_steps(path, cal: RigCalibration, task: str | None = None) -> EpisodeSteps:
+  """Reads, validates and converts one episode file. Raises RecordingError on a bad file."""
+  ep = reader.read_episode(path, calibration=cal)
+  if task is not None and ep.attrs.get("task", task) != task:
+    raise RecordingError(path, "attrs/task", repr(task), repr(ep.attrs.get("task")))
+  ch = chunking.robot_action_chunks(ep.action, cal.T_camera_base)
+  proprio = reader.robot_proprio(ep.qpos, cal)
+  head = ep.images[reader.HEAD]
+  wrists = [ep.images[k] for k in reader.WRISTS]
+  eid = episode_id(path)
+  keep = np.flatnonzero(ep.head_valid)
+  undist = {}  # head frames shared by several steps are undistorted once
+  examples, head_bytes, wrist_bytes = [], 0, 0
+  for t in keep:
+    hi = int(ep.head_index[t])
+    if hi not in undist:
+      undist[hi] = undistort(head[hi], cal)
+    images = {"head": undist[hi], "left_wrist": wrists[0][t], "right_wrist": wrists[1][t]}
+    # The same level TFDS compresses with, so the report gives the bytes a frame costs on disk.
+    head_bytes += len(zlib.compress(images["head"].tobytes()))
+    wrist_bytes += sum(len(zlib.compress(images[k].tobytes())) for k in schema.WRIST_CAMERAS)
+    examples.append((f"{eid}_{t}", {
+        "images": images, "proprio": proprio[t], "pose_actions": ch.pose[t],
+        "pose_mask": ch.pose_mask[t], "joint_actions": ch.joints[t], "joint_mask": ch.joint_mask[t],
+        "timestamp_ns": ep.timestamp_ns[t], "episode_id": eid, "step": np.int32(t)}))
+  stats_fields = {"proprio": proprio[keep], "pose_actions": ch.pose[keep],
+                  "pose_mask": ch.pose_mask[keep], "joint_actions": ch.joints[keep],
+                  "joint_mask": ch.joint_mask[keep]}
+  return EpisodeSteps(pathlib.Path(path), examples, stats_fields, ep.num_steps - len(keep),
+                      head_bytes, wrist_bytes)
+
+
+class RobotDataset(tfds.core.GeneratorBasedBuilder):
+  """Robot episodes, one record per step (module docstring). Build with data_pipelines.build."""
+
+  VERSION = tfds.core.Version("1.0.0")
+  RELEASE_NOTES = {"1.0.0": "Per-step records: zlib uint8 images, precomputed 100-step chunks."}
+  BUILDER_CONFIGS = [RobotConfig(name="bowl", task="bowl",
+                                 description="Bowl task: put the toy in the bowl and pour it out.")]
+  MANUAL_DOWNLOAD_INSTRUCTIONS = (
+      "manual_dir: a robot collection folder (ALOHA *.hdf5 episodes and calibration.json), e.g. "
+      "what experiments.collect writes.")
+
+  @tfds.core.utils.classproperty
+  @classmethod
+  def code_path(cls) -> epath.Path:
+    # TFDS finds a builder's source through importlib_resources, which it does not install (it is
+    # an optional part of etils); the file is all it needs (for checksums beside it: none here).
+    return epath.Path(__file__)
+
+  def __init__(self, *, val_fraction: float = DEFAULT_VAL_FRACTION, progress=None, **kwargs):
+    """progress: optional callable(episode_path, ok) called after each episode (a progress bar)."""
+    self.val_fraction = val_fraction
+    self.progress = progress
+    self.train_stats = StatsAccumulator()
+    self.report = dict(episodes_read=0, episodes_skipped=0, skipped=[], steps=0,
+                       steps_per_split={s: 0 for s in SPLITS}, episodes_per_split={s: 0 for s in SPLITS},
+                       steps_without_head_frame=0, head_frame_bytes=0, wrist_frame_bytes=0,
+                       episodes={})
+    super().__init__(**kwargs)
+
+  def _info(self) -> tfds.core.DatasetInfo:
+    return self.dataset_info_from_configs(
+        features=features(), supervised_keys=None,
+        homepage="https://egomimic.github.io/",
+        description="Teleoperated robot episodes (ALOHA HDF5) as per-step training records.")
+
+  def _split_generators(self, dl_manager):
+    root = pathlib.Path(dl_manager.manual_dir)
+    cal = read_rig_calibration(root / CALIBRATION)  # a bad calibration fails the whole build
+    files = sorted(root.glob("*.hdf5"))
+    if not files:
+      raise RecordingError(root, "folder", "ALOHA episode files (*.hdf5)", "none")
+    by_split = {s: [f for f in files if split_of(f, self.val_fraction) == s] for s in SPLITS}
+    return {s: self._generate_examples(fs, cal, s) for s, fs in by_split.items() if fs}
+
+  def _generate_examples(self, files, cal: RigCalibration, split: str):
+    for f in files:
+      try:
+        ep = episode_steps(f, cal, self.builder_config.task)
+      except RecordingError as e:
+        self.report["episodes_skipped"] += 1
+        self.report["skipped"].append({"file": f.name, "error": str(e)})
+        if self.progress:
+          self.progress(f, False)
+        continue
+      r = self.report
+      r["episodes_read"] += 1
+      r["steps"] += len(ep.examples)
+      r["steps_per_split"][split] += len(ep.examples)
+      r["episodes_per_split"][split] += 1
+      r["steps_without_head_frame"] += ep.dropped_steps
+      r["head_frame_bytes"] += ep.head_bytes
+      r["wrist_frame_bytes"] += ep.wrist_bytes
+      r["episodes"][f.name] = {"episode_id": episode_id(f), "split": split,
+                               "steps": len(ep.examples)}
+      if split == "train":
+        self.train_stats.add_batch(ep.stats_fields)
+      if self.progress:
+        self.progress(f, True)
+      yield from ep.examples

@@ -1,0 +1,119 @@
+"""Robot TFDS dataset: build from ALOHA files, read back without TensorFlow, stats, skips, report."""
+
+import dataclasses
+import json
+import sys
+
+import numpy as np
+import pytest
+import tensorflow_datasets as tfds
+
+import robot_collection as rc
+from data_pipelines import build, robot_dataset
+from egomimic_jax.data import schema
+from egomimic_jax.data.normalization import NormStats, StatsAccumulator
+
+
+@pytest.fixture(scope="module")
+def built(tmp_path_factory):
+  root = tmp_path_factory.mktemp("robot")
+  names = rc.write_collection(root / "collection")
+  report = build.build(root / "collection", root / "tfds", "bowl", progress=False)
+  return root, names, report
+
+
+def test_reads_back_with_data_source_in_schema_shapes(built):
+  root, names, report = built
+  ds = tfds.data_source("robot_dataset/bowl", data_dir=str(root / "tfds"), split="train")
+  assert "tensorflow" not in sys.modules
+  # Every step has a head frame within the lag limit (frames at steps 0, 2, 3, 5, ...).
+  assert len(ds) == report["steps_per_split"]["train"] == 2 * rc.T
+  r = ds[3]
+  C = schema.CHUNK
+  expect = {"proprio": ((schema.ROBOT_PROPRIO,), np.float32),
+            "pose_actions": ((C, schema.POSE_DIM), np.float32), "pose_mask": ((C, 2), np.bool_),
+            "joint_actions": ((C, schema.JOINT_DIM), np.float32), "joint_mask": ((C,), np.bool_)}
+  for k, (shape, dtype) in expect.items():
+    assert r[k].shape == shape and r[k].dtype == dtype, k
+  assert r["images"]["head"].shape == (*rc.HEAD_HW, 3) and r["images"]["head"].dtype == np.uint8
+  for cam in schema.WRIST_CAMERAS:
+    assert r["images"][cam].shape == (*rc.WRIST_HW, 3) and r["images"][cam].dtype == np.uint8
+  assert {int(ds[i]["episode_id"]) for i in range(len(ds))} == {
+      robot_dataset.episode_id(n) for n in names["train"]}
+  val = tfds.data_source("robot_dataset/bowl", data_dir=str(root / "tfds"), split="validation")
+  assert len(val) == rc.T
+
+
+def test_records_match_the_episode(built):
+  root, names, _ = built
+  ds = tfds.builder_from_directory(str(build.dataset_dir(root / "tfds", "bowl"))).as_data_source(
+      "validation")
+  cal = robot_dataset.read_rig_calibration(root / "collection" / "calibration.json")
+  ep = robot_dataset.episode_steps(root / "collection" / names["validation"][0], cal)
+  by_step = {int(ds[i]["step"]): ds[i] for i in range(len(ds))}
+  for key, want in ep.examples[::7]:
+    got = by_step[int(want["step"])]
+    np.testing.assert_array_equal(got["images"]["head"], want["images"]["head"])
+    np.testing.assert_allclose(got["pose_actions"], want["pose_actions"])
+    np.testing.assert_array_equal(got["joint_mask"], want["joint_mask"])
+    assert got["timestamp_ns"] == want["timestamp_ns"]
+  last = by_step[rc.T - 1]  # the last step's chunk is all past the end but its first step
+  assert last["joint_mask"].sum() == 1 and last["pose_mask"][:, 0].sum() == 1
+
+
+def test_norm_stats_are_train_only(built):
+  root, names, _ = built
+  d = build.dataset_dir(root / "tfds", "bowl")
+  stats = NormStats.load(d / build.NORM_STATS)
+  cal = robot_dataset.read_rig_calibration(root / "collection" / "calibration.json")
+  train, every = StatsAccumulator(), StatsAccumulator()
+  for split in ("train", "validation"):
+    for n in names[split]:
+      f = robot_dataset.episode_steps(root / "collection" / n, cal).stats_fields
+      every.add_batch(f)
+      if split == "train":
+        train.add_batch(f)
+  want, other = train.finalize("robot"), every.finalize("robot")
+  for k in ("proprio", "pose_actions", "joint_actions"):
+    np.testing.assert_allclose(stats.fields[k].mean, want.fields[k].mean, rtol=1e-6, atol=1e-6)
+    np.testing.assert_allclose(stats.fields[k].std, want.fields[k].std, rtol=1e-6, atol=1e-6)
+  assert not np.allclose(stats.fields["proprio"].mean, other.fields["proprio"].mean)
+
+
+def test_corrupt_episode_is_skipped_and_reported(built):
+  root, names, report = built
+  saved = json.loads((build.dataset_dir(root / "tfds", "bowl") / build.REPORT).read_text())
+  assert saved["episodes_read"] == 3 and saved["episodes_skipped"] == 1
+  assert saved["skipped"][0]["file"] == names["corrupt"]
+  assert "truncated" in saved["skipped"][0]["error"] or "complete" in saved["skipped"][0]["error"]
+  assert saved["steps"] == 3 * rc.T and saved["dataset_bytes"] > 0
+  assert 0 < saved["head_bytes_per_frame"] and 0 < saved["wrist_bytes_per_frame"]
+
+
+def test_failed_build_leaves_no_dataset(tmp_path):
+  rc.write_collection(tmp_path / "c", corrupt=False)
+  (tmp_path / "c" / "calibration.json").write_text("{not json")
+  with pytest.raises(Exception, match="calibration.json"):
+    build.build(tmp_path / "c", tmp_path / "tfds", "bowl", progress=False)
+  parent = build.dataset_dir(tmp_path / "tfds", "bowl").parent
+  assert not parent.exists() or not list(parent.iterdir())
+
+
+def test_undistort_is_identity_without_distortion_and_moves_pixels_with_it(built):
+  root, _, _ = built
+  cal = robot_dataset.read_rig_calibration(root / "collection" / "calibration.json")
+  img = np.random.default_rng(0).integers(0, 255, (*rc.HEAD_HW, 3), np.uint8)
+  assert robot_dataset.undistort(img, cal) is img
+  barrel = dataclasses.replace(cal, distortion=np.array([-0.3, 0.0, 0.0, 0.0, 0.0]))
+  out = robot_dataset.undistort(img, barrel)
+  assert out.shape == img.shape and out.dtype == np.uint8
+  cy, cx = 5, 7  # near the principal point (7.5, 5.5) the image barely moves
+  assert np.abs(out[cy, cx].astype(int) - img[cy, cx]).max() <= 40
+  assert not np.array_equal(out, img)
+
+
+def test_resolve_task():
+  assert build.resolve_task("bowl.py") == "bowl"
+  assert build.resolve_task("bowl") == "bowl"
+  with pytest.raises(SystemExit):
+    build.resolve_task("nope.py")
