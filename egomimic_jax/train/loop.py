@@ -18,6 +18,7 @@ before anything from that interval is saved.
 
 from __future__ import annotations
 
+import functools
 import json
 import logging
 import math
@@ -29,7 +30,7 @@ import jax
 import numpy as np
 from tqdm import tqdm
 
-from egomimic_jax.data import batch_source
+from egomimic_jax.data import batch_source, loader
 from egomimic_jax.data.schema import HAND, ROBOT
 from egomimic_jax.train import checkpoint as ckpt_lib
 from egomimic_jax.train import methods, sharding
@@ -47,10 +48,7 @@ class NonFiniteLossError(FloatingPointError):
 def make_sources(config, mesh) -> dict:
   """{ROBOT: source, HAND: source} for config.data.source."""
   if config.data.source == "tfds":
-    raise NotImplementedError(
-        "data.source=tfds: the episode datasets (data_pipelines/, DESIGN.md 3.2) are not built "
-        "yet; use data.source=synthetic until their loader implements data/batch_source.py's "
-        "BatchSource (get(step) -> batch)")
+    return _dataset_sources(config, mesh)
   if config.data.source != "synthetic":
     raise ValueError(f"data.source={config.data.source!r}: expected 'synthetic' or 'tfds'")
   d = config.data
@@ -60,6 +58,42 @@ def make_sources(config, mesh) -> dict:
     out[emb] = batch_source.SyntheticSource(emb, b, tuple(d.head_hw), tuple(d.wrist_hw), d.chunk,
                                             config.seed, jax.process_index(), jax.process_count())
   return out
+
+
+def _dataset_sources(config, mesh) -> dict:
+  """Dataset sources of data.robot_dataset and, when the method trains on human data,
+  data.hand_dataset; batches are prefetched onto the mesh by the source."""
+  d = config.data
+  if d.mask or d.line:
+    log.warning("data.mask/data.line: the dataset loader does not mask images yet; batches "
+                "are unmasked")
+  place = functools.partial(sharding.put_batch, mesh=mesh)
+  out = {}
+  for emb, name, b in ((ROBOT, "robot", d.robot_batch), (HAND, "hand", d.hand_batch)):
+    if emb == HAND and not d.hand:
+      continue  # no stage reads it (methods.stages)
+    path = d[f"{name}_dataset"]
+    if not path:
+      raise ValueError(f"data.source=tfds: set data.{name}_dataset to a built dataset folder"
+                       + ("" if emb == ROBOT else " (or train a method without human data)"))
+    sharding.local_batch_size(b, mesh)
+    src = loader.DatasetSource(path, emb, b, chunk=d.chunk, seed=config.seed,
+                               action_norm=bool(d.action_norm), process_index=jax.process_index(),
+                               process_count=jax.process_count(), place=place)
+    hw = [tuple(d.head_hw)] + ([tuple(d.wrist_hw)] if emb == ROBOT else [])
+    if [src.head_hw] + ([src.wrist_hw] if emb == ROBOT else []) != hw:
+      raise ValueError(f"{path}: images are head {src.head_hw}, wrist {src.wrist_hw}; the config "
+                       f"asks for data.head_hw={tuple(d.head_hw)}, data.wrist_hw={tuple(d.wrist_hw)}"
+                       ": set them to the dataset's sizes")
+    out[emb] = src
+  return out
+
+
+def _device_batch(source, step: int, mesh):
+  """Batch `step` on the mesh; a source that prefetches to device places its own."""
+  if hasattr(source, "device_batch"):
+    return source.device_batch(step)
+  return sharding.put_batch(source.get(step), mesh)
 
 
 def _json_safe(tree):
@@ -160,8 +194,8 @@ def run_stage(config, stage: methods.Stage, stage_index: int, workdir: pathlib.P
              disable=jax.process_index() != 0, dynamic_ncols=True)
   try:
     for s in range(start, stage.steps):
-      rb = sharding.put_batch(robot.get(s), mesh)
-      hb = sharding.put_batch(hand.get(s), mesh) if hand is not None else None
+      rb = _device_batch(robot, s, mesh)
+      hb = _device_batch(hand, s, mesh) if hand is not None else None
       with jax.transfer_guard(guard):
         state, metrics = step_fn(state, rb, hb, rng)
       pending.append((s, metrics))

@@ -10,8 +10,12 @@ no_action_norm, no_hand_data; see egomimic_jax/train/methods.py):
   python -m experiments.cotrain --config=bowl.py --config.method=egomimic --workdir=runs/egomimic
 A CPU-sized run (tiny model, 32x32 images, 20 steps; about a minute on 2 cores, mostly compilation):
   python -m experiments.cotrain --config=bowl.py:smoke --workdir=/tmp/smoke
-Until the TFDS datasets exist, training reads synthetic batches (data.source="synthetic"): the run
-exercises the whole pipeline but learns nothing about the task.
+By default training reads synthetic batches (data.source="synthetic"): the run exercises the whole
+pipeline but learns nothing about the task. To train on the robot demonstrations, build the dataset
+and point the config at it (a method without human data until the hand dataset exists):
+  python -m data_pipelines.build --config=bowl.py --robot=data/bowl/robot --out=data/tfds
+  python -m experiments.cotrain --config=bowl.py --config.method=act --config.data.source=tfds \
+    --config.data.robot_dataset=data/tfds/robot_dataset/bowl/1.0.0 --workdir=runs/act
 
 Expected: the teleoperator scores about 4+ points per 40 s episode (see docs/PERFORMANCE.md for the
 measured distribution); on one H100 collection runs a batch of 64 episodes at a time.
@@ -87,7 +91,9 @@ def _add_training(c: ml_collections.ConfigDict) -> None:
   c.loss.hand_weight = 1.0
 
   c.data = ml_collections.ConfigDict()
-  c.data.source = "synthetic"  # "tfds": the episode datasets (not available yet)
+  c.data.source = "synthetic"  # "tfds": the built datasets below (egomimic_jax/data/loader.py)
+  c.data.robot_dataset = ""  # data.source=tfds: a built dataset folder (data_pipelines.build)
+  c.data.hand_dataset = ""  # the hand dataset's folder, for methods with human data
   c.data.chunk = 100
   c.data.head_hw = (120, 160)
   c.data.wrist_hw = (120, 160)

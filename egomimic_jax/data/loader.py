@@ -1,0 +1,192 @@
+"""The dataset BatchSource: per-step random access into a built array_record dataset.
+
+  source = DatasetSource("<data_dir>/robot_dataset/bowl/1.0.0", ROBOT, global_batch=64, seed=0,
+                         place=functools.partial(sharding.put_batch, mesh=mesh))
+  source.get(step)           -> process-local numpy batch (B_local, ...), schema.py's contract
+  source.device_batch(step)  -> place(get(step)): the global batch on the mesh's data axis
+
+Order: global sample g = step * B + j (j < B) is record perm(seed, embodiment, epoch)[g mod N] of
+the split's N records, epoch = g div N, with perm a numpy permutation seeded by (seed, embodiment,
+epoch). So batch i is a pure function of (seed, i) (a resumed run calls get(k) and sees what the
+killed run would have seen), every record is seen once per epoch, a batch may straddle two epochs,
+and the robot and hand sources shuffle independently. Each process reads only its own slice
+[process_index * B_local, (process_index + 1) * B_local) of the global batch.
+
+The dataset's records hold unnormalized arrays; batches come out normalized with the statistics
+stored beside the dataset (norm_stats.json, train split only), mode "no_action_norm" for the
+ablation. Chunks are stored with 100 steps; a smaller `chunk` keeps the same horizon by taking
+every (100 / chunk)-th step.
+
+Prefetch: a background thread reads, decodes, normalizes and (device_batch) places the next
+`prefetch` batches while the current step trains. Reading the records (zlib inflate of the images)
+is the cost; it runs outside the GIL for most of its time.
+
+The dataset folder is what data_pipelines/build.py writes; only TFDS's generic reader is used
+here (`tfds.builder_from_directory`), no TensorFlow and no import of data_pipelines.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures
+import functools
+import hashlib
+import json
+import pathlib
+import threading
+
+import numpy as np
+import tensorflow_datasets as tfds
+
+from egomimic_jax.data import schema
+from egomimic_jax.data.normalization import NormStats, normalize
+
+NORM_STATS = "norm_stats.json"
+_BATCH_KEYS = ("proprio", "pose_actions", "pose_mask", "joint_actions", "joint_mask")
+
+
+def permutation(n: int, seed: int, embodiment: int, epoch: int) -> np.ndarray:
+  """(n,) int64 record order of one epoch: a pure function of its arguments."""
+  return np.random.default_rng([seed, embodiment, epoch]).permutation(n)
+
+
+def sample_indices(n: int, seed: int, embodiment: int, start: int, count: int) -> np.ndarray:
+  """Record indices of global samples start .. start + count - 1 (see the module docstring)."""
+  g = np.arange(start, start + count, dtype=np.int64)
+  epochs, pos = np.divmod(g, n)
+  out = np.empty(count, np.int64)
+  for e in np.unique(epochs):
+    sel = epochs == e
+    out[sel] = _cached_permutation(n, seed, embodiment, int(e))[pos[sel]]
+  return out
+
+
+@functools.lru_cache(maxsize=4)
+def _cached_permutation(n, seed, embodiment, epoch):
+  return permutation(n, seed, embodiment, epoch)
+
+
+class _Prefetcher:
+  """Computes fn(step) for the requested step and the next `depth` ones in one background thread.
+
+  Steps are asked for in increasing order in training; a jump (resume, evaluation) just discards
+  what was prefetched. Results are the same with or without prefetching: fn is pure.
+  """
+
+  def __init__(self, fn, depth: int):
+    self.fn, self.depth = fn, depth
+    self.pool = concurrent.futures.ThreadPoolExecutor(1, thread_name_prefix="batch-prefetch")
+    self.pending: dict[int, concurrent.futures.Future] = {}
+    self.lock = threading.Lock()
+
+  def __call__(self, step: int):
+    if self.depth <= 0:
+      return self.fn(step)
+    with self.lock:
+      for s in [s for s in self.pending if s < step or s > step + self.depth]:
+        self.pending.pop(s).cancel()
+      for s in range(step, step + self.depth + 1):
+        if s not in self.pending:
+          self.pending[s] = self.pool.submit(self.fn, s)
+      future = self.pending.pop(step)
+    return future.result()
+
+  def close(self):
+    with self.lock:
+      for f in self.pending.values():
+        f.cancel()
+      self.pending.clear()
+    self.pool.shutdown(wait=True)
+
+
+class DatasetSource:
+  """BatchSource (batch_source.py) over one split of a built dataset (module docstring).
+
+  Args:
+    dataset_dir: the dataset's version folder (dataset_info.json, shards, norm_stats.json).
+    embodiment: schema.ROBOT or schema.HAND (it seeds the shuffle and fills `embodiment`).
+    global_batch: B over all processes; each process returns B / process_count rows.
+    chunk: action-chunk length of the batches (<= the stored 100).
+    action_norm: False leaves the actions unnormalized (the ablation; proprio stays normalized).
+    place: host batch -> device batch for device_batch, e.g. train/sharding.put_batch on the mesh
+      (passed in: data/ does not depend on train/); None: device_batch unavailable.
+    prefetch: batches read ahead in the background (0: none).
+  """
+
+  def __init__(self, dataset_dir, embodiment: int, global_batch: int, *, split: str = "train",
+               chunk: int = schema.CHUNK, seed: int = 0, action_norm: bool = True,
+               process_index: int = 0, process_count: int = 1, place=None, prefetch: int = 2):
+    self.dataset_dir = pathlib.Path(dataset_dir)
+    self.embodiment, self.global_batch, self.split = embodiment, global_batch, split
+    self.chunk, self.seed = chunk, seed
+    self.process_index, self.process_count, self.place = process_index, process_count, place
+    if global_batch % process_count:
+      raise ValueError(f"batch {global_batch} does not split over {process_count} processes")
+    if not 1 <= chunk <= schema.CHUNK or schema.CHUNK % chunk:
+      raise ValueError(f"chunk {chunk}: expected a divisor of the stored {schema.CHUNK} steps")
+    self.local_batch = global_batch // process_count
+    info = self.dataset_dir / "dataset_info.json"
+    if not info.is_file():
+      raise FileNotFoundError(f"{info}: expected a built dataset folder (data_pipelines.build)")
+    self.data = tfds.builder_from_directory(str(self.dataset_dir)).as_data_source(split)
+    self.num_records = len(self.data)
+    if self.num_records == 0:
+      raise ValueError(f"{self.dataset_dir}: split {split!r} has no records")
+    stats_path = self.dataset_dir / NORM_STATS
+    if not stats_path.is_file():
+      raise FileNotFoundError(f"{stats_path}: expected the dataset's normalization statistics")
+    self.stats = NormStats.load(stats_path).with_mode("gaussian" if action_norm
+                                                      else "no_action_norm")
+    first = self.data[0]
+    self.head_hw = tuple(first["images"]["head"].shape[:2])
+    wrists = [first["images"][c] for c in schema.WRIST_CAMERAS if c in first["images"]]
+    self.wrist_hw = tuple(wrists[0].shape[:2]) if wrists else self.head_hw
+    self._chunk_index = np.arange(chunk) * (schema.CHUNK // chunk)
+    self._host = _Prefetcher(self._read, prefetch)
+    self._device = _Prefetcher(self._place, prefetch) if place is not None else None
+
+  def indices(self, step: int) -> np.ndarray:
+    """(B_local,) record indices of this process's rows of batch `step`."""
+    start = step * self.global_batch + self.process_index * self.local_batch
+    return sample_indices(self.num_records, self.seed, self.embodiment, start, self.local_batch)
+
+  def _read(self, step: int) -> dict:
+    records = self.data.__getitems__(self.indices(step).tolist())
+    images = {k: np.stack([r["images"][k] for r in records]) for k in records[0]["images"]}
+    out = {k: np.stack([r[k] for r in records]) for k in _BATCH_KEYS if k in records[0]}
+    for k in ("pose_actions", "pose_mask", "joint_actions", "joint_mask"):
+      if k in out:
+        out[k] = out[k][:, self._chunk_index]
+    out = normalize(out, self.stats)
+    out["images"] = images
+    out["embodiment"] = np.full((self.local_batch,), self.embodiment, np.int32)
+    return out
+
+  def _place(self, step: int):
+    return self.place(self._read(step))
+
+  def get(self, step: int) -> dict:
+    return self._host(step)
+
+  def device_batch(self, step: int):
+    """Batch `step` as global jax.Arrays split over the mesh's data axis, prefetched."""
+    if self._device is None:
+      raise ValueError("device_batch: the source was made without `place`")
+    return self._device(step)
+
+  def spec(self) -> dict:
+    return schema.batch_spec(self.embodiment, self.global_batch, self.head_hw, self.wrist_hw,
+                             self.chunk)
+
+  def norm_stats(self) -> dict:
+    return self.stats.to_json()
+
+  def fingerprint(self) -> str:
+    desc = dict(info=json.loads((self.dataset_dir / "dataset_info.json").read_text()),
+                stats=self.norm_stats(), split=self.split, seed=self.seed, chunk=self.chunk,
+                embodiment=self.embodiment, batch=self.global_batch)
+    return "tfds-" + hashlib.sha256(json.dumps(desc, sort_keys=True).encode()).hexdigest()[:16]
+
+  def close(self):
+    self._host.close()
+    if self._device is not None:
+      self._device.close()

@@ -1,0 +1,98 @@
+"""Dataset BatchSource: schema-shaped batches, pure in (seed, step), shuffling, device placement."""
+
+import functools
+
+import jax
+import numpy as np
+import pytest
+
+import robot_collection as rc
+from data_pipelines import build
+from egomimic_jax.data import loader, schema
+from egomimic_jax.data.normalization import NormStats
+from egomimic_jax.train import sharding
+
+B = 8
+
+
+@pytest.fixture(scope="module")
+def dataset(tmp_path_factory):
+  root = tmp_path_factory.mktemp("loader")
+  rc.write_collection(root / "collection", corrupt=False)
+  build.build(root / "collection", root / "tfds", "bowl", progress=False)
+  return build.dataset_dir(root / "tfds", "bowl")
+
+
+def _shapes(tree):
+  return jax.tree.map(lambda x: (tuple(x.shape), np.dtype(x.dtype)), tree)
+
+
+def test_batches_match_the_schema(dataset):
+  src = loader.DatasetSource(dataset, schema.ROBOT, B, prefetch=0)
+  b = src.get(0)
+  assert _shapes(b) == _shapes(src.spec())
+  assert src.head_hw == rc.HEAD_HW and src.wrist_hw == rc.WRIST_HW
+  assert (b["embodiment"] == schema.ROBOT).all()
+  stats = NormStats.load(dataset / loader.NORM_STATS)
+  assert src.norm_stats() == stats.to_json()
+  # Normalized with the stored statistics: the stored proprio comes back.
+  raw = src.data[int(src.indices(0)[0])]["proprio"]
+  g = stats.fields["proprio"]
+  np.testing.assert_allclose(b["proprio"][0] * g.std + g.mean, raw, rtol=1e-5, atol=1e-5)
+
+
+def test_deterministic_in_seed_and_step_and_prefetch_changes_nothing(dataset):
+  a = loader.DatasetSource(dataset, schema.ROBOT, B, seed=3, prefetch=0)
+  b = loader.DatasetSource(dataset, schema.ROBOT, B, seed=3, prefetch=2)
+  for step in (5, 0, 6):  # out of order, as a resumed run asks
+    jax.tree.map(np.testing.assert_array_equal, a.get(step), b.get(step))
+  assert not np.array_equal(a.get(1)["proprio"], a.get(2)["proprio"])
+  c = loader.DatasetSource(dataset, schema.ROBOT, B, seed=4, prefetch=0)
+  assert not np.array_equal(a.indices(1), c.indices(1))
+  assert a.fingerprint() == b.fingerprint() != c.fingerprint()
+  b.close()
+
+
+def test_epochs_cover_every_record_and_embodiments_shuffle_independently():
+  n = 50
+  idx = loader.sample_indices(n, 0, schema.ROBOT, 0, 2 * n)
+  assert sorted(idx[:n]) == list(range(n)) and sorted(idx[n:]) == list(range(n))
+  assert not np.array_equal(idx[:n], idx[n:])  # a new order each epoch
+  other = loader.sample_indices(n, 0, schema.HAND, 0, n)
+  assert not np.array_equal(idx[:n], other)
+  # A batch straddling epochs is the same whichever way it is cut.
+  np.testing.assert_array_equal(loader.sample_indices(n, 0, schema.ROBOT, 45, 10), idx[45:55])
+
+
+def test_processes_read_disjoint_slices_of_the_global_batch(dataset):
+  whole = loader.DatasetSource(dataset, schema.ROBOT, B, prefetch=0)
+  parts = [loader.DatasetSource(dataset, schema.ROBOT, B, process_index=i, process_count=2,
+                                prefetch=0) for i in range(2)]
+  np.testing.assert_array_equal(np.concatenate([p.indices(7) for p in parts]), whole.indices(7))
+  assert parts[0].get(7)["proprio"].shape == (B // 2, schema.ROBOT_PROPRIO)
+
+
+def test_short_chunks_keep_the_horizon_and_actions_can_stay_unnormalized(dataset):
+  full = loader.DatasetSource(dataset, schema.ROBOT, B, prefetch=0, action_norm=False)
+  short = loader.DatasetSource(dataset, schema.ROBOT, B, chunk=10, prefetch=0, action_norm=False)
+  f, s = full.get(2), short.get(2)
+  assert s["pose_actions"].shape == (B, 10, schema.POSE_DIM)
+  np.testing.assert_array_equal(s["joint_actions"], f["joint_actions"][:, ::10])
+  raw = full.data[int(full.indices(2)[0])]["joint_actions"]
+  np.testing.assert_array_equal(f["joint_actions"][0], raw)
+  np.testing.assert_array_equal(f["proprio"], loader.DatasetSource(dataset, schema.ROBOT, B,
+                                                                   prefetch=0).get(2)["proprio"])
+  with pytest.raises(ValueError, match="divisor"):
+    loader.DatasetSource(dataset, schema.ROBOT, B, chunk=7)
+
+
+def test_device_batch_is_placed_on_the_data_axis(dataset):
+  mesh = sharding.make_mesh()
+  src = loader.DatasetSource(dataset, schema.ROBOT, B, prefetch=2,
+                             place=functools.partial(sharding.put_batch, mesh=mesh))
+  for step in range(3):
+    d = src.device_batch(step)
+    assert isinstance(d["proprio"], jax.Array)
+    assert d["proprio"].sharding.is_equivalent_to(sharding.data_sharding(mesh), 2)
+    np.testing.assert_array_equal(np.asarray(d["images"]["head"]), src.get(step)["images"]["head"])
+  src.close()
