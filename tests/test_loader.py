@@ -82,8 +82,11 @@ def test_short_chunks_keep_the_horizon_and_actions_can_stay_unnormalized(dataset
   np.testing.assert_array_equal(f["joint_actions"][0], raw)
   np.testing.assert_array_equal(f["proprio"], loader.DatasetSource(dataset, schema.ROBOT, B,
                                                                    prefetch=0).get(2)["proprio"])
-  with pytest.raises(ValueError, match="divisor"):
-    loader.DatasetSource(dataset, schema.ROBOT, B, chunk=7)
+  odd = loader.DatasetSource(dataset, schema.ROBOT, B, chunk=8, prefetch=0, action_norm=False)
+  np.testing.assert_array_equal(odd.get(2)["pose_mask"], f["pose_mask"][:, [0, 12, 25, 37, 50, 62,
+                                                                            75, 87]])
+  with pytest.raises(ValueError, match="stored 100"):
+    loader.DatasetSource(dataset, schema.ROBOT, B, chunk=101)
 
 
 def test_device_batch_is_placed_on_the_data_axis(dataset):

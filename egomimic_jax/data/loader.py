@@ -14,8 +14,8 @@ and the robot and hand sources shuffle independently. Each process reads only it
 
 The dataset's records hold unnormalized arrays; batches come out normalized with the statistics
 stored beside the dataset (norm_stats.json, train split only), mode "no_action_norm" for the
-ablation. Chunks are stored with 100 steps; a smaller `chunk` keeps the same horizon by taking
-every (100 / chunk)-th step.
+ablation. Chunks are stored with 100 steps; a smaller `chunk` keeps the same horizon: its step k is
+stored step floor(100 k / chunk).
 
 Prefetch: a background thread reads, decodes, normalizes and (device_batch) places the next
 `prefetch` batches while the current step trains. Reading the records (zlib inflate of the images)
@@ -121,8 +121,8 @@ class DatasetSource:
     self.process_index, self.process_count, self.place = process_index, process_count, place
     if global_batch % process_count:
       raise ValueError(f"batch {global_batch} does not split over {process_count} processes")
-    if not 1 <= chunk <= schema.CHUNK or schema.CHUNK % chunk:
-      raise ValueError(f"chunk {chunk}: expected a divisor of the stored {schema.CHUNK} steps")
+    if not 1 <= chunk <= schema.CHUNK:
+      raise ValueError(f"chunk {chunk}: expected 1 .. the stored {schema.CHUNK} steps")
     self.local_batch = global_batch // process_count
     info = self.dataset_dir / "dataset_info.json"
     if not info.is_file():
@@ -140,7 +140,7 @@ class DatasetSource:
     self.head_hw = tuple(first["images"]["head"].shape[:2])
     wrists = [first["images"][c] for c in schema.WRIST_CAMERAS if c in first["images"]]
     self.wrist_hw = tuple(wrists[0].shape[:2]) if wrists else self.head_hw
-    self._chunk_index = np.arange(chunk) * (schema.CHUNK // chunk)
+    self._chunk_index = np.arange(chunk) * schema.CHUNK // chunk
     self._host = _Prefetcher(self._read, prefetch)
     self._device = _Prefetcher(self._place, prefetch) if place is not None else None
 
