@@ -9,7 +9,8 @@ itself (`--config=bowl`). Output, under --out (a TFDS data_dir):
   <out>/robot_dataset/<task>/1.0.0/   array_record shards, dataset_info.json, features.json
                                      norm_stats.json    train-split statistics (NormStats)
                                      build_report.json  episodes read / skipped (with the error),
-                                                        steps per split, bytes per frame, on disk
+                                                        steps per split, zlib bytes per frame,
+                                                        bytes on disk (and per step)
 
 The dataset is built in a temporary folder beside its final place and renamed at the end, so a
 failed or interrupted build leaves nothing under the final name (and an older build stays until a
@@ -93,6 +94,7 @@ def build(robot_dir, out, task: str = "bowl",
     r["head_bytes_per_frame"] = r.pop("head_frame_bytes") / frames
     r["wrist_bytes_per_frame"] = r.pop("wrist_frame_bytes") / frames / 2
     r["dataset_bytes"] = sum(p.stat().st_size for p in built.iterdir() if p.is_file())
+    r["dataset_bytes_per_step"] = r["dataset_bytes"] / frames
     r["dataset_dir"] = str(final)
     (built / REPORT).write_text(json.dumps(r, indent=1))
     old = final.with_name(final.name + f".old-{os.getpid()}")
@@ -117,7 +119,7 @@ def main(argv=None) -> int:
   report = build(a.robot, a.out, resolve_task(a.config), a.val_fraction)
   brief = {k: report[k] for k in ("episodes_read", "episodes_skipped", "steps", "steps_per_split",
                                   "head_bytes_per_frame", "wrist_bytes_per_frame", "dataset_bytes",
-                                  "dataset_dir")}
+                                  "dataset_bytes_per_step", "dataset_dir")}
   print(json.dumps(brief, indent=1))
   for s in report["skipped"]:
     print(f"skipped {s['file']}: {s['error']}", file=sys.stderr)
