@@ -8,6 +8,7 @@ itself (`--config=bowl`). Output, under --out (a TFDS data_dir):
 
   <out>/robot_dataset/<task>/1.0.0/   array_record shards, dataset_info.json, features.json
                                      norm_stats.json    train-split statistics (NormStats)
+                                     calibration.json   the rig calibration the steps were made with
                                      build_report.json  episodes read / skipped (with the error),
                                                         steps per split, zlib bytes per frame,
                                                         bytes on disk (and per step)
@@ -87,6 +88,8 @@ def build(robot_dir, out, task: str = "bowl",
     built = pathlib.Path(builder.data_dir)
     stats = builder.train_stats.finalize("robot")
     stats.save(built / NORM_STATS)
+    # Masking and projections need the camera and the arms' bases; the head images keep K.
+    shutil.copyfile(robot_dir / robot_dataset.CALIBRATION, built / robot_dataset.CALIBRATION)
     r = builder.report
     r.update(task=task, robot_dir=str(robot_dir.resolve()), val_fraction=val_fraction,
              build_s=round(time.perf_counter() - t0, 3))

@@ -117,3 +117,14 @@ def test_resolve_task():
   assert build.resolve_task("bowl") == "bowl"
   with pytest.raises(SystemExit):
     build.resolve_task("nope.py")
+
+
+def test_cli_builds_and_prints_the_report(tmp_path, capsys):
+  rc.write_collection(tmp_path / "c", corrupt=False)
+  assert build.main(["--config=bowl.py", f"--robot={tmp_path / 'c'}", f"--out={tmp_path / 'o'}"]) == 0
+  text = capsys.readouterr().out  # TFDS prints a line of its own before the report
+  out = json.loads(text[text.rindex("\n{") + 1:])
+  assert out["episodes_read"] == 3 and out["episodes_skipped"] == 0
+  d = build.dataset_dir(tmp_path / "o", "bowl")
+  assert out["dataset_dir"] == str(d)
+  assert (d / "calibration.json").read_text() == (tmp_path / "c" / "calibration.json").read_text()
