@@ -166,16 +166,19 @@ def test_box_silhouette():
 
 
 def _synthetic_hand(depth):
-  """A flat right hand in the camera frame: wrist, palm 8 cm beyond it along +x, 21 landmarks
-  (wrist, then four points along each of five fingers)."""
+  """A flat hand in the camera frame, fingers along +x: wrist, palm 8 cm beyond it, and the 21
+  landmarks in MPS order (masking.HAND_BONES)."""
   wrist = np.array([-0.04, 0.0, depth])
-  palm = wrist + [0.08, 0, 0]
-  lm = [wrist]
-  for k, y in enumerate(np.linspace(-0.04, 0.04, 5)):
-    base = palm + [0.0, y, 0]
-    for j in range(4):
-      lm.append(base + [0.025 * j, 0, 0])
-  return wrist, palm, np.array(lm)
+  palm = wrist + [0.05, 0, 0]
+  lm = np.zeros((21, 3))
+  lm[5], lm[20] = wrist, palm
+  # Per finger (thumb..pinky): its landmark chain from the knuckle to the tip.
+  chains = [(6, 7, 0), (8, 9, 10, 1), (11, 12, 13, 2), (14, 15, 16, 3), (17, 18, 19, 4)]
+  for chain, y in zip(chains, np.linspace(-0.045, 0.035, 5)):
+    start = wrist + [0.03 if len(chain) == 3 else 0.08, y, 0]
+    for j, k in enumerate(chain):
+      lm[k] = start + [0.025 * j, 0, 0]
+  return wrist, palm, lm
 
 
 def test_hand_mask_on_a_constructed_hand():
@@ -195,7 +198,7 @@ def test_hand_mask_on_a_constructed_hand():
   # A missing hand masks nothing; invalid landmarks are dropped.
   assert not np.asarray(hand_mask(K, H, W, wrist, palm, lm, valid=False)).any()
   lv = np.ones(21, bool)
-  lv[1:] = False
+  lv[:5] = False  # no fingertips: the last bone of every finger goes
   fewer = np.asarray(hand_mask(K, H, W, wrist, palm, lm, landmark_valid=lv))
   assert fewer.sum() < mask.sum()
   # The line runs along the bounding box diagonal closer to the palm-to-wrist direction.
@@ -206,6 +209,10 @@ def test_hand_mask_on_a_constructed_hand():
   line, _ = masking.bbox_diagonal(jnp.asarray(mask), direction=jnp.array([-1.0, 0.2]))
   np.testing.assert_allclose(np.asarray(line), [[us.max(), vs.min()], [us.min(), vs.max()]])
   assert not bool(masking.bbox_diagonal(jnp.zeros((H, W), bool))[1])
+  # The hand's own direction: palm to wrist runs along -u, straight across: either diagonal is
+  # as parallel; the line spans the box's width.
+  line, ok = masking.hand_line(jnp.asarray(mask), wrist, palm, K)
+  assert bool(ok) and abs(float(line[1, 0] - line[0, 0])) == us.max() - us.min()
 
 
 def test_overlay_and_modes():

@@ -1,4 +1,4 @@
-"""Visual masking (EgoMimic §4): black out the robot arm or the human hand, draw a red line on top.
+"""Visual masking of the EgoMimic paper: black out the robot arm or the human hand, draw a red line on top.
 
 The paper prompts SAM2 with projected keypoints; here the masks come from kinematics, which a lab has
 for both embodiments, and a learned masker can replace them behind the same `Masker` interface:
@@ -15,7 +15,11 @@ Frames: cameras are pinhole `K` (3, 3) in OpenCV axes (x right, y down, z forwar
 image; `T_camera_world` maps world points into that frame. Pixel (u, v) = (column, row), pixel
 centers at integers (as `cameras.intrinsics` and `geometry.project_pinhole` use them).
 
-Everything is jnp and jit-able; image size is static. Leading batch axes `...` broadcast.
+Everything is jnp and jit-able with the image size static. Mask functions take one image; vmap
+them (as `KinematicRobotMasker` does) for batches.
+
+The hand mask is checked on constructed hands only (tests/test_masking.py): the simulated human that
+would give it a rendered ground truth does not exist yet.
 """
 
 from __future__ import annotations
@@ -172,7 +176,8 @@ def arm_geometry(mj_model: mujoco.MjModel, arm: str = "left") -> ArmGeometry:
 
 def arm_body_poses(geom: ArmGeometry, q, finger, T_world_base):
   """(..., 9, 4, 4) world poses of BODY_NAMES. q: (..., 6) rad; finger: (...,) finger slide (m,
-  viperx.FINGER_RANGE; both fingers mirror it); T_world_base: (..., 4, 4)."""
+  viperx.FINGER_RANGE; both fingers mirror it; the gripper entry of the 14-dim qpos);
+  T_world_base: (..., 4, 4)."""
   q = jnp.asarray(q, jnp.float32)
   out = viperx.fk(q, T_world_base)
   T_g = out.link_T[..., 5, :, :]
@@ -229,7 +234,18 @@ def robot_line(q, T_world_base, T_camera_world, K):
 # ----------------------------------------------------------------------------------------------
 # Human hand.
 
-HAND_LANDMARK_RADIUS = 0.015  # m, a finger's half thickness plus a joint's knuckle
+HAND_LANDMARK_RADIUS = 0.01  # m, about a finger's half thickness
+# Bones between the 21 landmarks in Aria MPS order (data_pipelines/aria/hand_tracking_results.py
+# LANDMARK_NAMES: 0-4 fingertips thumb..pinky, 5 wrist, 6-7 thumb intermediate/distal, then
+# proximal/intermediate/distal of index, middle, ring, pinky, 20 palm center): each finger is a chain
+# from the wrist to its tip.
+HAND_BONES = np.array([
+    (5, 6), (6, 7), (7, 0),
+    (5, 8), (8, 9), (9, 10), (10, 1),
+    (5, 11), (11, 12), (12, 13), (13, 2),
+    (5, 14), (14, 15), (15, 16), (16, 3),
+    (5, 17), (17, 18), (18, 19), (19, 4),
+])
 HAND_RADIUS = 0.045  # m, the palm disc around the wrist and palm points
 FOREARM_LENGTH = 0.25  # m
 FOREARM_RADIUS = 0.035  # m
@@ -241,12 +257,13 @@ def hand_mask(K, height: int, width: int, wrist, palm, landmarks=None, landmark_
               forearm_radius: float = FOREARM_RADIUS):
   """(H, W) bool mask of one tracked hand in its camera frame (OpenCV axes, m).
 
-  wrist, palm: (3,); landmarks: (21, 3) or None, landmark_valid (21,) bool; forearm_dir: (3,) unit
+  wrist, palm: (3,); landmarks: (21, 3) in MPS order (HAND_BONES) or None, landmark_valid (21,)
+  bool; forearm_dir: (3,)
   direction from the wrist toward the elbow, default wrist - palm (the forearm continues the
   palm-to-wrist line); valid: () bool, False (missing hand, MPS confidence -1) gives an empty mask.
-  Spheres (radius hand_radius) at the wrist and the palm, spheres at the landmarks, and a capsule
-  from the wrist back along the forearm; sphere silhouettes are exact, so the disc radius follows
-  the depth.
+  Spheres (radius hand_radius) at the wrist and the palm, capsules (landmark_radius) along the
+  finger bones between valid landmarks, and a capsule from the wrist back along the forearm; the
+  silhouettes are exact, so the projected radius follows the depth.
   """
   wrist, palm = jnp.asarray(wrist, jnp.float32), jnp.asarray(palm, jnp.float32)
   if forearm_dir is None:
@@ -260,8 +277,9 @@ def hand_mask(K, height: int, width: int, wrist, palm, landmarks=None, landmark_
   if landmarks is not None:
     lm = jnp.asarray(landmarks, jnp.float32)
     lv = jnp.ones(lm.shape[0], bool) if landmark_valid is None else jnp.asarray(landmark_valid)
-    p0, p1 = jnp.concatenate([p0, lm]), jnp.concatenate([p1, lm])
-    r = jnp.concatenate([r, jnp.where(lv, landmark_radius, -1.0)])
+    a, b = HAND_BONES[:, 0], HAND_BONES[:, 1]
+    p0, p1 = jnp.concatenate([p0, lm[a]]), jnp.concatenate([p1, lm[b]])
+    r = jnp.concatenate([r, jnp.where(lv[a] & lv[b], landmark_radius, -1.0)])
   m = primitives_mask(K, height, width, capsules=(p0, p1, r))
   return m & jnp.asarray(valid, bool)
 
@@ -285,6 +303,15 @@ def bbox_diagonal(mask, direction=None):
     use_anti = jnp.abs(d[0] * -du + d[1] * dv) > jnp.abs(d[0] * du + d[1] * dv)
     main = jnp.where(use_anti, anti, main)
   return main, jnp.any(rows)
+
+
+def hand_line(mask, wrist, palm, K):
+  """(2, 2) overlay line of one hand (pixels) and () bool: the bounding-box diagonal of `mask`
+  (H, W) closer to the projected palm-to-wrist direction (wrist, palm (3,) camera frame, K (3, 3))."""
+  uv, _ = geometry.project_pinhole(jnp.stack([jnp.asarray(palm, jnp.float32),
+                                              jnp.asarray(wrist, jnp.float32)]),
+                                   jnp.asarray(K, jnp.float32))
+  return bbox_diagonal(mask, uv[1] - uv[0])
 
 
 # ----------------------------------------------------------------------------------------------
