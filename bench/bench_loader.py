@@ -7,7 +7,7 @@
 reported); --dataset reads one already built. Timed, each after `--warmup` batches:
   read:     get(step) without prefetch: random-access reads, zlib inflate, stacking, normalization
   prefetch: get(step) with the background thread (the rate a training loop that only consumes sees)
-  device:   device_batch(step): prefetched and placed on a mesh over all devices (sharding.put_batch)
+  device:   device_batch(step): prefetched and placed on a mesh over all devices (put_batch)
 Steps are consecutive, so every batch is a fresh random draw of records (no cache reuse).
 """
 

@@ -57,7 +57,7 @@ def resolve_task(value: str) -> str:
 
 
 def dataset_dir(out, task: str) -> pathlib.Path:
-  """Where build() puts a task's dataset (what the loader and `tfds.builder_from_directory` read)."""
+  """Where build() puts a task's dataset (what the loader and tfds.builder_from_directory read)."""
   return pathlib.Path(out) / robot_dataset.NAME / task / str(robot_dataset.RobotDataset.VERSION)
 
 

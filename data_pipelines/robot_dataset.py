@@ -200,7 +200,8 @@ class RobotDataset(tfds.core.GeneratorBasedBuilder):
     self.progress = progress
     self.train_stats = StatsAccumulator()
     self.report = dict(episodes_read=0, episodes_skipped=0, skipped=[], steps=0,
-                       steps_per_split={s: 0 for s in SPLITS}, episodes_per_split={s: 0 for s in SPLITS},
+                       steps_per_split={s: 0 for s in SPLITS},
+                       episodes_per_split={s: 0 for s in SPLITS},
                        steps_without_head_frame=0, head_frame_bytes=0, wrist_frame_bytes=0,
                        episodes={})
     super().__init__(**kwargs)

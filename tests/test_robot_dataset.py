@@ -1,4 +1,4 @@
-"""Robot TFDS dataset: build from ALOHA files, read back without TensorFlow, stats, skips, report."""
+"""Robot TFDS dataset: build from ALOHA files, read back without TensorFlow, stats, skips."""
 
 import dataclasses
 import json
@@ -121,7 +121,8 @@ def test_resolve_task():
 
 def test_cli_builds_and_prints_the_report(tmp_path, capsys):
   rc.write_collection(tmp_path / "c", corrupt=False)
-  assert build.main(["--config=bowl.py", f"--robot={tmp_path / 'c'}", f"--out={tmp_path / 'o'}"]) == 0
+  args = ["--config=bowl.py", f"--robot={tmp_path / 'c'}", f"--out={tmp_path / 'o'}"]
+  assert build.main(args) == 0
   text = capsys.readouterr().out  # TFDS prints a line of its own before the report
   out = json.loads(text[text.rindex("\n{") + 1:])
   assert out["episodes_read"] == 3 and out["episodes_skipped"] == 0

@@ -83,8 +83,8 @@ def _dataset_sources(config, mesh) -> dict:
     hw = [tuple(d.head_hw)] + ([tuple(d.wrist_hw)] if emb == ROBOT else [])
     if [src.head_hw] + ([src.wrist_hw] if emb == ROBOT else []) != hw:
       raise ValueError(f"{path}: images are head {src.head_hw}, wrist {src.wrist_hw}; the config "
-                       f"asks for data.head_hw={tuple(d.head_hw)}, data.wrist_hw={tuple(d.wrist_hw)}"
-                       ": set them to the dataset's sizes")
+                       f"asks for data.head_hw={tuple(d.head_hw)}, "
+                       f"data.wrist_hw={tuple(d.wrist_hw)}: set them to the dataset's sizes")
     out[emb] = src
   return out
 
