@@ -99,3 +99,28 @@ def test_device_batch_is_placed_on_the_data_axis(dataset):
     assert d["proprio"].sharding.is_equivalent_to(sharding.data_sharding(mesh), 2)
     np.testing.assert_array_equal(np.asarray(d["images"]["head"]), src.get(step)["images"]["head"])
   src.close()
+
+
+
+def _tfds_config(method, dataset, **data):
+  import train_setup
+  from egomimic_jax.train import methods
+
+  c = train_setup.config(method)
+  c.data.update(dict(source="tfds", robot_dataset=str(dataset), head_hw=rc.HEAD_HW,
+                     wrist_hw=rc.WRIST_HW), **data)
+  return methods.resolve(c)
+
+
+def test_training_loop_reads_the_dataset_for_data_source_tfds(dataset):
+  from egomimic_jax.train import loop
+
+  mesh = sharding.make_mesh()
+  c = _tfds_config("act", dataset)
+  sources = loop.make_sources(c, mesh)
+  assert list(sources) == [schema.ROBOT] and isinstance(sources[schema.ROBOT], loader.DatasetSource)
+  assert sources[schema.ROBOT].get(0)["pose_actions"].shape[1] == c.data.chunk
+  with pytest.raises(ValueError, match="data.wrist_hw"):
+    loop.make_sources(_tfds_config("act", dataset, wrist_hw=(4, 4)), mesh)
+  with pytest.raises(ValueError, match="data.hand_dataset"):
+    loop.make_sources(_tfds_config("egomimic", dataset), mesh)
