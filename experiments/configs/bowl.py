@@ -17,8 +17,8 @@ and point the config at it (a method without human data until the hand dataset e
   python -m experiments.cotrain --config=bowl.py --config.method=act --config.data.source=tfds \
     --config.data.robot_dataset=data/tfds/robot_dataset/bowl/1.0.0 --workdir=runs/act
 
-Expected: the teleoperator scores about 4+ points per 40 s episode (see docs/PERFORMANCE.md for the
-measured distribution); on one H100 collection runs a batch of 64 episodes at a time.
+Expected: the teleoperator scores 4.76 points per 40 s episode on average (100 MJX episodes, 95%
+interval 4.48-5.03; docs/PERFORMANCE.md). GPU collection throughput is not yet measured.
 """
 
 from __future__ import annotations
