@@ -95,8 +95,9 @@ def _add_training(c: ml_collections.ConfigDict) -> None:
   c.data.robot_dataset = ""  # data.source=tfds: a built dataset folder (data_pipelines.build)
   c.data.hand_dataset = ""  # the hand dataset's folder, for methods with human data
   c.data.chunk = 100
-  c.data.head_hw = (120, 160)
-  c.data.wrist_hw = (120, 160)
+  # The loader does not resize: image sizes are the collected ones (collect.head_hw/wrist_hw).
+  c.data.head_hw = tuple(c.collect.head_hw)
+  c.data.wrist_hw = tuple(c.collect.wrist_hw)
   c.data.robot_batch = 64
   c.data.hand_batch = 64
   # None: the method decides (methods.py); set to override. Honoured by the dataset loader.
@@ -134,6 +135,7 @@ def _shrink_training(c: ml_collections.ConfigDict) -> None:
   c.model.update(hidden=32, heads=4, ff=64, enc_layers=1, dec_layers=2, cvae_layers=1, latent=8,
                  backbone_widths=(8, 16), backbone_blocks=(1, 1), backbone_groups=8)
   c.model.planner.update(modes=2, waypoints=4, mlp=(32, 32))
-  c.data.update(chunk=8, head_hw=(32, 32), wrist_hw=(32, 32), robot_batch=4, hand_batch=4)
+  c.data.update(chunk=8, head_hw=tuple(c.collect.head_hw), wrist_hw=tuple(c.collect.wrist_hw),
+                robot_batch=4, hand_batch=4)
   c.train.update(steps=20, planner_steps=10, log_every=5, checkpoint_every=10)
   c.train.optimizer.lr = 1e-3  # a visible loss drop within 20 steps
