@@ -29,16 +29,7 @@ def run(n: int, seed: int = 0, steps: int | None = None, batch: int | None = Non
   batch = batch or n
 
   def rollout(rng):
-    k1, k2 = jax.random.split(rng)
-    s = env.reset(k1)
-    x = ex.init(s, k2)
-
-    def body(c, _):
-      s, x = c
-      x, a = ex.act(x, s)
-      return (env.step(s, a), x), None
-
-    (s, x), _ = jax.lax.scan(body, (s, x), None, length=steps)
+    s, x = robot_expert.episode(env, ex, rng, steps)
     return dict(points=s.task.points, filled=s.task.n_filled, emptied=s.task.n_emptied,
                 blowup=s.blowup, ik_fail=x.ik_fail, cycles=x.cycles, toy=s.toy, bowl=s.bowl)
 

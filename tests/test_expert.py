@@ -43,16 +43,7 @@ def test_short_episode_scores(env):
 
   @jax.jit
   def rollout(k):
-    k1, k2 = jax.random.split(k)
-    s = env.reset(k1)
-    x = ex.init(s, k2)
-
-    def body(c, _):
-      s, x = c
-      x, a = ex.act(x, s)
-      return (env.step(s, a), x), None
-
-    (s, x), _ = jax.lax.scan(body, (s, x), None, length=600)
+    s, _ = robot_expert.episode(env, ex, k, 600)
     return s.task.points, s.blowup
 
   points, blowup = rollout(jax.random.key(3))

@@ -423,3 +423,19 @@ class BowlExpert:
     x_next = self._next_phase(x.replace(t0=es.t + 1), es.replace(t=es.t + 1), nxt)
     x = jax.tree.map(lambda a_, b_: jnp.where(done, a_, b_), x_next, x)
     return x, action
+
+
+def episode(env: env_lib.BowlEnv, expert: BowlExpert, rng, steps: int):
+  """One seeded episode of `steps` control steps driven by the expert (jit/vmap over `rng`).
+  Returns the final (env state, expert state)."""
+  k_env, k_expert = jax.random.split(rng)
+  s = env.reset(k_env)
+  x = expert.init(s, k_expert)
+
+  def body(c, _):
+    s, x = c
+    x, a = expert.act(x, s)
+    return (env.step(s, a), x), None
+
+  (s, x), _ = jax.lax.scan(body, (s, x), None, length=steps)
+  return s, x
