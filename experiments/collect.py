@@ -166,10 +166,9 @@ def main(argv):
   cfg = _CONFIG.value
   if _OUT.value is None:
     raise app.UsageError("--out is required")
-  if _EMBODIMENT.value != "robot":
-    raise app.UsageError("--embodiment=hand: the simulated human demonstrator is not available "
-                         "yet; only --embodiment=robot can be collected")
   out = pathlib.Path(_OUT.value)
+  if _EMBODIMENT.value == "hand":
+    return collect_hand(cfg, out, _EPISODES.value)
   out.mkdir(parents=True, exist_ok=True)
   for stale in out.glob("*.tmp"):
     stale.unlink()
@@ -192,6 +191,32 @@ def main(argv):
     wall = time.time() - t0
     print(f"collected {len(todo)} episodes in {wall:.0f} s ({60 * len(todo) / wall:.1f} demos/min); "
           f"points mean {np.mean(points):.2f}, min {min(points)}, max {max(points)}")
+
+
+def collect_hand(cfg, out: pathlib.Path, episodes: int) -> None:
+  """Human recordings (experiments/human_recorder.py) for episodes 0..episodes-1 into `out`."""
+  from experiments import human_recorder  # noqa: PLC0415 (the robot path does not need it)
+  out.mkdir(parents=True, exist_ok=True)
+  todo = [i for i in range(episodes) if not human_recorder.is_complete(out, i)]
+  for i in todo:
+    human_recorder.remove_partial(out, i)
+  collector = human_recorder.HumanCollector(cfg)
+  batch = int(cfg.collect.hand.batch)
+  print(f"{len(todo)} of {episodes} human recordings to collect into {out} "
+        f"(batch {batch}, {jax.devices()[0].platform})", flush=True)
+  t0 = time.time()
+  points = []
+  with tqdm(total=len(todo), unit="ep", dynamic_ncols=True, bar_format=_BAR) as bar:
+    for start in range(0, len(todo), batch):
+      ids = todo[start:start + batch]
+      pad = ids + [10**8 + k for k in range(batch - len(ids))]
+      points += collector.collect(pad, out, cfg.seed, n_real=len(ids), bar=bar)
+      bar.set_postfix(points=f"{np.mean(points):.2f}")
+  if todo:
+    wall = time.time() - t0
+    print(f"collected {len(todo)} human recordings in {wall:.0f} s "
+          f"({60 * len(todo) / wall:.1f} recordings/min); points mean {np.mean(points):.2f}, "
+          f"min {min(points)}, max {max(points)}")
 
 
 if __name__ == "__main__":

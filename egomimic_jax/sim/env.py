@@ -74,11 +74,9 @@ class BowlEnv:
     self.mj_model = scene.bowl_model(0, 0)
     m = self.mj_model
     self.tables = variants.bowl_variant_tables()
-    self.model = mjx.put_model(m)
-    self.substeps = int(round(1.0 / (cfg.control_hz * m.opt.timestep)))
+    self._init_world(m)
     jid = lambda n: mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, n)
     bid = lambda n: mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, n)
-    gid = lambda n: mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, n)
     self.arm_qadr = {a: np.array([m.jnt_qposadr[jid(f"{a}/{j}")] for j in scene.ARM_JOINTS])
                      for a in scene.ARMS}
     self.arm_vadr = {a: np.array([m.jnt_dofadr[jid(f"{a}/{j}")] for j in scene.ARM_JOINTS])
@@ -89,13 +87,23 @@ class BowlEnv:
                         for a in scene.ARMS}
     self.qadr14 = np.concatenate([np.r_[self.arm_qadr[a], self.finger_qadr[a][:1]] for a in scene.ARMS])
     self.vadr14 = np.concatenate([np.r_[self.arm_vadr[a], self.finger_vadr[a][:1]] for a in scene.ARMS])
+    self.mount_body = {a: bid(f"{a}/mount") for a in scene.ARMS}
+    self.base_body = {a: bid(f"{a}/base_link") for a in scene.ARMS}
+    self.home_q14 = jnp.asarray(np.concatenate(
+        [np.r_[scene.HOME_ARM_QPOS[a], scene.HOME_FINGER] for a in scene.ARMS]), jnp.float32)
+
+  def _init_world(self, m: mujoco.MjModel) -> None:
+    """What every bowl-task world has (robot or human scene): objects, table, wall, physics."""
+    self.model = mjx.put_model(m)
+    self.substeps = int(round(1.0 / (self.cfg.control_hz * m.opt.timestep)))
+    jid = lambda n: mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, n)
+    bid = lambda n: mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, n)
+    gid = lambda n: mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, n)
     self.toy_qadr = m.jnt_qposadr[jid("toy")]
     self.bowl_qadr = m.jnt_qposadr[jid("bowl")]
     self.toy_vadr = m.jnt_dofadr[jid("toy")]
     self.bowl_vadr = m.jnt_dofadr[jid("bowl")]
     self.toy_body, self.bowl_body = bid("toy"), bid("bowl")
-    self.mount_body = {a: bid(f"{a}/mount") for a in scene.ARMS}
-    self.base_body = {a: bid(f"{a}/base_link") for a in scene.ARMS}
     self.table_geom, self.wall_geom = gid("table"), gid("back_wall")
     self.toy_geoms = np.array([gid("toy_sphere"), gid("toy_capsule")])
     self.bowl_geoms = np.array([g for g in range(m.ngeom) if m.geom_bodyid[g] == self.bowl_body])
@@ -103,8 +111,6 @@ class BowlEnv:
     self.toy_rest_z = jnp.array([t.rest_z for t in objects.TOYS], jnp.float32)
     self.rim_radius = jnp.array([b.rim_radius for b in objects.BOWLS], jnp.float32)
     self.rim_z = jnp.array([b.rim_z for b in objects.BOWLS], jnp.float32)
-    self.home_q14 = jnp.asarray(np.concatenate(
-        [np.r_[scene.HOME_ARM_QPOS[a], scene.HOME_FINGER] for a in scene.ARMS]), jnp.float32)
     self.ctrl_lo = jnp.asarray(m.actuator_ctrlrange[:, 0], jnp.float32)
     self.ctrl_hi = jnp.asarray(m.actuator_ctrlrange[:, 1], jnp.float32)
 
@@ -132,9 +138,11 @@ class BowlEnv:
     yaws = jax.random.uniform(k3, (2,), minval=-math.pi, maxval=math.pi)
     return cand_b[i], cand_t[i], yaws
 
-  def reset(self, rng) -> EnvState:
+  def _reset_scene(self, ks):
+    """Object templates, colors, light and layout of a new episode (keys ks[0..7]).
+
+    -> (fields, light, toy, bowl, qpos with the objects placed)."""
     cfg = self.cfg
-    ks = jax.random.split(rng, 10)
     toy = jax.random.randint(ks[0], (), 0, len(objects.TOYS))
     bowl = jax.random.randint(ks[1], (), 0, len(objects.BOWLS))
     fields = variants.select(self.tables, toy, bowl)
@@ -148,29 +156,34 @@ class BowlEnv:
     rgba = rgba.at[self.bowl_geoms, :3].add(jit_[1])
     rgba = rgba.at[self.table_geom, :3].add(jit_[2])
     fields["geom_rgba"] = jnp.clip(rgba, 0.0, 1.0)
+    light_dir = jnp.array([0.2, -0.15, -1.0]) + jax.random.uniform(ks[4], (3,), minval=-0.3,
+                                                                      maxval=0.3) * jnp.array([1, 1, 0])
+    light = dict(dir=light_dir / jnp.linalg.norm(light_dir),
+                 diffuse=diffuse * jax.random.uniform(ks[5], (), minval=0.85, maxval=1.15),
+                 ambient=ambient * jax.random.uniform(ks[6], (), minval=0.85, maxval=1.15))
+    bowl_xy, toy_xy, yaws = self._sample_layout(ks[7], toy, bowl)
+    qpos = jnp.asarray(self.mj_model.qpos0, jnp.float32)
+    yaw_q = lambda y: jnp.array([jnp.cos(y / 2), 0, 0, jnp.sin(y / 2)])
+    qpos = qpos.at[self.toy_qadr:self.toy_qadr + 7].set(
+        jnp.r_[toy_xy, self.toy_rest_z[toy] + 1e-3, yaw_q(yaws[1])])
+    qpos = qpos.at[self.bowl_qadr:self.bowl_qadr + 7].set(jnp.r_[bowl_xy, 1e-3, yaw_q(yaws[0])])
+    return fields, light, toy, bowl, qpos
+
+  def reset(self, rng) -> EnvState:
+    cfg = self.cfg
+    ks = jax.random.split(rng, 10)
+    fields, light, toy, bowl, qpos = self._reset_scene(ks)
     # The paper perturbs the robot while collecting: shift each arm's mount a few mm.
     body_pos = jnp.asarray(self.mj_model.body_pos, jnp.float32)
     dpos = jax.random.uniform(ks[3], (2, 3), minval=-cfg.base_perturb, maxval=cfg.base_perturb)
     for i, a in enumerate(scene.ARMS):
       body_pos = body_pos.at[self.mount_body[a]].add(dpos[i])
     fields["body_pos"] = body_pos
-    light_dir = jnp.array([0.2, -0.15, -1.0]) + jax.random.uniform(ks[4], (3,), minval=-0.3,
-                                                                      maxval=0.3) * jnp.array([1, 1, 0])
-    light = dict(dir=light_dir / jnp.linalg.norm(light_dir),
-                 diffuse=diffuse * jax.random.uniform(ks[5], (), minval=0.85, maxval=1.15),
-                 ambient=ambient * jax.random.uniform(ks[6], (), minval=0.85, maxval=1.15))
-
-    bowl_xy, toy_xy, yaws = self._sample_layout(ks[7], toy, bowl)
-    qpos = jnp.asarray(self.mj_model.qpos0, jnp.float32)
     q14 = self.home_q14 + jax.random.uniform(ks[8], (14,), minval=-cfg.home_noise,
                                              maxval=cfg.home_noise) * jnp.r_[jnp.ones(6), 0, jnp.ones(6), 0]
     qpos = qpos.at[self.qadr14].set(q14)
     for a in scene.ARMS:
       qpos = qpos.at[self.finger_qadr[a]].set(scene.HOME_FINGER)
-    yaw_q = lambda y: jnp.array([jnp.cos(y / 2), 0, 0, jnp.sin(y / 2)])
-    qpos = qpos.at[self.toy_qadr:self.toy_qadr + 7].set(
-        jnp.r_[toy_xy, self.toy_rest_z[toy] + 1e-3, yaw_q(yaws[1])])
-    qpos = qpos.at[self.bowl_qadr:self.bowl_qadr + 7].set(jnp.r_[bowl_xy, 1e-3, yaw_q(yaws[0])])
     model = variants.apply(self.model, fields)
     ctrl = self.action_to_ctrl(q14)
     data = mjx.make_data(model).replace(qpos=qpos, ctrl=ctrl)
@@ -181,9 +194,12 @@ class BowlEnv:
 
   # ---- step ------------------------------------------------------------------------------------
   def step(self, state: EnvState, action) -> EnvState:
-    model = variants.apply(self.model, state.fields)
     ctrl = jnp.clip(self.action_to_ctrl(action), self.ctrl_lo, self.ctrl_hi)
-    data = state.data.replace(ctrl=ctrl)
+    return self._physics(state, state.data.replace(ctrl=ctrl)).replace(ctrl=ctrl)
+
+  def _physics(self, state: EnvState, data) -> EnvState:
+    """`substeps` physics steps from `data` (controls set), the blow-up guard and the task update."""
+    model = variants.apply(self.model, state.fields)
     data = jax.lax.fori_loop(0, self.substeps, lambda _, d: mjx.step(model, d), data)
     bad = (~jnp.all(jnp.isfinite(data.qpos)) | ~jnp.all(jnp.isfinite(data.qvel))
            | (jnp.max(jnp.abs(data.qvel)) > self.cfg.max_qvel))
@@ -191,7 +207,7 @@ class BowlEnv:
     data = jax.tree.map(lambda new, old: jnp.where(blowup, old, new), data, state.data)
     task = self._task_update(state, data)
     task = jax.tree.map(lambda new, old: jnp.where(blowup, old, new), task, state.task)
-    return state.replace(data=data, task=task, t=state.t + 1, blowup=blowup, ctrl=ctrl)
+    return state.replace(data=data, task=task, t=state.t + 1, blowup=blowup)
 
   def _task_update(self, state, data):
     return bowl_task.update(

@@ -240,8 +240,12 @@ def _resolve_rgba(rm: RenderModel, rgba):
   return jnp.where((has_mat & is_default)[:, None], mat, rgba)
 
 
-def render(rm: RenderModel, geoms: Geoms, cam: Camera, light=None):
+def render(rm: RenderModel, geoms: Geoms, cam: Camera, light=None, rays=None):
   """One camera image of one environment.
+
+  rays: None for the pinhole of `cam.fovy`, else (H * W, 2) float32 x, y of camera-frame rays
+  (x, y, -1) per pixel, row-major (any central projection whose rays lie within 90 degrees of the
+  view axis, e.g. a fisheye lens: see sim/aria_camera.py); depth stays along the view axis.
 
   Returns rgb (H, W, 3) uint8, depth (H, W) float32 in meters along the camera's view axis (zfar
   where nothing is hit, like MuJoCo's depth), seg (H, W) int32 MjModel geom id (-1 = nothing).
@@ -258,7 +262,11 @@ def render(rm: RenderModel, geoms: Geoms, cam: Camera, light=None):
   # A geom hidden per environment (alpha 0) gets an infinite near plane: it can never be hit.
   tmin = jnp.where(rgba[:, 3:4] > 0, rm.znear, rc.INF)  # (Gr, 1)
 
-  dx, dy = _pixel_rays(rm, cam.fovy)
+  if rays is None:
+    dx, dy = _pixel_rays(rm, cam.fovy)
+  else:
+    rays = f32(rays)
+    dx, dy = rays[:, 0], rays[:, 1]
   d = (dx, dy, -1.0)
   dd = dx * dx + dy * dy + 1.0
   inv_dd = 1.0 / dd

@@ -46,9 +46,16 @@ def _field(m: mujoco.MjModel, name: str):
 
 @functools.lru_cache(maxsize=None)
 def bowl_variant_tables() -> VariantTables:
-  base_m = scene.bowl_model(0, 0)
-  toys = [scene.bowl_model(t, 0) for t in range(len(objects.TOYS))]
-  bowls = [scene.bowl_model(0, b) for b in range(len(objects.BOWLS))]
+  """Tables of the robot's bowl scene (scene.bowl_model)."""
+  return variant_tables(scene.bowl_model)
+
+
+@functools.lru_cache(maxsize=None)
+def variant_tables(model_fn) -> VariantTables:
+  """Tables of any scene built as `model_fn(toy, bowl) -> MjModel` (robot or human)."""
+  base_m = model_fn(0, 0)
+  toys = [model_fn(t, 0) for t in range(len(objects.TOYS))]
+  bowls = [model_fn(0, b) for b in range(len(objects.BOWLS))]
   base, toy, bowl = {}, {}, {}
   for f in _CANDIDATE_FIELDS:
     if not hasattr(base_m, f):

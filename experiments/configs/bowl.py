@@ -42,6 +42,16 @@ def get_config(arg: str | None = None) -> ml_collections.ConfigDict:
   c.collect.wrist_hw = (120, 160)  # wrist cameras, rendered at 50 Hz
   c.collect.compression = 4  # gzip level of the image datasets (0: none)
   c.collect.reset_overhead_s = 10.0  # teleoperator's time to reset a robot episode
+  # The human demonstrator (--embodiment=hand): Aria-like recordings, continuous task.
+  c.collect.hand = ml_collections.ConfigDict()
+  c.collect.hand.batch = 16
+  c.collect.hand.episode_s = 20.0  # one continuous recording (about 4 cycles of the task)
+  c.collect.hand.chunk_s = 5.0  # simulated time per device->host transfer
+  c.collect.hand.rgb_size = 512  # raw fisheye RGB, square (a real Aria records 1408 x 1408)
+  c.collect.hand.reset_overhead_s = 1.0  # a person resets the toy by hand in about a second
+  c.collect.hand.scene_variant = "default"  # "new": table, background and light robots never see
+  c.collect.hand.tracking_noise = 0.004  # m, hand-tracking error (slow offset + jitter)
+  c.collect.hand.dropout_rate = 0.02  # per frame and hand: chance a short tracking dropout starts
 
   _add_training(c)
 
@@ -51,6 +61,7 @@ def get_config(arg: str | None = None) -> ml_collections.ConfigDict:
     c.collect.chunk_steps = 100
     c.collect.head_hw = (48, 64)
     c.collect.wrist_hw = (32, 40)
+    c.collect.hand.update(batch=2, episode_s=4.0, chunk_s=2.0, rgb_size=96)
     _shrink_training(c)
   elif arg not in (None, ""):
     raise ValueError(f"bowl.py: unknown variant {arg!r}; expected '' or 'smoke'")

@@ -1,0 +1,319 @@
+"""The simulated human demonstrator: both hands and the head doing the bowl task, about 4x faster
+than the robot teleoperator.
+
+Hands: task-space minimum-jerk segments between waypoints (pinch-point position and hand
+orientation, slerped), each segment's duration scaled by a random factor and its path bent through a
+random via offset, so no two demonstrations move alike. One cycle: the hand nearer the toy picks it
+(pinch across its long axis), carries it over the bowl and drops it; the hand nearer the bowl
+pinches the rim, lifts the bowl, tips it about the rim's tangent until the toy falls out, tips it
+back, sets it down and lets go; then again. The hand that is not busy rests in front of the body,
+swaying a little.
+
+Head (the Aria glasses, `head_pose`): the eye sits above the table's near edge, drifts a few cm
+(slow sinusoids of random phase) and bobs; the gaze leads the hands: it turns toward the busy
+hand's next waypoint ahead of the hand itself (a low-pass filter over a point between the
+waypoint and the hand). The pose returned is the upright view of the RGB camera
+(sim/aria_camera.py); the device pose follows from the calibration's T_device_rgb.
+
+Everything is a pure function of (expert state, env state), jit/vmap-able.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+from flax import struct
+
+from egomimic_jax import geometry
+from egomimic_jax.sim import aria_camera, bowl_task, human_scene
+from egomimic_jax.sim.env import EnvState
+from egomimic_jax.sim.human_env import HumanEnv
+from egomimic_jax.sim.robot_expert import _horizontal, _min_jerk, _slerp_R
+
+OPEN, CLOSED = human_scene.FINGER_OPEN, human_scene.FINGER_CLOSED
+RIM_OPEN, RELAXED = 0.026, 0.04
+TOY_HAND, BOWL_HAND, NONE = 0, 1, 2
+
+# (name, base duration s, which hand moves, its finger target, the path bends)
+PHASES = (
+    ("reach_toy", 0.50, TOY_HAND, OPEN, True),
+    ("descend_toy", 0.24, TOY_HAND, OPEN, False),
+    ("pinch_toy", 0.14, TOY_HAND, CLOSED, False),
+    ("carry_toy", 0.50, TOY_HAND, CLOSED, True),
+    ("drop_toy", 0.14, TOY_HAND, OPEN, False),
+    ("reach_rim", 0.45, BOWL_HAND, RIM_OPEN, True),
+    ("descend_rim", 0.24, BOWL_HAND, RIM_OPEN, False),
+    ("pinch_rim", 0.14, BOWL_HAND, CLOSED, False),
+    ("lift_bowl", 0.35, BOWL_HAND, CLOSED, False),
+    ("pour", 0.40, BOWL_HAND, CLOSED, False),
+    ("pour_hold", 0.30, BOWL_HAND, CLOSED, False),
+    ("unpour", 0.35, BOWL_HAND, CLOSED, False),
+    ("lower_bowl", 0.35, BOWL_HAND, CLOSED, False),
+    ("release_rim", 0.12, BOWL_HAND, RIM_OPEN, False),
+    ("retreat", 0.30, BOWL_HAND, RELAXED, True),
+)
+PHASE = {n: i for i, (n, *_) in enumerate(PHASES)}
+DURATIONS = jnp.array([p[1] for p in PHASES])
+MOVER = jnp.array([p[2] for p in PHASES])
+FINGERS = jnp.array([p[3] for p in PHASES])
+BENDS = jnp.array([p[4] for p in PHASES])
+
+
+@dataclasses.dataclass(frozen=True)
+class HumanExpertConfig:
+  speed: float = 1.0  # >1 is faster
+  timing_jitter: tuple[float, float] = (0.75, 1.3)  # duration factor range per segment
+  bend: float = 0.03  # m, typical via offset of transport segments
+  pos_noise: float = 0.005  # m, per waypoint
+  above: float = 0.06  # m above a grasp for the approach
+  drop_height: float = 0.07  # m above the rim when dropping the toy
+  lift_z: float = 0.24  # pinch-point height while pouring
+  pour_angle: tuple[float, float] = (1.7, 2.1)  # rad
+  rim_depth: float = 0.014  # pinch point below the rim's top
+  finger_pitch: float = 0.95  # rad below horizontal of the fingers pinching the toy
+  rim_pitch: float = 1.2  # rad below horizontal of the fingers pinching the rim
+  # Head (upright RGB view): eye position, drift and bob amplitudes (m), gaze filter time (s).
+  eye: tuple[float, float, float] = (-0.16, 0.0, 0.52)
+  drift: float = 0.025
+  bob: float = 0.006
+  gaze_tau: float = 0.12
+  gaze_lead: float = 0.6  # weight of the next waypoint against the hand's position
+
+
+@struct.dataclass
+class HumanExpertState:
+  phase: jax.Array  # () int32
+  t0: jax.Array  # () int32 control step the phase began
+  dur: jax.Array  # () int32 steps
+  p0: jax.Array  # (2, 3) commanded pinch points at the phase start
+  R0: jax.Array  # (2, 3, 3)
+  p1: jax.Array  # (2, 3) waypoints
+  R1: jax.Array
+  bend: jax.Array  # (2, 3) via offset at the segment's middle
+  f0: jax.Array  # (2,) finger command at the phase start
+  f1: jax.Array  # (2,) finger targets
+  p_cmd: jax.Array  # (2, 3) last commands
+  R_cmd: jax.Array  # (2, 3, 3)
+  toy_hand: jax.Array  # () int32 0 left, 1 right
+  bowl_hand: jax.Array  # () int32
+  anchor_p: jax.Array  # (3,) rim grasp pinch point
+  anchor_R: jax.Array  # (3, 3)
+  lift_R: jax.Array  # (3, 3) hand orientation of the lifted bowl
+  pour: jax.Array  # () rad, this cycle's tip
+  gaze: jax.Array  # (3,) filtered gaze point, world
+  head_phase: jax.Array  # (5,) random phases of the head's drift and bob
+  rng: jax.Array
+  cycles: jax.Array  # () int32
+
+
+def rest_rot(side_sign):
+  """Hand orientation at rest: fingers forward and 30 degrees down, closing along world y."""
+  c, s = jnp.cos(0.5), jnp.sin(0.5)
+  x = jnp.array([c, 0.0, -s])
+  y = jnp.array([0.0, 1.0, 0.0])
+  return jnp.stack([x, y, jnp.cross(x, y)], -1)
+
+
+def _frame(x, y):
+  """Rotation with columns x, y (orthonormalized), z = x cross y."""
+  x = x / jnp.linalg.norm(x)
+  y = y - jnp.dot(y, x) * x
+  y = y / jnp.linalg.norm(y)
+  return jnp.stack([x, y, jnp.cross(x, y)], -1)
+
+
+class HumanExpert:
+  def __init__(self, env: HumanEnv, cfg: HumanExpertConfig = HumanExpertConfig()):
+    self.env, self.cfg = env, cfg
+    self.dt = 1.0 / env.cfg.control_hz
+    self.rest_R = jnp.stack([rest_rot(-1.0), rest_rot(1.0)])
+
+  # ---- waypoints -------------------------------------------------------------------------------
+  def _toy_grasp(self, es: EnvState, hand, rng):
+    env, cfg = self.env, self.cfg
+    d = es.data
+    toy_p = d.xpos[env.toy_body]
+    axis = _horizontal(d.xmat[env.toy_body].reshape(3, 3)[:, 0])
+    # Fingers along the toy's long axis, pointing away from the hand's rest spot.
+    away = toy_p - env.rest_pos[hand]
+    axis = jnp.where(jnp.dot(axis[:2], away[:2]) < 0, -axis, axis)
+    pitch = cfg.finger_pitch + jax.random.uniform(rng, (), minval=-0.15, maxval=0.15)
+    x = jnp.cos(pitch) * axis - jnp.sin(pitch) * jnp.array([0.0, 0.0, 1.0])
+    y = jnp.cross(jnp.array([0.0, 0.0, 1.0]), axis)
+    p = toy_p.at[2].set(jnp.maximum(toy_p[2], 0.021))
+    return p, _frame(x, y)
+
+  def _rim_grasp(self, es: EnvState, hand, rng):
+    env, cfg = self.env, self.cfg
+    d = es.data
+    c = d.xpos[env.bowl_body]
+    k1, k2 = jax.random.split(rng)
+    r = _horizontal(env.rest_pos[hand] - c)
+    ang = jax.random.uniform(k1, (), minval=-0.5, maxval=0.5)
+    ca, sa = jnp.cos(ang), jnp.sin(ang)
+    r = jnp.array([ca * r[0] - sa * r[1], sa * r[0] + ca * r[1], 0.0])
+    z = jnp.array([0.0, 0.0, 1.0])
+    t = jnp.cross(z, r)
+    t = jnp.where(jnp.dot(t[:2], (c - env.rest_pos[hand])[:2]) < 0, -t, t)
+    pitch = cfg.rim_pitch + jax.random.uniform(k2, (), minval=-0.15, maxval=0.15)
+    x = jnp.cos(pitch) * t - jnp.sin(pitch) * z
+    p = c + env.rim_radius[es.bowl] * r + (env.rim_z[es.bowl] - cfg.rim_depth) * z
+    return p, _frame(x, r), r
+
+  def _next_phase(self, x: HumanExpertState, es: EnvState, phase) -> HumanExpertState:
+    env, cfg = self.env, self.cfg
+    rng, k_t, k_b, k_n, k_g, k_p, k_h = jax.random.split(x.rng, 7)
+    d = es.data
+    toy_p, bowl_p = d.xpos[env.toy_body], d.xpos[env.bowl_body]
+    # Which hand: the one nearer (in y) the toy / the bowl, chosen when its part of the cycle begins.
+    toy_hand = jnp.where(phase == PHASE["reach_toy"], (toy_p[1] < 0).astype(jnp.int32), x.toy_hand)
+    bowl_hand = jnp.where(phase == PHASE["reach_rim"], (bowl_p[1] < -0.1).astype(jnp.int32),
+                          x.bowl_hand)
+    noise = jax.random.normal(k_n, (3,)) * cfg.pos_noise * jnp.array([1.0, 1.0, 0.3])
+    up = jnp.array([0.0, 0.0, 1.0])
+    g_p, g_R = self._toy_grasp(es, toy_hand, k_g)
+    r_p, r_R, r_dir = self._rim_grasp(es, bowl_hand, k_g)
+    anchor_p = jnp.where(phase == PHASE["reach_rim"], r_p, x.anchor_p)
+    anchor_R = jnp.where(phase == PHASE["reach_rim"], r_R, x.anchor_R)
+    pour = jnp.where(phase == PHASE["pour"],
+                     jax.random.uniform(k_p, (), minval=cfg.pour_angle[0], maxval=cfg.pour_angle[1]),
+                     x.pour)
+    # The busy hand's waypoint of each phase.
+    hb = bowl_hand
+    lift_p = anchor_p.at[2].set(cfg.lift_z)
+    # Tip about the rim's tangent so that the bowl swings down and away from the hand.
+    tangent = jnp.cross(up, _horizontal(anchor_p - bowl_p.at[2].set(anchor_p[2])))
+    R_tip = geometry.axis_angle_to_mat(tangent, -pour) @ x.lift_R
+    wp = {
+        "reach_toy": (g_p + cfg.above * up + noise, g_R),
+        "descend_toy": (g_p + noise * jnp.array([0.3, 0.3, 0.0]), g_R),
+        "pinch_toy": (x.p1[toy_hand], x.R1[toy_hand]),
+        "carry_toy": (bowl_p + (env.rim_z[es.bowl] + cfg.drop_height) * up + 2 * noise,
+                      x.R1[toy_hand]),
+        "drop_toy": (x.p1[toy_hand], x.R1[toy_hand]),
+        "reach_rim": (r_p + cfg.above * up + noise * jnp.array([1.0, 1.0, 0.0]), r_R),
+        "descend_rim": (anchor_p, anchor_R),
+        "pinch_rim": (x.p1[hb], x.R1[hb]),
+        "lift_bowl": (lift_p, anchor_R),
+        "pour": (lift_p, R_tip),
+        "pour_hold": (lift_p, R_tip),
+        "unpour": (lift_p, x.lift_R),
+        "lower_bowl": (anchor_p + jnp.array([0.0, 0.0, 0.004]), anchor_R),
+        "release_rim": (x.p1[hb], x.R1[hb]),
+        "retreat": (env.rest_pos[hb], self.rest_R[hb]),
+    }
+    ps = jnp.stack([wp[n][0] for n, *_ in PHASES])
+    Rs = jnp.stack([wp[n][1] for n, *_ in PHASES])
+    p_busy, R_busy = ps[phase], Rs[phase]
+    busy = jnp.where(MOVER[phase] == TOY_HAND, toy_hand, bowl_hand)
+    # Every other hand goes (back) to rest unless it holds something mid-task.
+    sway = jax.random.normal(k_h, (2, 3)) * 0.008
+    p1 = env.rest_pos + sway
+    R1 = self.rest_R
+    p1 = p1.at[busy].set(p_busy)
+    R1 = R1.at[busy].set(R_busy)
+    # During the pick the bowl hand stays where it is if it still rests; likewise the toy hand
+    # keeps its last pose while the bowl hand works, unless it is the same hand.
+    scale = jax.random.uniform(k_t, (), minval=cfg.timing_jitter[0], maxval=cfg.timing_jitter[1])
+    dur = jnp.maximum(1, jnp.round(DURATIONS[phase] * scale / cfg.speed / self.dt)).astype(jnp.int32)
+    bend = jax.random.normal(k_b, (2, 3)) * cfg.bend * jnp.array([0.5, 0.5, 0.0])
+    bend = bend.at[:, 2].set(jnp.abs(jax.random.normal(k_b, (2,))) * cfg.bend)
+    bend = jnp.where(BENDS[phase], bend, 0.0) * (jnp.arange(2) == busy)[:, None]
+    f1 = jnp.full((2,), RELAXED).at[busy].set(FINGERS[phase])
+    # A hand that keeps holding (the toy while the bowl hand starts) is not forced open.
+    lift_R = jnp.where(phase == PHASE["lift_bowl"], anchor_R, x.lift_R)
+    return x.replace(phase=phase, t0=es.t, dur=dur, p0=x.p_cmd, R0=x.R_cmd, p1=p1, R1=R1, bend=bend,
+                     f0=x.f1, f1=f1, toy_hand=toy_hand, bowl_hand=bowl_hand, anchor_p=anchor_p,
+                     anchor_R=anchor_R, lift_R=lift_R, pour=pour, rng=rng)
+
+  # ---- control ---------------------------------------------------------------------------------
+  def init(self, es: EnvState, rng) -> HumanExpertState:
+    env = self.env
+    k0, k1 = jax.random.split(rng)
+    p = env.rest_pos
+    R = self.rest_R
+    x = HumanExpertState(
+        phase=jnp.int32(0), t0=es.t, dur=jnp.int32(1), p0=p, R0=R, p1=p, R1=R,
+        bend=jnp.zeros((2, 3)), f0=jnp.full((2,), RELAXED), f1=jnp.full((2,), RELAXED), p_cmd=p,
+        R_cmd=R, toy_hand=jnp.int32(1), bowl_hand=jnp.int32(1), anchor_p=p[1], anchor_R=R[1],
+        lift_R=R[1], pour=jnp.float32(1.9),
+        gaze=es.data.xpos[env.toy_body],
+        head_phase=jax.random.uniform(k0, (5,), minval=0.0, maxval=2 * jnp.pi),
+        rng=k1, cycles=jnp.int32(0))
+    return self._next_phase(x, es, jnp.int32(0))
+
+  def start_pose(self):
+    """(2, 3), (2, 4) hand positions and quaternions to reset the env with."""
+    return self.env.rest_pos, geometry.mat_to_quat(self.rest_R)
+
+  def act(self, x: HumanExpertState, es: EnvState):
+    """One control step -> (new expert state, action dict for HumanEnv.step, T_world_upright
+    (4, 4) of the head's RGB view at this step)."""
+    env = self.env
+    s = (es.t - x.t0 + 1).astype(jnp.float32) / x.dur.astype(jnp.float32)
+    a = _min_jerk(s)
+    via = jnp.sin(jnp.pi * jnp.clip(s, 0.0, 1.0))
+    p = x.p0 + a * (x.p1 - x.p0) + via * x.bend
+    R = jax.vmap(lambda r0, r1: _slerp_R(r0, r1, a))(x.R0, x.R1)
+    f = x.f0 + jnp.clip(s * 1.5, 0.0, 1.0) * (x.f1 - x.f0)
+    action = dict(pos=p, quat=geometry.mat_to_quat(R), finger=f)
+    x = x.replace(p_cmd=p, R_cmd=R)
+    head, x = self._head(x, es)
+
+    done = es.t + 1 - x.t0 >= x.dur
+    nxt = x.phase + 1
+    d = es.data
+    # A toy that did not come up with the fingers is approached again.
+    toy_z = d.xpos[env.toy_body][2]
+    missed = (x.phase == PHASE["carry_toy"]) & (s > 0.4) & (toy_z < env.toy_rest_z[es.toy] + 0.02)
+    # A toy that missed the bowl is picked again instead of pouring an empty bowl.
+    in_bowl = bowl_task.toy_in_bowl(d.xpos[env.toy_body], d.xpos[env.bowl_body],
+                                    d.xmat[env.bowl_body].reshape(3, 3), env.rim_radius[es.bowl],
+                                    env.rim_z[es.bowl])
+    missed_bowl = (x.phase == PHASE["drop_toy"]) & ~in_bowl
+    restart = missed | (done & missed_bowl)
+    nxt = jnp.where(restart, PHASE["reach_toy"], nxt)
+    wrapped = nxt >= len(PHASES)
+    nxt = jnp.where(wrapped, 0, nxt)
+    x = x.replace(cycles=x.cycles + (done & wrapped).astype(jnp.int32))
+    go = done | missed
+    x_next = self._next_phase(x.replace(t0=es.t + 1), es.replace(t=es.t + 1), nxt)
+    x = jax.tree.map(lambda a_, b_: jnp.where(go, a_, b_), x_next, x)
+    return x, action, head
+
+  def _head(self, x: HumanExpertState, es: EnvState):
+    cfg = self.cfg
+    t = es.t.astype(jnp.float32) * self.dt
+    busy = jnp.where(MOVER[x.phase] == TOY_HAND, x.toy_hand, x.bowl_hand)
+    target = cfg.gaze_lead * x.p1[busy] + (1 - cfg.gaze_lead) * x.p_cmd[busy]
+    target = target.at[2].set(target[2] * 0.5)  # look at the work, not at the hand's back
+    k = 1.0 - jnp.exp(-self.dt / cfg.gaze_tau)
+    gaze = x.gaze + k * (target - x.gaze)
+    ph = x.head_phase
+    drift = cfg.drift * jnp.array([jnp.sin(2 * jnp.pi * 0.11 * t + ph[0]),
+                                   jnp.sin(2 * jnp.pi * 0.17 * t + ph[1]),
+                                   0.4 * jnp.sin(2 * jnp.pi * 0.13 * t + ph[2])])
+    bob = cfg.bob * jnp.array([0.0, 0.5 * jnp.sin(2 * jnp.pi * 0.9 * t + ph[3]),
+                               jnp.sin(2 * jnp.pi * 1.8 * t + ph[4])])
+    eye = jnp.asarray(cfg.eye) + drift + bob
+    # Half of the gaze's sideways turn is the head's own translation (people lean toward the work).
+    eye = eye.at[1].add(0.25 * (gaze[1] - eye[1]))
+    return aria_camera.look_at_upright(eye, gaze), x.replace(gaze=gaze)
+
+
+def episode(env: HumanEnv, expert: HumanExpert, rng, steps: int):
+  """One seeded episode of `steps` control steps -> (final env state, expert state)."""
+  k_env, k_expert = jax.random.split(rng)
+  pos, quat = expert.start_pose()
+  s = env.reset(k_env, pos, quat)
+  x = expert.init(s, k_expert)
+
+  def body(c, _):
+    s, x = c
+    x, a, _ = expert.act(x, s)
+    return (env.step(s, a), x), None
+
+  (s, x), _ = jax.lax.scan(body, (s, x), None, length=steps)
+  return s, x

@@ -1,0 +1,231 @@
+"""Recording the simulated human as a person wearing Aria glasses would hand it in.
+
+Per episode `<name>` (= episode_%06d) under the output folder (data_pipelines/aria/recording.py):
+  <name>.mp4 + <name>_rgb_timestamps.csv   raw (sideways) fisheye RGB at 30 fps, device clock
+  <name>_device_calibration.json          camera-rgb: Fisheye624 intrinsics and T_device_rgb
+  mps_<name>_vrs/slam/closed_loop_trajectory.csv        T_world_device at 120 Hz, every column
+  mps_<name>_vrs/hand_tracking/wrist_and_palm_poses.csv v2 (with normals), 30 Hz, device frame
+  mps_<name>_vrs/hand_tracking/hand_tracking_results.csv 21 landmarks + wrist pose, 30 Hz
+  <name>_episode.json                     simulator's record: task, seed, scene, points, times
+The closed-loop trajectory is written last: a recording with it is complete (a rerun skips it).
+
+Hand tracking as MPS reports it: each hand's points carry tracking noise (a slowly varying offset
+per hand plus per-point jitter); a hand whose palm is outside the lens's image circle (or behind
+the camera), and short random dropouts, is written as confidence -1 with zeros.
+
+Clock: the device clock starts at 1 s; control step j is at round(j * 1e9 / 120) ns, frame k at
+control step 4k (30 fps). MPS files are in microseconds.
+"""
+
+from __future__ import annotations
+
+import json
+import pathlib
+import shutil
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from data_pipelines.aria import rotations, synthetic
+from data_pipelines.aria.atomic_file import write_text_atomic
+from data_pipelines.aria.calibration import write_device_calibration
+from data_pipelines.aria.hand_tracking_results import (HandTrackingResults, WRIST_LANDMARK,
+                                                       write_hand_tracking_results, PALM_LANDMARK)
+from data_pipelines.aria.recording_writer import recording_layout
+from data_pipelines.aria.rgb_video import RgbVideoWriter
+from data_pipelines.aria.trajectory import trajectory_from_poses, write_trajectory
+from data_pipelines.aria.wrist_and_palm import WristAndPalmPoses, write_wrist_and_palm_poses
+from egomimic_jax import geometry
+from egomimic_jax.sim import aria_camera, human_env, human_expert, objects, render
+
+T0_NS = 1_000_000_000
+FRAME_EVERY = 4  # control steps (120 Hz) per RGB frame (30 fps)
+
+
+def episode_name(i: int) -> str:
+  return f"episode_{i:06d}"
+
+
+def is_complete(out: pathlib.Path, i: int) -> bool:
+  return recording_layout(out, episode_name(i)).closed_loop_trajectory.is_file()
+
+
+class HumanCollector:
+  """Batched simulation and recording of human episodes (config: bowl.py's env and collect.hand)."""
+
+  def __init__(self, cfg):
+    self.cfg = cfg
+    h = cfg.collect.hand
+    ecfg = human_env.HumanEnvConfig(episode_s=h.episode_s, scene_variant=h.scene_variant)
+    self.env = human_env.make(ecfg)
+    self.expert = human_expert.HumanExpert(self.env)
+    self.calib = synthetic.aria_rgb_calibration(int(h.rgb_size))
+    self.T_device_rgb = np.asarray(self.calib.T_device_camera, np.float64)
+    size = int(h.rgb_size)
+    self.fisheye = aria_camera.fisheye_rays(self.calib.params, size, size, self.calib.valid_radius)
+    self.rm = render.build(self.env.mj_model, size, size)
+    self.chunk = int(round(h.chunk_s * self.env.cfg.control_hz))
+    steps = self.env.cfg.episode_steps
+    if self.chunk % FRAME_EVERY or steps % self.chunk:
+      raise ValueError(f"collect.hand.chunk_s={h.chunk_s}: expected a multiple of 1/30 s dividing "
+                       f"the episode's {h.episode_s} s")
+    self._init = jax.jit(jax.vmap(self._init_one))
+    self._run = jax.jit(jax.vmap(self._chunk_one), donate_argnums=0)
+
+  def _init_one(self, key):
+    k1, k2 = jax.random.split(key)
+    pos, quat = self.expert.start_pose()
+    s = self.env.reset(k1, pos, quat)
+    return s, self.expert.init(s, k2)
+
+  def _chunk_one(self, carry):
+    env, expert = self.env, self.expert
+
+    def frame_block(c, _):
+      s, x = c
+      heads = []
+      obs0, rgb = None, None
+      for k in range(FRAME_EVERY):
+        x, a, T_up = expert.act(x, s)
+        T_rgb = aria_camera.T_world_rgb_from_upright(T_up)
+        if k == 0:
+          geoms = render.geoms_from_data(s.data, s.fields["geom_size"], s.fields["geom_rgba"])
+          rgb, _ = aria_camera.render_fisheye(self.rm, self.fisheye, geoms, T_rgb, s.light)
+          obs0 = env.observe(s)
+        heads.append(T_rgb)
+        s = env.step(s, a)
+      out = dict(rgb=rgb, T_world_rgb=jnp.stack(heads), landmarks=obs0["landmarks"],
+                 T_world_wrist=obs0["T_world_wrist"], t=s.t - FRAME_EVERY)
+      return (s, x), out
+
+    return jax.lax.scan(frame_block, carry, None, length=self.chunk // FRAME_EVERY)
+
+  # ---- host side -------------------------------------------------------------------------------
+  def collect(self, ids, out: pathlib.Path, seed: int, n_real: int | None = None, bar=None):
+    """Simulates episodes `ids` as one batch; writes the first `n_real` -> their points."""
+    n_real = len(ids) if n_real is None else n_real
+    env = self.env
+    keys = jnp.stack([jax.random.fold_in(jax.random.key(seed + 7919), i) for i in ids])
+    carry = self._init(keys)
+    scene_info = jax.device_get(dict(
+        toy=carry[0].toy, bowl=carry[0].bowl,
+        bowl_pose=carry[0].data.qpos[:, env.bowl_qadr:env.bowl_qadr + 7],
+        toy_pose=carry[0].data.qpos[:, env.toy_qadr:env.toy_qadr + 7]))
+    names = [episode_name(i) for i in ids[:n_real]]
+    layouts = [recording_layout(out, n) for n in names]
+    writers = [RgbVideoWriter(l.video, fps=30.0) for l in layouts]
+    for w in writers:
+      w.__enter__()
+    tracks = [dict(T_world_rgb=[], landmarks=[], T_world_wrist=[], frame_step=[]) for _ in names]
+    n_chunks = env.cfg.episode_steps // self.chunk
+    try:
+      for _ in range(n_chunks):
+        carry, rec = self._run(carry)
+        rec = jax.device_get(rec)
+        for b, w in enumerate(writers):
+          for k in range(rec["rgb"].shape[1]):
+            step = int(rec["t"][b, k])
+            w.write(rec["rgb"][b, k], T0_NS + round(step * 1e9 / env.cfg.control_hz))
+          tr = tracks[b]
+          tr["T_world_rgb"].append(rec["T_world_rgb"][b].reshape(-1, 4, 4))
+          tr["landmarks"].append(rec["landmarks"][b])
+          tr["T_world_wrist"].append(rec["T_world_wrist"][b])
+          tr["frame_step"].append(rec["t"][b])
+        if bar is not None:
+          bar.n = round(bar.n + n_real / n_chunks, 6)
+          bar.refresh()
+      for w in writers:
+        w.__exit__(None, None, None)
+    except BaseException as e:
+      for w in writers:
+        w.__exit__(type(e), e, None)
+      raise
+    s, x = jax.device_get(carry)
+    points = []
+    for b, (i, lay) in enumerate(zip(ids[:n_real], layouts)):
+      tr = {k: np.concatenate(v) for k, v in tracks[b].items()}
+      rng = np.random.default_rng([seed, i])
+      self._write_mps(lay, tr, rng)
+      pts = int(s.task.points[b])
+      points.append(pts)
+      h = self.cfg.collect.hand
+      meta = dict(
+          sim=True, embodiment="hand", task=self.cfg.task, episode=int(i), seed=int(seed),
+          control_hz=float(env.cfg.control_hz), rgb_fps=30.0, episode_s=float(env.cfg.episode_s),
+          collection_time_s=float(env.cfg.episode_s + h.reset_overhead_s), points=pts,
+          n_filled=int(s.task.n_filled[b]), n_emptied=int(s.task.n_emptied[b]),
+          blowup=bool(s.blowup[b]), cycles=int(x.cycles[b]),
+          scene=dict(variant=env.cfg.scene_variant,
+                     toy=objects.TOYS[int(scene_info["toy"][b])].name,
+                     bowl=objects.BOWLS[int(scene_info["bowl"][b])].name,
+                     toy_pose=scene_info["toy_pose"][b].tolist(),
+                     bowl_pose=scene_info["bowl_pose"][b].tolist()))
+      write_text_atomic(lay.video.parent / f"{lay.name}_episode.json", json.dumps(meta, indent=1))
+      # The trajectory last: its presence marks the recording complete.
+      write_trajectory(lay.closed_loop_trajectory, self._trajectory(tr))
+    return points
+
+  def _trajectory(self, tr):
+    T_world_device = tr["T_world_rgb"] @ np.linalg.inv(self.T_device_rgb)
+    steps = np.arange(len(T_world_device))
+    t_us = (T0_NS + np.round(steps * 1e9 / self.env.cfg.control_hz).astype(np.int64)) // 1000
+    return trajectory_from_poses(t_us, T_world_device, utc_start_ns=1_765_000_000_000_000_000)
+
+  def _write_mps(self, lay, tr, rng):
+    """Hand tracking files at the RGB frame times, in the device frame, with noise and dropouts."""
+    h = self.cfg.collect.hand
+    steps = tr["frame_step"]
+    T_world_device = tr["T_world_rgb"][steps] @ np.linalg.inv(self.T_device_rgb)  # (F, 4, 4)
+    T_device_world = np.linalg.inv(T_world_device)
+    n = len(steps)
+    lm = tr["landmarks"].astype(np.float64)  # (F, 2, 21, 3) world
+    # Noise: an AR(1) offset per hand (correlation time ~0.3 s) plus per-point jitter.
+    offset = np.zeros((n, 2, 3))
+    a = np.exp(-1 / (0.3 * 30))
+    e = rng.normal(0, h.tracking_noise * np.sqrt(1 - a * a), (n, 2, 3))
+    for k in range(n):
+      offset[k] = (a * offset[k - 1] if k else 0) + e[k]
+    lm_noisy = lm + offset[:, :, None] + rng.normal(0, h.tracking_noise / 2, lm.shape)
+    lm_dev = np.einsum("fij,fhlj->fhli", T_device_world[:, :3, :3], lm_noisy) + T_device_world[:, None, None, :3, 3]
+    T_dev_wrist = T_device_world[:, None] @ tr["T_world_wrist"].astype(np.float64)
+    T_dev_wrist[:, :, :3, 3] += np.einsum("fij,fhj->fhi", T_device_world[:, :3, :3], offset)
+    # Visibility: the palm in front of the RGB camera and inside the image circle (with a margin).
+    T_rgb_world = np.linalg.inv(tr["T_world_rgb"][steps])
+    palm_rgb = np.einsum("fij,fhj->fhi", T_rgb_world[:, :3, :3], lm[:, :, PALM_LANDMARK]) \
+        + T_rgb_world[:, None, :3, 3]
+    uv = np.asarray(geometry.fisheye624_project(jnp.asarray(palm_rgb, jnp.float32),
+                                                jnp.asarray(self.calib.params, jnp.float32)))
+    r = np.linalg.norm(uv - self.calib.params[1:3], axis=-1)
+    visible = (palm_rgb[..., 2] > 0.05) & (r < 0.92 * self.calib.valid_radius)
+    drop = np.zeros((n, 2), bool)
+    for hand in range(2):
+      k = 0
+      while k < n:
+        if rng.random() < h.dropout_rate:
+          drop[k:k + rng.integers(1, 6), hand] = True
+          k += 6
+        k += 1
+    valid = visible & ~drop
+    conf = np.where(valid, rng.uniform(0.6, 1.0, (n, 2)), -1.0)
+    t_us = (T0_NS + np.round(steps * 1e9 / self.env.cfg.control_hz).astype(np.int64)) // 1000
+    # Palm normal: out of the palm, i.e. against the hand frame's z (the back of the hand).
+    normal = -T_dev_wrist[:, :, :3, 2]
+    zero = lambda v: np.where(valid.reshape(n, 2, *([1] * (v.ndim - 2))), v, 0.0)
+    T_dev_wrist = np.where(valid[..., None, None], T_dev_wrist, np.eye(4))
+    write_wrist_and_palm_poses(lay.wrist_and_palm_poses, WristAndPalmPoses(
+        t_us, conf, zero(lm_dev[:, :, WRIST_LANDMARK]), zero(lm_dev[:, :, PALM_LANDMARK]),
+        zero(normal), zero(normal)))
+    write_hand_tracking_results(lay.hand_tracking_results, HandTrackingResults(
+        t_us, conf, zero(lm_dev), T_dev_wrist, zero(normal), zero(normal)))
+    write_device_calibration(lay.device_calibration, [self.calib])
+
+
+def remove_partial(out: pathlib.Path, i: int) -> None:
+  """Removes what an interrupted run left of episode i (a recording without its trajectory)."""
+  lay = recording_layout(out, episode_name(i))
+  shutil.rmtree(lay.mps_dir, ignore_errors=True)
+  for p in (lay.video, lay.rgb_timestamps, lay.device_calibration,
+            lay.video.parent / f"{lay.name}_episode.json"):
+    if p.exists():
+      p.unlink()
