@@ -6,11 +6,12 @@
 as experiments.collect resolves it) whose `task` field picks the builder config, or the task name
 itself (`--config=bowl`). Output, under --out (a TFDS data_dir):
 
-  <out>/robot_dataset/<task>/1.0.0/   array_record shards, dataset_info.json, features.json
+  <out>/robot_dataset/<task>/1.1.0/   array_record shards, dataset_info.json, features.json
                                      norm_stats.json    train-split statistics (NormStats)
                                      calibration.json   the rig calibration the steps were made with
                                      build_report.json  episodes read / skipped (with the error),
-                                                        steps per split, zlib bytes per frame,
+                                                        steps per split, zlib bytes per frame
+                                                        (head, wrist, head mask),
                                                         bytes on disk (and per step)
 
 The dataset is built in a temporary folder beside its final place and renamed at the end, so a
@@ -96,6 +97,7 @@ def build(robot_dir, out, task: str = "bowl",
     frames = max(r["steps"], 1)
     r["head_bytes_per_frame"] = r.pop("head_frame_bytes") / frames
     r["wrist_bytes_per_frame"] = r.pop("wrist_frame_bytes") / frames / 2
+    r["mask_bytes_per_frame"] = r.pop("mask_frame_bytes") / frames
     r["dataset_bytes"] = sum(p.stat().st_size for p in built.iterdir() if p.is_file())
     r["dataset_bytes_per_step"] = r["dataset_bytes"] / frames
     r["dataset_dir"] = str(final)
@@ -121,8 +123,9 @@ def main(argv=None) -> int:
   a = p.parse_args(argv)
   report = build(a.robot, a.out, resolve_task(a.config), a.val_fraction)
   brief = {k: report[k] for k in ("episodes_read", "episodes_skipped", "steps", "steps_per_split",
-                                  "head_bytes_per_frame", "wrist_bytes_per_frame", "dataset_bytes",
-                                  "dataset_bytes_per_step", "dataset_dir")}
+                                  "head_bytes_per_frame", "wrist_bytes_per_frame",
+                                  "mask_bytes_per_frame", "dataset_bytes", "dataset_bytes_per_step",
+                                  "dataset_dir")}
   print(json.dumps(brief, indent=1))
   for s in report["skipped"]:
     print(f"skipped {s['file']}: {s['error']}", file=sys.stderr)

@@ -10,6 +10,10 @@ Layout: one record per observation step, every feature a flat `Tensor`:
   images/head         (H, W, 3) uint8 zlib  head camera, undistorted pinhole (the calibration's K)
   images/left_wrist   (h, w, 3) uint8 zlib
   images/right_wrist  (h, w, 3) uint8 zlib
+  masks/head          (H, W) uint8 zlib     0/1 kinematic mask of both arms in images/head
+  line/head           (2, 2, 2) float32     per arm (left, right) the overlay line's endpoints
+                                            (u, v) px in images/head: gripper, then elbow keypoint
+  line/valid          (2,) bool             the line's endpoints lie in front of the camera
   proprio             (20,) float32         unnormalized (schema.ROBOT_PROPRIO)
   pose_actions        (100, 6) float32      unnormalized, head-camera frame of this step
   pose_mask           (100, 2) bool
@@ -22,10 +26,16 @@ Layout: one record per observation step, every feature a flat `Tensor`:
 Why per step and not per episode: training samples single steps uniformly at random, so a record
 must be the unit a batch is made of. A whole-episode record would decode (zlib) every frame of the
 episode to use one; nested `Dataset` features come back as lazy per-step sources, slow to index
-(DESIGN.md 5). A per-step record is one array_record read plus three small zlib inflates. The action
+(DESIGN.md 5). A per-step record is one array_record read plus four small zlib inflates. The action
 chunks are stored precomputed (8 KB a step) so the loader does no geometry. Image sizes are
 dynamic in the features (the shape is stored per record), so one config serves every resolution a
 collection is rendered at.
+
+Masks and lines (data_pipelines/robot_masks.py) are what the methods' visual modes need
+(masking.VISUAL_MODES); the loader draws them, so one dataset serves every mode. They come from
+forward kinematics of the joints at each head frame's capture time and the calibration's
+T_camera_base, in the undistorted image's K. A 0/1 mask inflates from a few hundred bytes: far
+less than storing a masked and a line-overlaid copy of every frame.
 
 Steps without a valid head frame (before the first frame, or a dropped-frame gap; reader.py) are not
 observations and are left out; their actions still appear in the chunks of earlier steps.
@@ -50,6 +60,7 @@ import numpy as np
 import tensorflow_datasets as tfds
 from etils import epath
 
+from data_pipelines import robot_masks
 from data_pipelines.aloha import reader
 from data_pipelines.aloha.rig_calibration import RigCalibration, read_rig_calibration
 from data_pipelines.errors import RecordingError
@@ -117,10 +128,17 @@ def _image():
   return tfds.features.Tensor(shape=(None, None, 3), dtype=np.uint8, encoding="zlib")
 
 
+def _mask():
+  return tfds.features.Tensor(shape=(None, None), dtype=np.uint8, encoding="zlib")
+
+
 def features() -> tfds.features.FeaturesDict:
   C = schema.CHUNK
   return tfds.features.FeaturesDict({
       "images": {"head": _image(), "left_wrist": _image(), "right_wrist": _image()},
+      "masks": {"head": _mask()},
+      "line": {"head": tfds.features.Tensor(shape=(2, 2, 2), dtype=np.float32),
+               "valid": tfds.features.Tensor(shape=(2,), dtype=np.bool_)},
       "proprio": tfds.features.Tensor(shape=(schema.ROBOT_PROPRIO,), dtype=np.float32),
       "pose_actions": tfds.features.Tensor(shape=(C, schema.POSE_DIM), dtype=np.float32),
       "pose_mask": tfds.features.Tensor(shape=(C, 2), dtype=np.bool_),
@@ -142,6 +160,7 @@ class EpisodeSteps:
   dropped_steps: int
   head_bytes: int  # zlib bytes of the episode's head frames, as stored
   wrist_bytes: int  # zlib bytes of both wrists' frames, as stored
+  mask_bytes: int  # zlib bytes of the episode's head masks, as stored
 
 
 def episode_steps(path, cal: RigCalibration, task: str | None = None) -> EpisodeSteps:
@@ -155,32 +174,45 @@ def episode_steps(path, cal: RigCalibration, task: str | None = None) -> Episode
   wrists = [ep.images[k] for k in reader.WRISTS]
   eid = episode_id(path)
   keep = np.flatnonzero(ep.head_valid)
-  undist = {}  # head frames shared by several steps are undistorted once
-  examples, head_bytes, wrist_bytes = [], 0, 0
+  frames = np.unique(ep.head_index[keep])  # head frames shared by several steps are done once
+  slot = {int(hi): k for k, hi in enumerate(frames)}
+  q_frames = robot_masks.frame_joints(ep.qpos, ep.timestamp_ns, ep.head_timestamp_ns[frames])
+  masks, lines, line_valid = robot_masks.episode_masks(q_frames, cal.T_camera_base, cal.K,
+                                                       cal.height, cal.width)
+  undist = {}
+  examples, head_bytes, wrist_bytes, mask_bytes = [], 0, 0, 0
   for t in keep:
     hi = int(ep.head_index[t])
+    f = slot[hi]
     if hi not in undist:
       undist[hi] = undistort(head[hi], cal)
     images = {"head": undist[hi], "left_wrist": wrists[0][t], "right_wrist": wrists[1][t]}
     # The same level TFDS compresses with, so the report gives the bytes a frame costs on disk.
     head_bytes += len(zlib.compress(images["head"].tobytes()))
     wrist_bytes += sum(len(zlib.compress(images[k].tobytes())) for k in schema.WRIST_CAMERAS)
+    mask_bytes += len(zlib.compress(masks[f].tobytes()))
     examples.append((f"{eid}_{t}", {
-        "images": images, "proprio": proprio[t], "pose_actions": ch.pose[t],
-        "pose_mask": ch.pose_mask[t], "joint_actions": ch.joints[t], "joint_mask": ch.joint_mask[t],
+        "images": images, "masks": {"head": masks[f]},
+        "line": {"head": lines[f], "valid": line_valid[f]}, "proprio": proprio[t],
+        "pose_actions": ch.pose[t], "pose_mask": ch.pose_mask[t], "joint_actions": ch.joints[t],
+        "joint_mask": ch.joint_mask[t],
         "timestamp_ns": ep.timestamp_ns[t], "episode_id": eid, "step": np.int32(t)}))
   stats_fields = {"proprio": proprio[keep], "pose_actions": ch.pose[keep],
                   "pose_mask": ch.pose_mask[keep], "joint_actions": ch.joints[keep],
                   "joint_mask": ch.joint_mask[keep]}
   return EpisodeSteps(pathlib.Path(path), examples, stats_fields, ep.num_steps - len(keep),
-                      head_bytes, wrist_bytes)
+                      head_bytes, wrist_bytes, mask_bytes)
 
 
 class RobotDataset(tfds.core.GeneratorBasedBuilder):
   """Robot episodes, one record per step (module docstring). Build with data_pipelines.build."""
 
-  VERSION = tfds.core.Version("1.0.0")
-  RELEASE_NOTES = {"1.0.0": "Per-step records: zlib uint8 images, precomputed 100-step chunks."}
+  VERSION = tfds.core.Version("1.1.0")
+  RELEASE_NOTES = {
+      "1.0.0": "Per-step records: zlib uint8 images, precomputed 100-step chunks.",
+      "1.1.0": "masks/head (zlib uint8 0/1 kinematic arm mask), line/head and line/valid (the "
+               "overlay line per arm) for the visual modes; the loader draws them.",
+  }
   BUILDER_CONFIGS = [RobotConfig(name="bowl", task="bowl",
                                  description="Bowl task: put the toy in the bowl and pour it out.")]
   MANUAL_DOWNLOAD_INSTRUCTIONS = (
@@ -203,7 +235,7 @@ class RobotDataset(tfds.core.GeneratorBasedBuilder):
                        steps_per_split={s: 0 for s in SPLITS},
                        episodes_per_split={s: 0 for s in SPLITS},
                        steps_without_head_frame=0, head_frame_bytes=0, wrist_frame_bytes=0,
-                       episodes={})
+                       mask_frame_bytes=0, episodes={})
     super().__init__(**kwargs)
 
   def _info(self) -> tfds.core.DatasetInfo:
@@ -239,6 +271,7 @@ class RobotDataset(tfds.core.GeneratorBasedBuilder):
       r["steps_without_head_frame"] += ep.dropped_steps
       r["head_frame_bytes"] += ep.head_bytes
       r["wrist_frame_bytes"] += ep.wrist_bytes
+      r["mask_frame_bytes"] += ep.mask_bytes
       r["episodes"][f.name] = {"episode_id": episode_id(f), "split": split,
                                "steps": len(ep.examples)}
       if split == "train":

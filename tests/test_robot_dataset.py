@@ -1,16 +1,20 @@
-"""Robot TFDS dataset: build from ALOHA files, read back without TensorFlow, stats, skips."""
+"""Robot TFDS dataset: build from ALOHA files, read back without TensorFlow, stats, skips, the
+stored kinematic masks and overlay lines."""
 
 import dataclasses
 import json
 import sys
 
+import jax
 import numpy as np
 import pytest
 import tensorflow_datasets as tfds
 
 import robot_collection as rc
-from data_pipelines import build, robot_dataset
-from egomimic_jax.data import schema
+from data_pipelines import build, robot_dataset, robot_masks
+from data_pipelines.aloha import reader
+from egomimic_jax.data import masking, schema
+from egomimic_jax.robots import viperx
 from egomimic_jax.data.normalization import NormStats, StatsAccumulator
 
 
@@ -38,6 +42,9 @@ def test_reads_back_with_data_source_in_schema_shapes(built):
   assert r["images"]["head"].shape == (*rc.HEAD_HW, 3) and r["images"]["head"].dtype == np.uint8
   for cam in schema.WRIST_CAMERAS:
     assert r["images"][cam].shape == (*rc.WRIST_HW, 3) and r["images"][cam].dtype == np.uint8
+  assert r["masks"]["head"].shape == rc.HEAD_HW and r["masks"]["head"].dtype == np.uint8
+  assert r["line"]["head"].shape == (2, 2, 2) and r["line"]["head"].dtype == np.float32
+  assert r["line"]["valid"].shape == (2,) and r["line"]["valid"].dtype == np.bool_
   assert {int(ds[i]["episode_id"]) for i in range(len(ds))} == {
       robot_dataset.episode_id(n) for n in names["train"]}
   val = tfds.data_source("robot_dataset/bowl", data_dir=str(root / "tfds"), split="validation")
@@ -88,6 +95,7 @@ def test_corrupt_episode_is_skipped_and_reported(built):
   assert "truncated" in saved["skipped"][0]["error"] or "complete" in saved["skipped"][0]["error"]
   assert saved["steps"] == 3 * rc.T and saved["dataset_bytes"] > 0
   assert 0 < saved["head_bytes_per_frame"] and 0 < saved["wrist_bytes_per_frame"]
+  assert 0 < saved["mask_bytes_per_frame"] < saved["head_bytes_per_frame"]
 
 
 def test_failed_build_leaves_no_dataset(tmp_path):
@@ -129,3 +137,41 @@ def test_cli_builds_and_prints_the_report(tmp_path, capsys):
   d = build.dataset_dir(tmp_path / "o", "bowl")
   assert out["dataset_dir"] == str(d)
   assert (d / "calibration.json").read_text() == (tmp_path / "c" / "calibration.json").read_text()
+
+
+def test_stored_masks_and_lines_follow_the_kinematics(built):
+  """Each record's mask is masking.robot_mask, and its line the projected FK keypoints, of the
+  joints at its head frame's capture time (the camera frame as FK's world)."""
+  root, names, _ = built
+  ds = tfds.builder_from_directory(str(build.dataset_dir(root / "tfds", "bowl"))).as_data_source(
+      "validation")
+  cal = robot_dataset.read_rig_calibration(root / "collection" / "calibration.json")
+  ep = reader.read_episode(root / "collection" / names["validation"][0], images=False)
+  T_cb = cal.T_camera_base.astype(np.float32)
+  geom = robot_masks.arm_geometry()
+  mask_fn = jax.jit(lambda q, f: masking.robot_mask(geom, q, f, T_cb, np.eye(4), cal.K,
+                                                    cal.height, cal.width))
+  by_step = {int(ds[i]["step"]): ds[i] for i in range(len(ds))}
+  covered = 0
+  for t in (1, 4, 9, 22, rc.T - 1):  # steps 1, 4, 9 show the frames of steps 0, 3, 8
+    r = by_step[t]
+    captured = int(ep.head_timestamp_ns[ep.head_index[t]] // rc.STEP_NS)
+    assert captured < t or t == 22  # 22 % 5 == 2: a frame of its own
+    q14 = ep.qpos[captured]
+    q, finger = np.stack([q14[0:6], q14[7:13]]), q14[[6, 13]]
+    np.testing.assert_array_equal(r["masks"]["head"], np.asarray(mask_fn(q, finger)))
+    covered += int(r["masks"]["head"].sum())
+    for a in range(2):
+      kp = np.asarray(viperx.fk(q[a], T_cb[a]).keypoints)[[3, 0]]  # gripper, elbow (camera frame)
+      uv = kp[:, :2] / kp[:, 2:] * np.diag(cal.K)[:2] + cal.K[:2, 2]
+      np.testing.assert_allclose(r["line"]["head"][a], uv, atol=1e-3)
+      assert r["line"]["valid"][a] == bool(np.all(kp[:, 2] > 0))
+  assert covered > 0  # the arms are in view: the comparison is not between empty masks
+
+
+def test_frame_joints_interpolate_between_steps():
+  q = np.array([[0.0] * 14, [1.0] * 14, [3.0] * 14], np.float32)
+  t = np.array([0, 10, 20])
+  out = robot_masks.frame_joints(q, t, np.array([-5, 0, 5, 15, 20, 30]))
+  np.testing.assert_allclose(out[:, 0], [0, 0, 0.5, 2, 3, 3])
+  assert out.shape == (6, 14) and out.dtype == np.float32

@@ -15,7 +15,7 @@ pipeline but learns nothing about the task. To train on the robot demonstrations
 and point the config at it (a method without human data until the hand dataset exists):
   python -m data_pipelines.build --config=bowl.py --robot=data/bowl/robot --out=data/tfds
   python -m experiments.cotrain --config=bowl.py --config.method=act --config.data.source=tfds \
-    --config.data.robot_dataset=data/tfds/robot_dataset/bowl/1.0.0 --workdir=runs/act
+    --config.data.robot_dataset=data/tfds/robot_dataset/bowl/1.1.0 --workdir=runs/act
 
 Expected: the teleoperator scores 4.76 points per 40 s episode on average (100 MJX episodes, 95%
 interval 4.48-5.03; docs/PERFORMANCE.md). GPU collection throughput is not yet measured.
