@@ -1,6 +1,9 @@
-"""Dataset BatchSource: schema-shaped batches, pure in (seed, step), shuffling, device placement."""
+"""Dataset BatchSource: schema-shaped batches, pure in (seed, step), shuffling, device placement,
+the visual modes' overlay."""
 
 import functools
+import json
+import shutil
 
 import jax
 import numpy as np
@@ -8,7 +11,7 @@ import pytest
 
 import robot_collection as rc
 from data_pipelines import build
-from egomimic_jax.data import loader, schema
+from egomimic_jax.data import loader, masking, schema
 from egomimic_jax.data.normalization import NormStats
 from egomimic_jax.train import sharding
 
@@ -101,6 +104,68 @@ def test_device_batch_is_placed_on_the_data_axis(dataset):
   src.close()
 
 
+@pytest.fixture(scope="module")
+def overlaid(dataset):
+  """Batch 1 in every visual mode, and the records it was drawn from."""
+  batches = {m: loader.DatasetSource(dataset, schema.ROBOT, B, prefetch=0, visual_mode=m).get(1)
+             for m in masking.VISUAL_MODES}
+  src = loader.DatasetSource(dataset, schema.ROBOT, B, prefetch=0, visual_mode="mask_line")
+  return batches, [src.data[int(i)] for i in src.indices(1)]
+
+
+@pytest.mark.parametrize("mode", sorted(masking.VISUAL_MODES))
+def test_visual_modes_draw_the_stored_masks_and_lines(overlaid, mode):
+  batches, records = overlaid
+  draw_mask, draw_line = masking.VISUAL_MODES[mode]
+  head = batches[mode]["images"]["head"]
+  th = masking.line_thickness(*rc.HEAD_HW)
+  overlay = jax.jit(masking.overlay_mode, static_argnames="mode")
+  on_line = 0
+  for img, r in zip(head, records):
+    raw, mask = r["images"]["head"], r["masks"]["head"].astype(bool)
+    line = np.asarray(masking.line_mask(*rc.HEAD_HW, r["line"]["head"], th, r["line"]["valid"]))
+    np.testing.assert_array_equal(img, np.asarray(overlay(raw, mask, r["line"]["head"], th,
+                                                          r["line"]["valid"], mode=mode)))
+    red = np.all(img == masking.RED, -1)
+    if draw_line:
+      np.testing.assert_array_equal(red & line, line)  # every line pixel red
+    if draw_mask:
+      assert np.all(img[mask & ~line] == 0)
+    untouched = ~((mask & draw_mask) | (line & draw_line))
+    np.testing.assert_array_equal(img[untouched], raw[untouched])
+    on_line += int(line.sum())
+  assert on_line > 0 and sum(int(r["masks"]["head"].sum()) for r in records) > 0
+  # Only the head image changes.
+  for k in ("proprio", "pose_actions"):
+    np.testing.assert_array_equal(batches[mode][k], batches["no_line_no_mask"][k])
+  np.testing.assert_array_equal(batches[mode]["images"]["left_wrist"],
+                                batches["no_line_no_mask"]["images"]["left_wrist"])
+
+
+def test_raw_mode_leaves_the_masks_undecoded(dataset):
+  src = loader.DatasetSource(dataset, schema.ROBOT, B, prefetch=0)
+  assert src.visual_mode == "no_line_no_mask"
+  assert not isinstance(src.data[0]["masks"]["head"], np.ndarray)  # the zlib bytes, not inflated
+  assert isinstance(src.data[0]["images"]["head"], np.ndarray)
+  assert src.fingerprint() != loader.DatasetSource(dataset, schema.ROBOT, B, prefetch=0,
+                                                   visual_mode="mask_line").fingerprint()
+  with pytest.raises(ValueError, match="expected one of"):
+    loader.DatasetSource(dataset, schema.ROBOT, B, visual_mode="masked")
+
+
+def test_a_mode_whose_field_the_dataset_lacks_is_a_clear_error(dataset, tmp_path):
+  old = tmp_path / "robot_dataset_1.0.0"  # as built before the masks were stored
+  shutil.copytree(dataset, old)
+  spec = json.loads((old / "features.json").read_text())
+  fields = spec["featuresDict"]["features"]
+  del fields["masks"], fields["line"]
+  (old / "features.json").write_text(json.dumps(spec))
+  for mode, field in (("mask_line", "masks/head"), ("no_line", "masks/head"),
+                      ("line_only", "line/head")):
+    with pytest.raises(ValueError, match=f"{old}.*'{field}'"):
+      loader.DatasetSource(old, schema.ROBOT, B, visual_mode=mode)
+  assert loader.DatasetSource(old, schema.ROBOT, B, prefetch=0).num_records == 2 * rc.T
+
 
 def _tfds_config(method, dataset, **data):
   import train_setup
@@ -120,6 +185,11 @@ def test_training_loop_reads_the_dataset_for_data_source_tfds(dataset):
   sources = loop.make_sources(c, mesh)
   assert list(sources) == [schema.ROBOT] and isinstance(sources[schema.ROBOT], loader.DatasetSource)
   assert sources[schema.ROBOT].get(0)["pose_actions"].shape[1] == c.data.chunk
+  assert sources[schema.ROBOT].visual_mode == "mask_line"  # act: data.mask, data.line default on
+  raw = loop.make_sources(_tfds_config("act", dataset, mask=False, line=False), mesh)
+  assert raw[schema.ROBOT].visual_mode == "no_line_no_mask"
+  assert loop.make_sources(_tfds_config("act", dataset, line=False), mesh)[
+      schema.ROBOT].visual_mode == "no_line"
   with pytest.raises(ValueError, match="data.wrist_hw"):
     loop.make_sources(_tfds_config("act", dataset, wrist_hw=(4, 4)), mesh)
   with pytest.raises(ValueError, match="data.hand_dataset"):

@@ -1,6 +1,7 @@
 """The dataset BatchSource: per-step random access into a built array_record dataset.
 
-  source = DatasetSource("<data_dir>/robot_dataset/bowl/1.0.0", ROBOT, global_batch=64, seed=0,
+  source = DatasetSource("<data_dir>/robot_dataset/bowl/1.1.0", ROBOT, global_batch=64, seed=0,
+                         visual_mode="mask_line",
                          place=functools.partial(sharding.put_batch, mesh=mesh))
   source.get(step)           -> process-local numpy batch (B_local, ...), schema.py's contract
   source.device_batch(step)  -> place(get(step)): the global batch on the mesh's data axis
@@ -16,6 +17,11 @@ The dataset's records hold unnormalized arrays; batches come out normalized with
 stored beside the dataset (norm_stats.json, train split only), mode "no_action_norm" for the
 ablation. Chunks are stored with 100 steps; a smaller `chunk` keeps the same horizon: its step k is
 stored step floor(100 k / chunk).
+
+Visual modes (masking.VISUAL_MODES, the methods' data.mask / data.line): the head images come out
+masked black and/or with the red line drawn, from the masks and lines stored with each record
+(batch_overlay.py, numpy in the prefetch worker). "no_line_no_mask" returns the stored images and
+leaves the masks undecoded.
 
 Prefetch: a background thread reads, decodes, normalizes and (device_batch) places the next
 `prefetch` batches while the current step trains. Reading the records (zlib inflate of the images)
@@ -37,7 +43,7 @@ import threading
 import numpy as np
 import tensorflow_datasets as tfds
 
-from egomimic_jax.data import schema
+from egomimic_jax.data import batch_overlay, schema
 from egomimic_jax.data.normalization import NormStats, normalize
 
 NORM_STATS = "norm_stats.json"
@@ -110,11 +116,14 @@ class DatasetSource:
     place: host batch -> device batch for device_batch, e.g. train/sharding.put_batch on the mesh
       (passed in: data/ does not depend on train/); None: device_batch unavailable.
     prefetch: batches read ahead in the background (0: none).
+    visual_mode: a masking.VISUAL_MODES name, applied to images/head (module docstring); a mode
+      whose fields the dataset lacks raises ValueError.
   """
 
   def __init__(self, dataset_dir, embodiment: int, global_batch: int, *, split: str = "train",
                chunk: int = schema.CHUNK, seed: int = 0, action_norm: bool = True,
-               process_index: int = 0, process_count: int = 1, place=None, prefetch: int = 2):
+               process_index: int = 0, process_count: int = 1, place=None, prefetch: int = 2,
+               visual_mode: str = "no_line_no_mask"):
     self.dataset_dir = pathlib.Path(dataset_dir)
     self.embodiment, self.global_batch, self.split = embodiment, global_batch, split
     self.chunk, self.seed = chunk, seed
@@ -127,7 +136,10 @@ class DatasetSource:
     info = self.dataset_dir / "dataset_info.json"
     if not info.is_file():
       raise FileNotFoundError(f"{info}: expected a built dataset folder (data_pipelines.build)")
-    self.data = tfds.builder_from_directory(str(self.dataset_dir)).as_data_source(split)
+    builder = tfds.builder_from_directory(str(self.dataset_dir))
+    self.visual_mode = visual_mode
+    decoders = batch_overlay.dataset_decoders(builder.info.features, visual_mode, self.dataset_dir)
+    self.data = builder.as_data_source(split, decoders=decoders)
     self.num_records = len(self.data)
     if self.num_records == 0:
       raise ValueError(f"{self.dataset_dir}: split {split!r} has no records")
@@ -152,6 +164,8 @@ class DatasetSource:
   def _read(self, step: int) -> dict:
     records = self.data.__getitems__(self.indices(step).tolist())
     images = {k: np.stack([r["images"][k] for r in records]) for k in records[0]["images"]}
+    images["head"] = batch_overlay.overlay_batch(
+        images["head"], *batch_overlay.from_records(records, self.visual_mode), self.visual_mode)
     out = {k: np.stack([r[k] for r in records]) for k in _BATCH_KEYS if k in records[0]}
     for k in ("pose_actions", "pose_mask", "joint_actions", "joint_mask"):
       if k in out:
@@ -183,7 +197,7 @@ class DatasetSource:
   def fingerprint(self) -> str:
     desc = dict(info=json.loads((self.dataset_dir / "dataset_info.json").read_text()),
                 stats=self.norm_stats(), split=self.split, seed=self.seed, chunk=self.chunk,
-                embodiment=self.embodiment, batch=self.global_batch)
+                embodiment=self.embodiment, batch=self.global_batch, visual_mode=self.visual_mode)
     return "tfds-" + hashlib.sha256(json.dumps(desc, sort_keys=True).encode()).hexdigest()[:16]
 
   def close(self):

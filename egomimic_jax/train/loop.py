@@ -30,7 +30,7 @@ import jax
 import numpy as np
 from tqdm import tqdm
 
-from egomimic_jax.data import batch_source, loader
+from egomimic_jax.data import batch_overlay, batch_source, loader
 from egomimic_jax.data.schema import HAND, ROBOT
 from egomimic_jax.train import checkpoint as ckpt_lib
 from egomimic_jax.train import methods, sharding
@@ -62,11 +62,10 @@ def make_sources(config, mesh) -> dict:
 
 def _dataset_sources(config, mesh) -> dict:
   """Dataset sources of data.robot_dataset and, when the method trains on human data,
-  data.hand_dataset; batches are prefetched onto the mesh by the source."""
+  data.hand_dataset; batches are prefetched onto the mesh by the source, their head images
+  masked and line-overlaid as data.mask / data.line ask."""
   d = config.data
-  if d.mask or d.line:
-    log.warning("data.mask/data.line: the dataset loader does not mask images yet; batches "
-                "are unmasked")
+  visual_mode = batch_overlay.visual_mode(d.mask, d.line)
   place = functools.partial(sharding.put_batch, mesh=mesh)
   out = {}
   for emb, name, b in ((ROBOT, "robot", d.robot_batch), (HAND, "hand", d.hand_batch)):
@@ -79,7 +78,8 @@ def _dataset_sources(config, mesh) -> dict:
     sharding.local_batch_size(b, mesh)
     src = loader.DatasetSource(path, emb, b, chunk=d.chunk, seed=config.seed,
                                action_norm=bool(d.action_norm), process_index=jax.process_index(),
-                               process_count=jax.process_count(), place=place)
+                               process_count=jax.process_count(), place=place,
+                               visual_mode=visual_mode)
     hw = [tuple(d.head_hw)] + ([tuple(d.wrist_hw)] if emb == ROBOT else [])
     if [src.head_hw] + ([src.wrist_hw] if emb == ROBOT else []) != hw:
       raise ValueError(f"{path}: images are head {src.head_hw}, wrist {src.wrist_hw}; the config "

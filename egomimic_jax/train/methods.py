@@ -11,9 +11,9 @@
   no_hand_data       the ablation table's robot-only row (trained like egomimic_no_human)
 
 The data ablations change data flags only (data.mask, data.line, data.action_norm, data.hand); the
-model and loss are egomimic's. The dataset loader is what honours them (which image variant it
-reads, whether it normalizes); the synthetic source ignores them. A flag the user sets explicitly
-wins over the method's value (the default None means "the method decides").
+model and loss are egomimic's. The dataset loader is what honours them (which overlay it draws
+on the head images, whether it normalizes); the synthetic source ignores them. A flag the user
+sets explicitly wins over the method's value (the default None means "the method decides").
 """
 
 from __future__ import annotations
