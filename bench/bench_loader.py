@@ -1,14 +1,26 @@
 """Dataset loader throughput: samples per second of DatasetSource batches on this machine.
 
   python bench/bench_loader.py --robot /tmp/smoke_collect --batch 64 --out loader_bench.json
-  python bench/bench_loader.py --dataset data/tfds/robot_dataset/bowl/1.0.0
+  python bench/bench_loader.py --dataset data/tfds/robot_dataset/bowl/1.1.0
+  python bench/bench_loader.py --robot /tmp/smoke_collect --png docs/results/robot_mask_line.png
 
 --robot builds the robot dataset of a collection first (into a temporary folder, build time
-reported); --dataset reads one already built. Timed, each after `--warmup` batches:
-  read:     get(step) without prefetch: random-access reads, zlib inflate, stacking, normalization
+reported); --dataset reads one already built. Timed, each after `--warmup` batches, with the
+overlay of `--visual_mode` (default mask_line, the egomimic method's) on the head images:
+  read_raw: get(step) without prefetch and without overlay ("no_line_no_mask": masks not decoded)
+  read:     get(step) without prefetch: random-access reads, zlib inflate, overlay, stacking,
+            normalization
   prefetch: get(step) with the background thread (the rate a training loop that only consumes sees)
   device:   device_batch(step): prefetched and placed on a mesh over all devices (put_batch)
 Steps are consecutive, so every batch is a fresh random draw of records (no cache reuse).
+
+Overlay alone (--overlay_hw, default 240x320, batch --batch, two lines per image, a disc mask):
+  overlay_host_ms:   data/batch_overlay.overlay_batch (numpy, what the loader runs)
+  overlay_device_ms: jitted vmap of masking.overlay on the default device, inputs already placed
+Both are medians of `--overlay_reps` calls after one warm-up (compile) call.
+
+--png writes the first records of batch 0: head image as stored | as the visual mode draws it,
+each scaled up 4x (nearest), one row per record (`--png_rows`).
 """
 
 from __future__ import annotations
@@ -26,7 +38,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from data_pipelines import build  # noqa: E402
-from egomimic_jax.data import loader, schema  # noqa: E402
+from egomimic_jax.data import batch_overlay, loader, masking, schema  # noqa: E402
 from egomimic_jax.train import sharding  # noqa: E402
 
 
@@ -39,6 +51,49 @@ def rate(fn, batch: int, steps: int, warmup: int) -> float:
   return batch * steps / (time.perf_counter() - t)
 
 
+def overlay_ms(batch: int, height: int, width: int, reps: int) -> dict:
+  """Median ms per batch of the host overlay and of the jitted device one (module docstring)."""
+  import jax
+
+  rng = np.random.default_rng(0)
+  images = rng.integers(0, 256, (batch, height, width, 3), np.uint8)
+  vv, uu = np.mgrid[:height, :width]
+  shift = rng.uniform(-0.1, 0.1, (batch, 1, 1)) * width
+  masks = ((uu - 0.4 * width - shift) ** 2 + (vv - 0.5 * height) ** 2
+           < (0.2 * height) ** 2).astype(np.uint8)
+  ends = np.array([[[0.2, 0.8], [0.45, 0.3]], [[0.8, 0.8], [0.55, 0.3]]]) * [width, height]
+  lines = (ends + rng.normal(0, 0.02 * width, (batch, 2, 2, 2))).astype(np.float32)
+  valid = np.ones((batch, 2), bool)
+  th = masking.line_thickness(height, width)
+
+  def median_ms(fn):
+    fn()
+    ts = []
+    for _ in range(reps):
+      t = time.perf_counter()
+      fn()
+      ts.append(time.perf_counter() - t)
+    return 1000 * float(np.median(ts))
+
+  host = median_ms(lambda: batch_overlay.overlay_batch(images, masks, lines, valid, "mask_line"))
+  dev_fn = jax.jit(jax.vmap(lambda i, m, l, v: masking.overlay(i, m > 0, l, th, v)))
+  placed = [jax.device_put(x) for x in (images, masks, lines, valid)]
+  device = median_ms(lambda: dev_fn(*placed).block_until_ready())
+  return dict(overlay_hw=[height, width], overlay_host_ms=host, overlay_device_ms=device)
+
+
+def save_png(path, source: loader.DatasetSource, raw: loader.DatasetSource, rows: int):
+  from PIL import Image
+
+  up = lambda x: np.repeat(np.repeat(x, 4, 0), 4, 1)
+  drawn, stored = source.get(0)["images"]["head"], raw.get(0)["images"]["head"]
+  gap = np.full((4 * drawn.shape[1], 4, 3), 255, np.uint8)
+  strip = np.concatenate([np.concatenate([up(stored[i]), gap, up(drawn[i])], 1)
+                          for i in range(min(rows, len(drawn)))], 0)
+  Path(path).parent.mkdir(parents=True, exist_ok=True)
+  Image.fromarray(strip).save(path, optimize=True)
+
+
 def main(argv=None) -> int:
   p = argparse.ArgumentParser(description=__doc__,
                               formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -49,9 +104,15 @@ def main(argv=None) -> int:
   p.add_argument("--steps", type=int, default=30)
   p.add_argument("--warmup", type=int, default=3)
   p.add_argument("--prefetch", type=int, default=2)
+  p.add_argument("--visual_mode", default="mask_line", choices=sorted(masking.VISUAL_MODES))
+  p.add_argument("--overlay_hw", default="240x320", help="HxW of the overlay timing ('' skips)")
+  p.add_argument("--overlay_reps", type=int, default=10)
+  p.add_argument("--png", help="write raw | overlaid head images of batch 0 here")
+  p.add_argument("--png_rows", type=int, default=2)
   p.add_argument("--out", help="write the results as JSON here")
   a = p.parse_args(argv)
-  result = dict(batch=a.batch, steps=a.steps, machine=platform.processor() or platform.machine())
+  result = dict(batch=a.batch, steps=a.steps, visual_mode=a.visual_mode,
+                machine=platform.processor() or platform.machine())
   with tempfile.TemporaryDirectory() as tmp:
     path = a.dataset
     if a.robot:
@@ -59,17 +120,25 @@ def main(argv=None) -> int:
       report = build.build(a.robot, tmp, "bowl", progress=False)
       result.update(build_s=time.perf_counter() - t, build_steps=report["steps"],
                     head_bytes_per_frame=report["head_bytes_per_frame"],
-                    wrist_bytes_per_frame=report["wrist_bytes_per_frame"])
+                    wrist_bytes_per_frame=report["wrist_bytes_per_frame"],
+                    mask_bytes_per_frame=report["mask_bytes_per_frame"])
       path = report["dataset_dir"]
-    plain = loader.DatasetSource(path, schema.ROBOT, a.batch, prefetch=0)
-    result.update(records=plain.num_records, head_hw=plain.head_hw, wrist_hw=plain.wrist_hw)
+    raw = loader.DatasetSource(path, schema.ROBOT, a.batch, prefetch=0)
+    result.update(records=raw.num_records, head_hw=raw.head_hw, wrist_hw=raw.wrist_hw)
+    result["read_raw_samples_per_s"] = rate(raw.get, a.batch, a.steps, a.warmup)
+    plain = loader.DatasetSource(path, schema.ROBOT, a.batch, prefetch=0, visual_mode=a.visual_mode)
     result["read_samples_per_s"] = rate(plain.get, a.batch, a.steps, a.warmup)
-    ahead = loader.DatasetSource(path, schema.ROBOT, a.batch, prefetch=a.prefetch)
+    if a.png:
+      save_png(a.png, plain, raw, a.png_rows)
+      result["png"] = a.png
+    ahead = loader.DatasetSource(path, schema.ROBOT, a.batch, prefetch=a.prefetch,
+                                 visual_mode=a.visual_mode)
     result["prefetch_samples_per_s"] = rate(ahead.get, a.batch, a.steps, a.warmup)
     ahead.close()
     mesh = sharding.make_mesh()
     dev = loader.DatasetSource(path, schema.ROBOT, a.batch, prefetch=a.prefetch,
-                               place=functools.partial(sharding.put_batch, mesh=mesh))
+                               place=functools.partial(sharding.put_batch, mesh=mesh),
+                               visual_mode=a.visual_mode)
 
     def placed(s):
       d = dev.device_batch(s)
@@ -78,6 +147,9 @@ def main(argv=None) -> int:
     result["device_samples_per_s"] = rate(placed, a.batch, a.steps, a.warmup)
     result["devices"] = f"{mesh.devices.size} x {mesh.devices.flat[0].platform}"
     dev.close()
+  if a.overlay_hw:
+    h, w = (int(x) for x in a.overlay_hw.split("x"))
+    result.update(overlay_ms(a.batch, h, w, a.overlay_reps))
   print(json.dumps(result, indent=1))
   if a.out:
     Path(a.out).write_text(json.dumps(result, indent=1))
