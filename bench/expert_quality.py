@@ -1,5 +1,7 @@
-"""Quality of the scripted bowl-task teleoperator: N seeded episodes, batched in MJX.
+"""Quality of the scripted bowl-task demonstrators: N seeded episodes, batched in MJX.
 
+--embodiment robot: the teleoperator (sim/robot_expert.py, 40 s episodes at 50 Hz);
+--embodiment hand: the simulated human (sim/human_expert.py, 20 s recordings at 120 Hz).
 Writes a JSON with per-seed points, blow-ups, IK misses and completed cycles, and prints the points
 histogram. On a CPU keep N small (each 40 s episode is 2000 control steps of 5 physics substeps);
 on a GPU, N=100 runs in one batch.
@@ -19,19 +21,27 @@ import jax.numpy as jnp
 import numpy as np
 
 from egomimic_jax.sim import env as env_lib
-from egomimic_jax.sim import robot_expert
+from egomimic_jax.sim import human_env, human_expert, robot_expert
 
 
-def run(n: int, seed: int = 0, steps: int | None = None, batch: int | None = None) -> dict:
-  env = env_lib.make()
-  ex = robot_expert.BowlExpert(env)
+def run(n: int, seed: int = 0, steps: int | None = None, batch: int | None = None,
+        embodiment: str = "robot") -> dict:
+  if embodiment == "robot":
+    env = env_lib.make()
+    ex, episode = robot_expert.BowlExpert(env), robot_expert.episode
+  elif embodiment == "hand":
+    env = human_env.make()
+    ex, episode = human_expert.HumanExpert(env), human_expert.episode
+  else:
+    raise ValueError(f"embodiment {embodiment!r}: expected 'robot' or 'hand'")
   steps = steps or env.cfg.episode_steps
   batch = batch or n
 
   def rollout(rng):
-    s, x = robot_expert.episode(env, ex, rng, steps)
+    s, x = episode(env, ex, rng, steps)
     return dict(points=s.task.points, filled=s.task.n_filled, emptied=s.task.n_emptied,
-                blowup=s.blowup, ik_fail=x.ik_fail, cycles=x.cycles, toy=s.toy, bowl=s.bowl)
+                blowup=s.blowup, ik_fail=getattr(x, "ik_fail", jnp.int32(0)), cycles=x.cycles,
+                toy=s.toy, bowl=s.bowl)
 
   f = jax.jit(jax.vmap(rollout))
   keys = jax.random.split(jax.random.key(seed), n)
@@ -42,7 +52,7 @@ def run(n: int, seed: int = 0, steps: int | None = None, batch: int | None = Non
   wall = time.time() - t0
   res = {k: np.concatenate([o[k] for o in outs]).tolist() for k in outs[0]}
   pts = np.asarray(res["points"])
-  return dict(n=n, seed=seed, steps=steps, episode_s=steps / env.cfg.control_hz, wall_s=wall,
+  return dict(embodiment=embodiment, n=n, seed=seed, steps=steps, episode_s=steps / env.cfg.control_hz, wall_s=wall,
               device=str(jax.devices()[0]), mean_points=float(pts.mean()),
               histogram={int(k): int(v) for k, v in sorted(collections.Counter(pts.tolist()).items())},
               blowup_frac=float(np.mean(res["blowup"])),
@@ -57,11 +67,11 @@ def main():
   ap.add_argument("--batch", type=int, default=None, help="episodes per compiled batch")
   ap.add_argument("--out", default="expert_quality.json")
   a = ap.parse_args()
-  r = run(a.n, a.seed, a.steps, a.batch)
+  r = run(a.n, a.seed, a.steps, a.batch, a.embodiment)
   with open(a.out, "w") as fh:
     json.dump(r, fh, indent=1)
-  print(f"{r['n']} episodes of {r['episode_s']:.0f} s on {r['device']} ({r['wall_s']:.0f} s wall)")
-  print(f"mean points {r['mean_points']:.2f}  blow-ups {r['blowup_frac']:.0%}  "
+  print(f"{r['embodiment']}: {r['n']} episodes of {r['episode_s']:.0f} s on {r['device']} ({r['wall_s']:.0f} s wall)")
+  print(f"mean points {r['mean_points']:.2f} ({r['mean_points'] / r['episode_s'] * 60:.1f}/min)  blow-ups {r['blowup_frac']:.0%}  "
         f"IK misses/episode {r['mean_ik_fail']:.1f}")
   for k, v in r["histogram"].items():
     print(f"  {k:2d} points: {'#' * v} {v}")

@@ -1,0 +1,179 @@
+"""The simulated human: scene, hands through the physics, head camera, and the Aria recording it
+writes (read back with the project's own MPS readers)."""
+
+import pathlib
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+import pytest
+
+from data_pipelines.aria import load_mps_recording, rotations, synthetic, undistort
+from egomimic_jax import geometry
+from egomimic_jax.sim import aria_camera, human_env, human_expert, human_scene
+
+
+@pytest.fixture(scope="module")
+def env():
+  return human_env.make()
+
+
+def test_scene_has_two_hands_with_mps_landmarks(env):
+  m = env.mj_model
+  assert env.landmark_site.shape == (2, 21)
+  assert m.nmocap == 2 and m.neq == 2
+  # Only the pads of the hands collide (with the toy, the walls and the table).
+  colliding = [mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, g) for g in env.hand_geoms
+               if m.geom_contype[g]]
+  assert sorted(colliding) == sorted(f"{s}/{f}_pad" for s in human_scene.SIDES
+                                     for f in ("index", "thumb"))
+  # Skin-colored, visible primitives: palm, forearm, fingers.
+  assert len(env.hand_geoms) > 30
+
+
+def test_hands_follow_their_targets_through_the_physics(env):
+  """A commanded move of the right hand: MJX agrees with MuJoCo's own C engine, and the hand
+  reaches the target (the weld pulls it; nothing teleports)."""
+  s = env.reset(jax.random.key(0))
+  target = env.rest_pos.at[1].add(jnp.array([0.08, 0.05, -0.03]))
+  quat = jnp.tile(jnp.array([1.0, 0, 0, 0]), (2, 1))
+  action = dict(pos=target, quat=quat, finger=jnp.array([0.04, 0.02]))
+  step = jax.jit(env.step)
+  m, d = env.mj_model, mujoco.MjData(env.mj_model)
+  d.qpos[:] = np.asarray(s.data.qpos)
+  d.mocap_pos[:] = np.asarray(s.data.mocap_pos)
+  d.mocap_quat[:] = np.asarray(s.data.mocap_quat)
+  # The C model with the episode's per-environment fields (colors and object templates).
+  for k, v in s.fields.items():
+    getattr(m, k)[:] = np.asarray(v)
+  for _ in range(60):
+    s = step(s, action)
+    d.mocap_pos[env.mocap_id] = np.asarray(target)
+    d.ctrl[:] = np.repeat([0.04, 0.02], 2)
+    for _ in range(env.substeps):
+      mujoco.mj_step(m, d)
+  hand = np.asarray(s.data.xpos[env.hand_body[1]])
+  np.testing.assert_allclose(hand, d.xpos[env.hand_body[1]], atol=2e-3)
+  np.testing.assert_allclose(hand, np.asarray(target[1]), atol=3e-3)
+  fingers = np.asarray(env.observe(s)["finger"])
+  np.testing.assert_allclose(fingers, [0.04, 0.02], atol=2e-3)
+  assert not bool(s.blowup)
+
+
+def test_fisheye_rays_project_back_to_their_pixels():
+  cal = synthetic.aria_rgb_calibration(64)
+  fr = aria_camera.fisheye_rays(cal.params, 64, 64, cal.valid_radius)
+  assert 0.5 < fr.valid.mean() < 0.9  # the image circle, not the corners
+  ray_cv = np.stack([fr.rays[:, 0], -fr.rays[:, 1], np.ones(len(fr.rays))], -1)
+  uv = np.asarray(geometry.fisheye624_project(jnp.asarray(ray_cv, jnp.float32),
+                                              jnp.asarray(cal.params, jnp.float32)))
+  vv, uu = np.meshgrid(np.arange(64.0), np.arange(64.0), indexing="ij")
+  want = np.stack([uu, vv], -1).reshape(-1, 2)
+  ok = fr.valid.ravel()
+  assert np.abs(uv[ok] - want[ok]).max() < 0.02
+
+
+def test_upright_view_is_the_pipelines_rotation():
+  np.testing.assert_array_equal(aria_camera.R_RGB_UPRIGHT, undistort.R_CAMERA_PINHOLE_CW90)
+  T = np.asarray(aria_camera.look_at_upright(jnp.array([0.0, 0.0, 0.5]), jnp.array([0.4, 0.1, 0.0])))
+  R = T[:3, :3]
+  np.testing.assert_allclose(R.T @ R, np.eye(3), atol=1e-6)
+  z = np.array([0.4, 0.1, -0.5]) / np.linalg.norm([0.4, 0.1, -0.5])
+  np.testing.assert_allclose(R[:, 2], z, atol=1e-6)
+  assert abs(R[2, 0]) < 1e-6 and R[2, 1] < 0  # level horizon; image y points down in the world
+
+
+@pytest.fixture(scope="module")
+def recording(tmp_path_factory):
+  from experiments import human_recorder
+  from experiments.configs import bowl
+  cfg = bowl.get_config("smoke")
+  cfg.collect.hand.update(batch=1, episode_s=1.0, chunk_s=0.5, rgb_size=40, dropout_rate=0.0,
+                          tracking_noise=0.0)
+  out = tmp_path_factory.mktemp("human")
+  c = human_recorder.HumanCollector(cfg)
+  points = c.collect([0], out, seed=0)
+  return out, c, points
+
+
+def test_recording_reads_back_with_the_mps_readers(recording):
+  out, c, _ = recording
+  rec = load_mps_recording(out / "mps_episode_000000_vrs")
+  t = rec.trajectory.tracking_timestamp_us
+  assert len(t) == 120 and np.all(np.diff(t) > 0)
+  assert 1e6 / np.median(np.diff(t)) >= 100  # the MPS trajectory rate the pipelines expect
+  ht = rec.hand_tracking.tracking_timestamp_us
+  assert len(ht) == 30 and abs(1e6 / np.median(np.diff(ht)) - 30) < 0.5
+  assert rec.wrist_and_palm.wrist_normal_device is not None  # v2 columns
+  assert len(rec.rgb) == 30
+  np.testing.assert_array_equal(rec.rgb.capture_timestamp_ns // 1000, ht)
+  assert rec.rgb_calibration.image_size == (40, 40)
+  frame = rec.rgb.frame(0)
+  assert frame.shape == (40, 40, 3) and frame.mean() > 10
+
+
+def test_recorded_hands_are_the_simulated_hands_in_the_device_frame(recording):
+  """Without noise, landmarks taken back to the world through the SLAM poses are the landmark
+  sites of the simulated hands (re-simulated here from the same seed)."""
+  out, c, _ = recording
+  rec = load_mps_recording(out / "mps_episode_000000_vrs")
+  hands = rec.hand_tracking
+  traj = rec.trajectory
+  # Device poses at the hand times (hand times are trajectory samples: every 4th).
+  idx = np.searchsorted(traj.tracking_timestamp_us, hands.tracking_timestamp_us)
+  np.testing.assert_array_equal(traj.tracking_timestamp_us[idx], hands.tracking_timestamp_us)
+  T_wd = traj.T_world_device[idx]
+  valid = hands.confidence > 0
+  assert valid.mean() > 0.5
+  lm_world = np.einsum("fij,fhlj->fhli", T_wd[:, :3, :3], hands.landmarks_device) \
+      + T_wd[:, None, None, :3, 3]
+  # The same episode, re-simulated: landmark sites at the frame steps.
+  key = jax.random.fold_in(jax.random.key(0 + 7919), 0)
+  s, x = c._init_one(key)
+  sites = []
+  for step in range(120):
+    if step % 4 == 0:
+      sites.append(np.asarray(c.env.observe(s)["landmarks"]))
+    x, a, _ = c.expert.act(x, s)
+    s = c.env.step(s, a)
+  sites = np.stack(sites)
+  err = np.linalg.norm(lm_world - sites, axis=-1)[valid]
+  assert np.max(err) < 2e-3
+  # The palm (landmark 20) in wrist_and_palm_poses.csv is the same point.
+  np.testing.assert_allclose(rec.wrist_and_palm.palm_device[valid],
+                             hands.landmarks_device[:, :, 20][valid], atol=1e-6)
+
+
+def test_head_moves_and_looks_at_the_table(recording):
+  out, _, _ = recording
+  rec = load_mps_recording(out / "mps_episode_000000_vrs", rgb="none")
+  T_wd = rec.trajectory.T_world_device
+  T_wr = T_wd @ rec.rgb_calibration.T_device_camera
+  # Upright view axis: the sideways sensor's z. It points down at the table.
+  view = T_wr[:, :3, 2]
+  assert np.all(view[:, 2] < -0.5)
+  travel = np.linalg.norm(T_wd[-1, :3, 3] - T_wd[0, :3, 3])
+  turn = np.arccos(np.clip(np.dot(view[0], view[-1]), -1, 1))
+  assert travel > 1e-3 or turn > 0.01
+
+
+def test_episode_sidecar_records_collection_time(recording):
+  import json
+  out, _, points = recording
+  meta = json.loads((out / "episode_000000_episode.json").read_text())
+  assert meta["embodiment"] == "hand" and meta["points"] == points[0]
+  assert meta["collection_time_s"] == pytest.approx(1.0 + 1.0)
+
+
+@pytest.mark.slow
+def test_human_scores_points_about_4x_faster_than_the_robot():
+  """A few 10 s human episodes: the human fills and empties the bowl repeatedly (the robot's
+  teleoperator scores about 4.8 points per 40 s, docs/PERFORMANCE.md)."""
+  env = human_env.make()
+  ex = human_expert.HumanExpert(env)
+  f = jax.jit(jax.vmap(lambda k: human_expert.episode(env, ex, k, 1200)))
+  s, x = f(jax.random.split(jax.random.key(1), 4))
+  pts = np.asarray(s.task.points)
+  assert not np.any(np.asarray(s.blowup))
+  assert pts.mean() >= 2.0, pts
