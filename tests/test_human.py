@@ -38,7 +38,7 @@ def test_hands_follow_their_targets_through_the_physics(env):
   s = env.reset(jax.random.key(0))
   target = env.rest_pos.at[1].add(jnp.array([0.08, 0.05, -0.03]))
   quat = jnp.tile(jnp.array([1.0, 0, 0, 0]), (2, 1))
-  action = dict(pos=target, quat=quat, finger=jnp.array([0.04, 0.02]))
+  action = dict(pos=target, quat=quat, finger=jnp.array([0.04, 0.02]), elbow=jnp.zeros((2, 3)))
   step = jax.jit(env.step)
   m, d = env.mj_model, mujoco.MjData(env.mj_model)
   d.qpos[:] = np.asarray(s.data.qpos)

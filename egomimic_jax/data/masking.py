@@ -247,8 +247,35 @@ HAND_BONES = np.array([
     (5, 17), (17, 18), (18, 19), (19, 4),
 ])
 HAND_RADIUS = 0.045  # m, the palm disc around the wrist and palm points
+# Where a seated person's elbows are, relative to the eyes (m): below, beside (toward the hand's
+# side) and behind, along gravity and the view's horizontal axes. Hand tracking gives no elbow;
+# this guess (and `forearm_direction`) is the forearm both the simulated human and the kinematic
+# hand mask use.
+ELBOW_BELOW, ELBOW_BESIDE, ELBOW_BEHIND = 0.42, 0.22, 0.04
 FOREARM_LENGTH = 0.25  # m
 FOREARM_RADIUS = 0.035  # m
+
+
+def elbow_guess(eye, right, side: int, up=(0.0, 0.0, 1.0)):
+  """(3,) rough elbow position of hand `side` (0 left, 1 right) from the eye position (3,) and the
+  view's rightward axis (3,), in any frame where `up` (3,) is against gravity. jnp."""
+  up = jnp.asarray(up, jnp.float32)
+  right = jnp.asarray(right, jnp.float32)
+  right = right - jnp.dot(right, up) * up
+  right = right / jnp.maximum(jnp.linalg.norm(right), 1e-9)
+  forward = jnp.cross(up, right)
+  sign = jnp.where(jnp.asarray(side) == 1, 1.0, -1.0)
+  return (jnp.asarray(eye, jnp.float32) + sign * ELBOW_BESIDE * right - ELBOW_BELOW * up
+          - ELBOW_BEHIND * forward)
+
+
+def forearm_direction(wrist, palm, elbow):
+  """(3,) unit direction from the wrist toward the elbow: halfway between continuing the
+  palm-to-wrist line and heading for the elbow (`elbow_guess`). jnp, any common frame."""
+  n = lambda v: v / jnp.maximum(jnp.linalg.norm(v, axis=-1, keepdims=True), 1e-9)
+  wrist = jnp.asarray(wrist, jnp.float32)
+  return n(0.5 * n(wrist - jnp.asarray(palm, jnp.float32))
+           + n(jnp.asarray(elbow, jnp.float32) - wrist))
 
 
 def hand_mask(K, height: int, width: int, wrist, palm, landmarks=None, landmark_valid=None,

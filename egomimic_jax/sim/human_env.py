@@ -5,6 +5,7 @@ Action: a dict
   pos   (2, 3)  pinch-point targets of the left and right hand, world frame, m
   quat  (2, 4)  hand-frame orientation targets (w, x, y, z), world frame
   finger (2,)   thumb/index pad offset from the pinch point per hand, m (FINGER_CLOSED..OPEN)
+  elbow (2, 3)  where each forearm heads (masking.elbow_guess from the head), world
 at the 120 Hz control rate (2 physics steps of 1/240 s): the mocap targets jump to the commanded
 pose each step and the welds pull the hands after them through the contact physics.
 
@@ -23,6 +24,8 @@ import mujoco
 import numpy as np
 from mujoco import mjx
 
+from egomimic_jax import geometry
+from egomimic_jax.data import masking
 from egomimic_jax.sim import bowl_task, human_scene, variants
 from egomimic_jax.sim.env import BowlEnv, EnvConfig, EnvState
 
@@ -56,6 +59,11 @@ class HumanEnv(BowlEnv):
     B, J, S = mujoco.mjtObj.mjOBJ_BODY, mujoco.mjtObj.mjOBJ_JOINT, mujoco.mjtObj.mjOBJ_SITE
     self.hand_body = np.array([name(B, f"{s}/hand") for s in SIDES])
     self.mocap_id = np.array([m.body_mocapid[name(B, f"{s}/hand_target")] for s in SIDES])
+    self.forearm_mocap = np.array([m.body_mocapid[name(B, f"{s}/forearm")] for s in SIDES])
+    lays = [human_scene.landmark_layout(s) for s in SIDES]
+    # Wrist and palm-center landmarks in the hand frame (both on the palm body).
+    self.wrist_off = jnp.asarray([l[5][1] for l in lays], jnp.float32)
+    self.palm_off = jnp.asarray([l[20][1] for l in lays], jnp.float32)
     self.hand_qadr = np.array([m.jnt_qposadr[name(J, f"{s}/hand")] for s in SIDES])
     self.finger_qadr = np.array([[m.jnt_qposadr[name(J, f"{s}/{f}")] for f in ("index", "thumb")]
                                  for s in SIDES])
@@ -99,6 +107,9 @@ class HumanEnv(BowlEnv):
     data = mjx.make_data(model)
     data = data.replace(qpos=qpos, ctrl=ctrl, mocap_pos=data.mocap_pos.at[self.mocap_id].set(pos),
                         mocap_quat=data.mocap_quat.at[self.mocap_id].set(quat))
+    elbow = jnp.asarray([masking.elbow_guess(jnp.array([-0.16, 0.0, 0.52]), jnp.array([0, -1.0, 0]),
+                                             i) for i in range(2)])
+    data = self._place_forearms(data, pos, quat, elbow)
     data = mjx.forward(model, data)
     return EnvState(data=data, fields=fields, light=light, toy=toy, bowl=bowl,
                     task=bowl_task.BowlTaskState.initial(), t=jnp.zeros((), jnp.int32),
@@ -110,7 +121,20 @@ class HumanEnv(BowlEnv):
     quat = action["quat"] / jnp.linalg.norm(action["quat"], axis=-1, keepdims=True)
     d = d.replace(ctrl=ctrl, mocap_pos=d.mocap_pos.at[self.mocap_id].set(action["pos"]),
                   mocap_quat=d.mocap_quat.at[self.mocap_id].set(quat))
+    d = self._place_forearms(d, action["pos"], quat, action["elbow"])
     return self._physics(state, d).replace(ctrl=ctrl)
+
+  def _place_forearms(self, d, pos, quat, elbow):
+    """Forearm mocap poses for hand targets pos (2, 3), quat (2, 4) and elbows (2, 3)."""
+    R = geometry.quat_to_mat(quat)  # (2, 3, 3)
+    wrist = pos + jnp.einsum("hij,hj->hi", R, self.wrist_off)
+    palm = pos + jnp.einsum("hij,hj->hi", R, self.palm_off)
+    x = jax.vmap(masking.forearm_direction)(wrist, palm, elbow)
+    y = jnp.cross(jnp.array([0.0, 0.0, 1.0]), x)
+    y = y / jnp.maximum(jnp.linalg.norm(y, axis=-1, keepdims=True), 1e-6)
+    Rf = jnp.stack([x, y, jnp.cross(x, y)], -1)
+    return d.replace(mocap_pos=d.mocap_pos.at[self.forearm_mocap].set(wrist),
+                     mocap_quat=d.mocap_quat.at[self.forearm_mocap].set(geometry.mat_to_quat(Rf)))
 
   def observe(self, state: EnvState) -> dict:
     """hand_pos (2, 3), hand_rot (2, 3, 3) pinch frames; landmarks (2, 21, 3) world;

@@ -27,6 +27,7 @@ import jax.numpy as jnp
 from flax import struct
 
 from egomimic_jax import geometry
+from egomimic_jax.data import masking
 from egomimic_jax.sim import aria_camera, bowl_task, human_scene
 from egomimic_jax.sim.env import EnvState
 from egomimic_jax.sim.human_env import HumanEnv
@@ -258,9 +259,10 @@ class HumanExpert:
     p = x.p0 + a * (x.p1 - x.p0) + via * x.bend
     R = jax.vmap(lambda r0, r1: _slerp_R(r0, r1, a))(x.R0, x.R1)
     f = x.f0 + jnp.clip(s * 1.5, 0.0, 1.0) * (x.f1 - x.f0)
-    action = dict(pos=p, quat=geometry.mat_to_quat(R), finger=f)
     x = x.replace(p_cmd=p, R_cmd=R)
     head, x = self._head(x, es)
+    elbow = jnp.stack([masking.elbow_guess(head[:3, 3], head[:3, 0], i) for i in range(2)])
+    action = dict(pos=p, quat=geometry.mat_to_quat(R), finger=f, elbow=elbow)
 
     done = es.t + 1 - x.t0 >= x.dur
     nxt = x.phase + 1

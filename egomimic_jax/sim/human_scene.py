@@ -3,6 +3,9 @@
 No robot and no fixed camera: the person's head (the Aria glasses) is kinematic and rendered from
 poses the human expert computes (sim/human_expert.py, sim/aria_camera.py).
 
+The forearms are kinematic (mocap) capsules from each wrist toward a guessed elbow
+(data/masking.py `forearm_direction`), the same rule the kinematic hand mask uses.
+
 Each hand is a free body welded to a mocap target (`<side>/hand_target`): the expert moves the
 target, the weld pulls the hand through the physics, so the hand pushes and carries the toy and the
 bowl only through contact. Thumb and index finger are pads on slide joints (the robot's finger
@@ -85,6 +88,20 @@ def landmark_layout(side: str) -> dict[int, tuple[str, np.ndarray]]:
   return {k: (b, np.asarray(p, float)) for k, (b, p) in lay.items()}
 
 
+FOREARM_SKIN = 0.13  # m of bare forearm from the wrist, then the sleeve
+FOREARM_LENGTH = 0.30
+
+
+def _forearm_body(side: str, pos) -> ET.Element:
+  """A kinematic (mocap) forearm along its body's +x from the wrist: visual only. Its pose is set
+  every step from the hand's pose and the elbow guess (human_env.HumanEnv.step)."""
+  p = f"{side}/"
+  body = ET.Element("body", name=p + "forearm", mocap="true", pos=_fmt(pos))
+  _capsule(body, p + "forearm_skin", [0.01, 0, 0], [FOREARM_SKIN, 0, 0], 0.024, SKIN)
+  _capsule(body, p + "sleeve", [FOREARM_SKIN, 0, 0], [FOREARM_LENGTH, 0, 0], 0.033, SLEEVE)
+  return body
+
+
 def _hand_body(side: str, pos) -> tuple[ET.Element, ET.Element, list[ET.Element]]:
   """(hand body, mocap target body, actuators) of one hand."""
   s = 1.0 if side == "right" else -1.0
@@ -102,12 +119,6 @@ def _hand_body(side: str, pos) -> tuple[ET.Element, ET.Element, list[ET.Element]
   ET.SubElement(hand, "geom", name=p + "heel", type="ellipsoid", pos=_fmt([-0.082, 0, 0.012]),
                 size="0.022 0.034 0.013", rgba=_fmt(SKIN_DARK), contype="0", conaffinity="0",
                 group="1", mass="0")
-  # Forearm: from the wrist back and up, in a sleeve past the middle.
-  wrist = lay[5][1]
-  fore_mid = wrist + np.array([-0.12, 0.0, 0.05])
-  fore_end = wrist + np.array([-0.30, 0.0, 0.12])
-  _capsule(hand, p + "forearm", wrist + [-0.012, 0, 0.002], fore_mid, 0.027, SKIN)
-  _capsule(hand, p + "sleeve", fore_mid, fore_end, 0.036, SLEEVE)
   # Curled middle, ring, pinky fingers.
   for k, (prox, inter, dist, tip) in enumerate(((11, 12, 13, 2), (14, 15, 16, 3), (17, 18, 19, 4))):
     pts = [lay[i][1] for i in (prox, inter, dist, tip)]
@@ -165,6 +176,7 @@ def human_xml(toy: int = 0, bowl: int = 0) -> str:
     hand, target, acts = _hand_body(side, REST_POS[side])
     world.append(target)
     world.append(hand)
+    world.append(_forearm_body(side, REST_POS[side]))
     act.extend(acts)
     ET.SubElement(equality, "weld", name=f"{side}/grip", body1=f"{side}/hand_target",
                   body2=f"{side}/hand", solref=WELD_SOLREF, solimp="0.95 0.99 0.001")
