@@ -1,10 +1,14 @@
-"""Builds the robot dataset of a task from a collection folder.
+"""Builds the robot and/or the hand dataset of a task from raw episode folders.
 
   python -m data_pipelines.build --config=bowl.py --robot=/data/bowl_collection --out=/data/tfds
+  python -m data_pipelines.build --config=bowl.py --hand=/data/bowl_aria --out=/data/tfds
+  python -m data_pipelines.build --config=bowl.py --robot=... --hand=... --out=/data/tfds
 
---config names the task: a config file (a path, or a bare name looked up in experiments/configs/,
-as experiments.collect resolves it) whose `task` field picks the builder config, or the task name
-itself (`--config=bowl`). Output, under --out (a TFDS data_dir):
+--config names the task: a config file (a path[:variant], or a bare name looked up in
+experiments/configs/, as experiments.collect resolves it) whose `task` field picks the builder
+config, or the task name itself (`--config=bowl`). The hand images are rectified to the config's
+`data.head_hw` (what training reads; the loader does not resize), or to --hand_hw, default
+(240, 320) for a bare task name. Output, under --out (a TFDS data_dir):
 
   <out>/robot_dataset/<task>/1.0.0/   array_record shards, dataset_info.json, features.json
                                      norm_stats.json    train-split statistics (NormStats)
@@ -12,10 +16,13 @@ itself (`--config=bowl`). Output, under --out (a TFDS data_dir):
                                      build_report.json  episodes read / skipped (with the error),
                                                         steps per split, zlib bytes per frame,
                                                         bytes on disk (and per step)
+  <out>/hand_dataset/<task>/1.0.0/    the same, with camera.json (the rectified pinhole) instead of
+                                     calibration.json, and the frames each drop rule left out
 
-The dataset is built in a temporary folder beside its final place and renamed at the end, so a
+Each dataset is built in a temporary folder beside its final place and renamed at the end, so a
 failed or interrupted build leaves nothing under the final name (and an older build stays until a
-new one is complete).
+new one is complete). With both --robot and --hand the robot dataset is built first; each is
+complete or absent on its own. One JSON summary per built dataset is printed.
 """
 
 from __future__ import annotations
@@ -32,72 +39,95 @@ import time
 import tensorflow_datasets as tfds
 from tqdm import tqdm
 
-from data_pipelines import robot_dataset
+from data_pipelines import hand_dataset, robot_dataset
+from data_pipelines.episode_dataset import DEFAULT_VAL_FRACTION
 
 # data_pipelines may not import experiments (DESIGN.md 2), so bare config names are looked up here.
 CONFIG_DIR = pathlib.Path(__file__).resolve().parent.parent / "experiments" / "configs"
 NORM_STATS, REPORT = "norm_stats.json", "build_report.json"
+BUILDERS = {"robot": robot_dataset.RobotDataset, "hand": hand_dataset.HandDataset}
+NAMES = {"robot": robot_dataset.NAME, "hand": hand_dataset.NAME}
+
+
+def load_config(value: str):
+  """--config value (path[:variant] or bare config file name) -> its ConfigDict, or None when it
+  names no config file."""
+  path, _, variant = value.partition(":")
+  if not os.path.exists(path) and (CONFIG_DIR / path).exists():
+    path = str(CONFIG_DIR / path)
+  if not os.path.exists(path):
+    return None
+  spec = importlib.util.spec_from_file_location("_build_config", path)
+  module = importlib.util.module_from_spec(spec)
+  spec.loader.exec_module(module)
+  return module.get_config(variant or None)
 
 
 def resolve_task(value: str) -> str:
   """--config value (path[:variant], bare config file name, or task name) -> task name."""
+  config = load_config(value)
+  if config is not None:
+    return str(config.task)
   path = value.partition(":")[0]
-  if not os.path.exists(path) and (CONFIG_DIR / path).exists():
-    path = str(CONFIG_DIR / path)
-  if os.path.exists(path):
-    spec = importlib.util.spec_from_file_location("_build_config", path)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return str(module.get_config().task)
-  names = [c.name for c in robot_dataset.RobotDataset.BUILDER_CONFIGS]
+  names = sorted({c.name for b in BUILDERS.values() for c in b.BUILDER_CONFIGS})
   task = path[:-3] if path.endswith(".py") else path
   if task not in names:
     raise SystemExit(f"--config={value}: no such config file, and not a task ({', '.join(names)})")
   return task
 
 
-def dataset_dir(out, task: str) -> pathlib.Path:
+def dataset_dir(out, task: str, embodiment: str = "robot") -> pathlib.Path:
   """Where build() puts a task's dataset (what the loader and tfds.builder_from_directory read)."""
-  return pathlib.Path(out) / robot_dataset.NAME / task / str(robot_dataset.RobotDataset.VERSION)
+  return pathlib.Path(out) / NAMES[embodiment] / task / str(BUILDERS[embodiment].VERSION)
 
 
-def build(robot_dir, out, task: str = "bowl",
-          val_fraction: float = robot_dataset.DEFAULT_VAL_FRACTION, progress: bool = True) -> dict:
-  """Builds robot_dataset/<task> from `robot_dir` into data_dir `out` -> the build report."""
-  robot_dir, out = pathlib.Path(robot_dir), pathlib.Path(out)
-  final = dataset_dir(out, task)
+def _finish_report(r: dict, built: pathlib.Path) -> None:
+  """Per-frame and on-disk bytes: zlib bytes of each image kind / records, files / records."""
+  frames = max(r["steps"], 1)
+  for k, v in r.pop("image_bytes").items():
+    r[f"{k}_bytes_per_frame"] = v / frames
+  r["dataset_bytes"] = sum(p.stat().st_size for p in built.iterdir() if p.is_file())
+  r["dataset_bytes_per_step"] = r["dataset_bytes"] / frames
+  if "frames" in r:  # a dataset of frames (hand): those the drop rules left out
+    r["frames_dropped"] = r["frames"] - r["steps"]
+
+
+def build(source_dir, out, task: str = "bowl", val_fraction: float = DEFAULT_VAL_FRACTION,
+          progress: bool = True, embodiment: str = "robot", **options) -> dict:
+  """Builds <embodiment>_dataset/<task> from `source_dir` into data_dir `out` -> the build report.
+
+  options: the builder's own (hand: image_hw, point, min_chunk_valid).
+  """
+  source_dir, out = pathlib.Path(source_dir), pathlib.Path(out)
+  final = dataset_dir(out, task, embodiment)
   final.parent.mkdir(parents=True, exist_ok=True)
   tmp = final.parent / f".build-{final.name}-{os.getpid()}"
   shutil.rmtree(tmp, ignore_errors=True)
-  n_files = len(list(robot_dir.glob("*.hdf5")))
-  bar = tqdm(total=n_files, desc=f"{robot_dataset.NAME}/{task}", unit="episode",
-             disable=not progress, dynamic_ncols=True)
-
-  def step(path, ok):
-    bar.update(1)
-    bar.set_postfix_str(("" if ok else "skipped ") + path.name)
-
   t0 = time.perf_counter()
   tfds.disable_progress_bar()  # one bar over episodes instead of TFDS's per-shard ones
+  bar = None
   try:
-    builder = robot_dataset.RobotDataset(config=task, data_dir=tmp, file_format="array_record",
-                                         val_fraction=val_fraction, progress=step)
+    builder = BUILDERS[embodiment](config=task, data_dir=tmp, file_format="array_record",
+                                   val_fraction=val_fraction, **options)
+    bar = tqdm(total=len(builder.episode_paths(source_dir)), desc=f"{NAMES[embodiment]}/{task}",
+               unit=builder.UNIT, disable=not progress, dynamic_ncols=True)
+
+    def step(path, ok):
+      bar.update(1)
+      bar.set_postfix_str(("" if ok else "skipped ") + path.name)
+
+    builder.progress = step
     builder.download_and_prepare(download_dir=str(tmp / "downloads"),
                                  download_config=tfds.download.DownloadConfig(
-                                     manual_dir=str(robot_dir)))
+                                     manual_dir=str(source_dir)))
     built = pathlib.Path(builder.data_dir)
-    stats = builder.train_stats.finalize("robot")
-    stats.save(built / NORM_STATS)
-    # Masking and projections need the camera and the arms' bases; the head images keep K.
-    shutil.copyfile(robot_dir / robot_dataset.CALIBRATION, built / robot_dataset.CALIBRATION)
+    builder.train_stats.finalize(builder.EMBODIMENT).save(built / NORM_STATS)
+    builder.write_beside(built, source_dir)
     r = builder.report
-    r.update(task=task, robot_dir=str(robot_dir.resolve()), val_fraction=val_fraction,
+    r.update(task=task, embodiment=embodiment, source_dir=str(source_dir.resolve()),
+             val_fraction=val_fraction, options=dict(options),
              build_s=round(time.perf_counter() - t0, 3))
-    frames = max(r["steps"], 1)
-    r["head_bytes_per_frame"] = r.pop("head_frame_bytes") / frames
-    r["wrist_bytes_per_frame"] = r.pop("wrist_frame_bytes") / frames / 2
-    r["dataset_bytes"] = sum(p.stat().st_size for p in built.iterdir() if p.is_file())
-    r["dataset_bytes_per_step"] = r["dataset_bytes"] / frames
+    _finish_report(r, built)
     r["dataset_dir"] = str(final)
     (built / REPORT).write_text(json.dumps(r, indent=1))
     old = final.with_name(final.name + f".old-{os.getpid()}")
@@ -106,26 +136,50 @@ def build(robot_dir, out, task: str = "bowl",
     built.rename(final)
     shutil.rmtree(old, ignore_errors=True)
   finally:
-    bar.close()
+    if bar is not None:
+      bar.close()
     shutil.rmtree(tmp, ignore_errors=True)
   return r
+
+
+def _hw(value: str) -> tuple[int, int]:
+  try:
+    h, w = (int(x) for x in value.split(","))
+  except ValueError:
+    raise argparse.ArgumentTypeError(f"{value!r}: expected HEIGHT,WIDTH, e.g. 240,320") from None
+  return h, w
 
 
 def main(argv=None) -> int:
   p = argparse.ArgumentParser(prog="python -m data_pipelines.build", description=__doc__,
                               formatter_class=argparse.RawDescriptionHelpFormatter)
-  p.add_argument("--config", required=True, help="config file (bowl.py) or task name")
-  p.add_argument("--robot", required=True, help="robot collection folder (*.hdf5 + calibration)")
+  p.add_argument("--config", required=True, help="config file (bowl.py[:variant]) or task name")
+  p.add_argument("--robot", help="robot collection folder (*.hdf5 + calibration.json)")
+  p.add_argument("--hand", help="folder of Aria recordings (mps_<name>_vrs/ + video, calibration)")
   p.add_argument("--out", required=True, help="TFDS data_dir to write into")
-  p.add_argument("--val_fraction", type=float, default=robot_dataset.DEFAULT_VAL_FRACTION)
+  p.add_argument("--val_fraction", type=float, default=DEFAULT_VAL_FRACTION)
+  p.add_argument("--hand_hw", type=_hw, help="HEIGHT,WIDTH of the hand images (default: the "
+                 "config's data.head_hw, else 240,320)")
+  p.add_argument("--hand_point", default="palm", choices=("palm", "wrist"),
+                 help="the hand point of proprio and pose_actions")
   a = p.parse_args(argv)
-  report = build(a.robot, a.out, resolve_task(a.config), a.val_fraction)
-  brief = {k: report[k] for k in ("episodes_read", "episodes_skipped", "steps", "steps_per_split",
-                                  "head_bytes_per_frame", "wrist_bytes_per_frame", "dataset_bytes",
-                                  "dataset_bytes_per_step", "dataset_dir")}
-  print(json.dumps(brief, indent=1))
-  for s in report["skipped"]:
-    print(f"skipped {s['file']}: {s['error']}", file=sys.stderr)
+  if not (a.robot or a.hand):
+    p.error("give --robot=DIR and/or --hand=DIR")
+  task = resolve_task(a.config)
+  jobs = []
+  if a.robot:
+    jobs.append(("robot", a.robot, {}))
+  if a.hand:
+    config = load_config(a.config)
+    hw = a.hand_hw or (tuple(config.data.head_hw) if config is not None
+                       else hand_dataset.DEFAULT_IMAGE_HW)
+    jobs.append(("hand", a.hand, {"image_hw": tuple(hw), "point": a.hand_point}))
+  for embodiment, source, options in jobs:
+    report = build(source, a.out, task, a.val_fraction, embodiment=embodiment, **options)
+    print(json.dumps({k: v for k, v in report.items() if k not in ("skipped", "episodes")},
+                     indent=1))
+    for s in report["skipped"]:
+      print(f"skipped {s['file']}: {s['error']}", file=sys.stderr)
   return 0
 
 

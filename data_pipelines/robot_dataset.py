@@ -30,53 +30,36 @@ collection is rendered at.
 Steps without a valid head frame (before the first frame, or a dropped-frame gap; reader.py) are not
 observations and are left out; their actions still appear in the chunks of earlier steps.
 
-Splits: an episode is in `validation` when the hash of its file name falls in the lowest
-`val_fraction` (10%) of the hash range, else in `train`: adding episodes never moves old ones.
-An empty split is not written.
-
-Episodes that fail validation (RecordingError) are skipped and listed in `builder.report`; the
-normalization statistics of the train split accumulate in `builder.train_stats` while it builds
-(data_pipelines/build.py saves both beside the dataset).
+Splits (by a hash of the file name), skipped episodes, the report and the train statistics are
+data_pipelines/episode_dataset.py's; data_pipelines/build.py saves the report and the statistics
+beside the dataset.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import hashlib
 import pathlib
-import zlib
+import shutil
 
 import numpy as np
 import tensorflow_datasets as tfds
-from etils import epath
 
 from data_pipelines.aloha import reader
 from data_pipelines.aloha.rig_calibration import RigCalibration, read_rig_calibration
+# split_of stays importable from here: the split of a robot episode file is asked for by name.
+from data_pipelines.episode_dataset import (EpisodeBuilder, EpisodeRecords, episode_id, split_of,  # noqa: F401
+                                            stored_bytes, zlib_image)
 from data_pipelines.errors import RecordingError
 from egomimic_jax.data import chunking, schema
-from egomimic_jax.data.normalization import StatsAccumulator
 
 NAME = "robot_dataset"
 CALIBRATION = "calibration.json"
-DEFAULT_VAL_FRACTION = 0.1
-SPLITS = ("train", "validation")
 
 
 @dataclasses.dataclass
 class RobotConfig(tfds.core.BuilderConfig):
   """task: the `task` attribute the episodes must carry (None: any)."""
   task: str | None = None
-
-
-def episode_id(path) -> int:
-  """Stable int63 id of an episode from its file name (not its folder: moving a collection keeps
-  ids and splits)."""
-  digest = hashlib.sha256(pathlib.Path(path).name.encode()).digest()
-  return int.from_bytes(digest[:8], "little") >> 1
-
-
-def split_of(path, val_fraction: float = DEFAULT_VAL_FRACTION) -> str:
-  return "validation" if episode_id(path) / 2.0 ** 63 < val_fraction else "train"
 
 
 def undistort(image: np.ndarray, cal: RigCalibration) -> np.ndarray:
@@ -113,14 +96,10 @@ def undistort(image: np.ndarray, cal: RigCalibration) -> np.ndarray:
   return np.where(inside[..., None], np.round(out), 0).astype(np.uint8)
 
 
-def _image():
-  return tfds.features.Tensor(shape=(None, None, 3), dtype=np.uint8, encoding="zlib")
-
-
 def features() -> tfds.features.FeaturesDict:
   C = schema.CHUNK
   return tfds.features.FeaturesDict({
-      "images": {"head": _image(), "left_wrist": _image(), "right_wrist": _image()},
+      "images": {"head": zlib_image(), "left_wrist": zlib_image(), "right_wrist": zlib_image()},
       "proprio": tfds.features.Tensor(shape=(schema.ROBOT_PROPRIO,), dtype=np.float32),
       "pose_actions": tfds.features.Tensor(shape=(C, schema.POSE_DIM), dtype=np.float32),
       "pose_mask": tfds.features.Tensor(shape=(C, 2), dtype=np.bool_),
@@ -132,20 +111,9 @@ def features() -> tfds.features.FeaturesDict:
   })
 
 
-@dataclasses.dataclass
-class EpisodeSteps:
-  """The records of one episode (leading axis N = steps with a head frame) and its unnormalized
-  stats fields."""
-  path: pathlib.Path
-  examples: list
-  stats_fields: dict
-  dropped_steps: int
-  head_bytes: int  # zlib bytes of the episode's head frames, as stored
-  wrist_bytes: int  # zlib bytes of both wrists' frames, as stored
-
-
-def episode_steps(path, cal: RigCalibration, task: str | None = None) -> EpisodeSteps:
-  """Reads, validates and converts one episode file. Raises RecordingError on a bad file."""
+def episode_steps(path, cal: RigCalibration, task: str | None = None) -> EpisodeRecords:
+  """Reads, validates and converts one episode file (records: steps with a head frame). Raises
+  RecordingError on a bad file."""
   ep = reader.read_episode(path, calibration=cal)
   if task is not None and ep.attrs.get("task", task) != task:
     raise RecordingError(path, "attrs/task", repr(task), repr(ep.attrs.get("task")))
@@ -162,9 +130,8 @@ def episode_steps(path, cal: RigCalibration, task: str | None = None) -> Episode
     if hi not in undist:
       undist[hi] = undistort(head[hi], cal)
     images = {"head": undist[hi], "left_wrist": wrists[0][t], "right_wrist": wrists[1][t]}
-    # The same level TFDS compresses with, so the report gives the bytes a frame costs on disk.
-    head_bytes += len(zlib.compress(images["head"].tobytes()))
-    wrist_bytes += sum(len(zlib.compress(images[k].tobytes())) for k in schema.WRIST_CAMERAS)
+    head_bytes += stored_bytes(images["head"])
+    wrist_bytes += sum(stored_bytes(images[k]) for k in schema.WRIST_CAMERAS)
     examples.append((f"{eid}_{t}", {
         "images": images, "proprio": proprio[t], "pose_actions": ch.pose[t],
         "pose_mask": ch.pose_mask[t], "joint_actions": ch.joints[t], "joint_mask": ch.joint_mask[t],
@@ -172,11 +139,12 @@ def episode_steps(path, cal: RigCalibration, task: str | None = None) -> Episode
   stats_fields = {"proprio": proprio[keep], "pose_actions": ch.pose[keep],
                   "pose_mask": ch.pose_mask[keep], "joint_actions": ch.joints[keep],
                   "joint_mask": ch.joint_mask[keep]}
-  return EpisodeSteps(pathlib.Path(path), examples, stats_fields, ep.num_steps - len(keep),
-                      head_bytes, wrist_bytes)
+  return EpisodeRecords(pathlib.Path(path), examples, stats_fields,
+                        counts={"steps_without_head_frame": ep.num_steps - len(keep)},
+                        image_bytes={"head": head_bytes, "wrist": wrist_bytes / 2})
 
 
-class RobotDataset(tfds.core.GeneratorBasedBuilder):
+class RobotDataset(EpisodeBuilder):
   """Robot episodes, one record per step (module docstring). Build with data_pipelines.build."""
 
   VERSION = tfds.core.Version("1.0.0")
@@ -186,63 +154,22 @@ class RobotDataset(tfds.core.GeneratorBasedBuilder):
   MANUAL_DOWNLOAD_INSTRUCTIONS = (
       "manual_dir: a robot collection folder (ALOHA *.hdf5 episodes and calibration.json), e.g. "
       "what experiments.collect writes.")
+  EMBODIMENT = schema.EMBODIMENT_NAMES[schema.ROBOT]
+  EPISODES = "ALOHA episode files (*.hdf5)"
+  DESCRIPTION = "Teleoperated robot episodes (ALOHA HDF5) as per-step training records."
 
-  @tfds.core.utils.classproperty
-  @classmethod
-  def code_path(cls) -> epath.Path:
-    # TFDS finds a builder's source through importlib_resources, which it does not install (it is
-    # an optional part of etils); the file is all it needs (for checksums beside it: none here).
-    return epath.Path(__file__)
+  def record_features(self):
+    return features()
 
-  def __init__(self, *, val_fraction: float = DEFAULT_VAL_FRACTION, progress=None, **kwargs):
-    """progress: optional callable(episode_path, ok) called after each episode (a progress bar)."""
-    self.val_fraction = val_fraction
-    self.progress = progress
-    self.train_stats = StatsAccumulator()
-    self.report = dict(episodes_read=0, episodes_skipped=0, skipped=[], steps=0,
-                       steps_per_split={s: 0 for s in SPLITS},
-                       episodes_per_split={s: 0 for s in SPLITS},
-                       steps_without_head_frame=0, head_frame_bytes=0, wrist_frame_bytes=0,
-                       episodes={})
-    super().__init__(**kwargs)
+  def prepare(self, root):
+    self.calibration = read_rig_calibration(root / CALIBRATION)  # a bad one fails the whole build
 
-  def _info(self) -> tfds.core.DatasetInfo:
-    return self.dataset_info_from_configs(
-        features=features(), supervised_keys=None,
-        homepage="https://egomimic.github.io/",
-        description="Teleoperated robot episodes (ALOHA HDF5) as per-step training records.")
+  def episode_paths(self, root):
+    return sorted(pathlib.Path(root).glob("*.hdf5"))
 
-  def _split_generators(self, dl_manager):
-    root = pathlib.Path(dl_manager.manual_dir)
-    cal = read_rig_calibration(root / CALIBRATION)  # a bad calibration fails the whole build
-    files = sorted(root.glob("*.hdf5"))
-    if not files:
-      raise RecordingError(root, "folder", "ALOHA episode files (*.hdf5)", "none")
-    by_split = {s: [f for f in files if split_of(f, self.val_fraction) == s] for s in SPLITS}
-    return {s: self._generate_examples(fs, cal, s) for s, fs in by_split.items() if fs}
+  def read_episode(self, path):
+    return episode_steps(path, self.calibration, self.builder_config.task)
 
-  def _generate_examples(self, files, cal: RigCalibration, split: str):
-    for f in files:
-      try:
-        ep = episode_steps(f, cal, self.builder_config.task)
-      except RecordingError as e:
-        self.report["episodes_skipped"] += 1
-        self.report["skipped"].append({"file": f.name, "error": str(e)})
-        if self.progress:
-          self.progress(f, False)
-        continue
-      r = self.report
-      r["episodes_read"] += 1
-      r["steps"] += len(ep.examples)
-      r["steps_per_split"][split] += len(ep.examples)
-      r["episodes_per_split"][split] += 1
-      r["steps_without_head_frame"] += ep.dropped_steps
-      r["head_frame_bytes"] += ep.head_bytes
-      r["wrist_frame_bytes"] += ep.wrist_bytes
-      r["episodes"][f.name] = {"episode_id": episode_id(f), "split": split,
-                               "steps": len(ep.examples)}
-      if split == "train":
-        self.train_stats.add_batch(ep.stats_fields)
-      if self.progress:
-        self.progress(f, True)
-      yield from ep.examples
+  def write_beside(self, dataset_dir, root):
+    # Masking and projections need the camera and the arms' bases; the head images keep K.
+    shutil.copyfile(pathlib.Path(root) / CALIBRATION, pathlib.Path(dataset_dir) / CALIBRATION)

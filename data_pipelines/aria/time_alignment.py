@@ -1,4 +1,4 @@
-"""Bringing MPS streams to RGB frame times.
+"""Bringing MPS streams to RGB frame times, and hand points into the world and camera frames.
 
 All streams share the Aria device clock: trajectories and hands carry tracking_timestamp_us, RGB
 frames capture_timestamp_ns (= us * 1000). Queries here are in integer ns (frame times); results
@@ -132,3 +132,34 @@ def sample_hand_landmarks(results: HandTrackingResults, query_ns: np.ndarray, **
             "wrist_device": results.T_device_wrist[..., :3, 3]}
   return sample_hand_track(results.tracking_timestamp_us, results.valid, results.confidence, values,
                            query_ns, **kw)
+
+
+def camera_poses(traj: Trajectory, query_ns: np.ndarray, T_device_camera: np.ndarray,
+                 max_gap_us: int | None = 10_000) -> tuple[np.ndarray, np.ndarray]:
+  """T_camera_world (M, 4, 4) at (M,) device-clock ns, with inside (M,) bool.
+
+  T_camera_world(t) = inverse(T_world_device(t) @ T_device_camera) for a camera rigidly on the
+  device (T_device_camera (4, 4), e.g. undistort.T_device_pinhole); frames outside the trajectory or
+  in a tracking dropout are not `inside` (see interpolate_T_world_device).
+  """
+  T_world_device, inside = interpolate_T_world_device(traj, query_ns, max_gap_us)
+  return rotations.inv_T(T_world_device @ np.asarray(T_device_camera, np.float64)), inside
+
+
+def hand_track_world(traj: Trajectory, t_us: np.ndarray, points_device: np.ndarray,
+                     valid: np.ndarray, max_gap_us: int | None = 10_000
+                     ) -> tuple[np.ndarray, np.ndarray]:
+  """Hand points measured in the device frame, each taken to world through the SLAM pose at its
+  own time.
+
+  Args:
+    t_us: (N,) tracking_timestamp_us of the hand samples.
+    points_device: (N, 2, 3) per hand (left, right), device frame at t_us.
+    valid: (N, 2) bool.
+  Returns:
+    points_world (N, 2, 3) float64 and valid (N, 2): also False where the trajectory has no pose.
+  """
+  T, inside = interpolate_T_world_device(traj, np.asarray(t_us, np.int64) * 1000, max_gap_us)
+  p = np.asarray(points_device, np.float64)
+  world = np.einsum("nij,nhj->nhi", T[:, :3, :3], p) + T[:, None, :3, 3]
+  return world, np.asarray(valid, bool) & inside[:, None]

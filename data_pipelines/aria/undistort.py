@@ -68,6 +68,14 @@ def egomimic_upright_pinhole(focal: float = EGOMIMIC_FOCAL) -> PinholeCamera:
   return pinhole_camera(EGOMIMIC_SIZE[1], EGOMIMIC_SIZE[0], focal, R_CAMERA_PINHOLE_CW90)
 
 
+def upright_pinhole(height: int = EGOMIMIC_SIZE[0], width: int = EGOMIMIC_SIZE[1]) -> PinholeCamera:
+  """EgoMimic's upright pinhole (480 x 640, height x width) scaled to (height, width): the focal
+  length scales with the height (266.5 * height / 480 px), the principal point stays centered, so
+  another aspect ratio crops or widens the view sideways."""
+  return pinhole_camera(width, height, EGOMIMIC_FOCAL * height / EGOMIMIC_SIZE[0],
+                        R_CAMERA_PINHOLE_CW90)
+
+
 def T_device_pinhole(calib: CameraCalibration, pinhole: PinholeCamera) -> np.ndarray:
   """(4, 4) pinhole frame -> device frame (same origin as the fisheye camera)."""
   return calib.T_device_camera @ rotations.make_T(pinhole.R_camera_pinhole, np.zeros(3))

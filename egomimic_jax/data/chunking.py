@@ -9,7 +9,10 @@ Chunk steps past the end of the episode repeat its last value and are masked Fal
 where the source track is invalid, so every chunk has the same shape and losses ignore the fill.
 
 Pose chunks are expressed in the head-camera frame of the *current* step t, for the whole chunk: the
-policy predicts where the hands/grippers will go as seen from where it looks now.
+policy predicts where the hands/grippers will go as seen from where it looks now. The robot's head
+camera is fixed on the rig (`robot_action_chunks`); the human's moves with the head, so every future
+hand point goes to world through the head pose at its own time and then into the camera at time t
+(`hand_action_chunks`).
 """
 
 from __future__ import annotations
@@ -138,3 +141,35 @@ def robot_action_chunks(action, T_camera_base, chunk: int = CHUNK, stride: int =
     points = to_current_frame(points, T_cam_rig)
   return RobotChunks(pose=points.reshape(points.shape[:2] + (6,)).astype(np.float32),
                      joints=joints, pose_mask=np.repeat(valid[..., None], 2, -1), joint_mask=valid)
+
+
+class HandChunks(NamedTuple):
+  """Hand action chunks, leading axis T (observation frames), chunk axis 100 over 1 s.
+
+  pose: (T, 100, 6) float32 left, right xyz of the tracked hand points (m), camera frame of frame
+  t; 0 at invalid steps. pose_mask: (T, 100, 2) bool per hand (schema's pose_mask).
+  """
+  pose: np.ndarray
+  pose_mask: np.ndarray
+
+
+def hand_action_chunks(t_ns, points_world, valid, query_ns, T_cam_world,
+                       horizon_s: float = HAND_HORIZON_S, chunk: int = CHUNK,
+                       max_gap_ns: int | None = None) -> HandChunks:
+  """Pose chunks of both hands from their tracks in a fixed (world) frame.
+
+  Args:
+    t_ns: (N,) strictly increasing sample times of the hand track (ns).
+    points_world: (N, 2, 3) per hand (left, right) world positions; valid (N, 2) bool.
+    query_ns: (T,) observation frame times; T_cam_world: (T, 4, 4) world -> camera at each frame.
+    max_gap_ns: invalidate steps interpolated between samples further apart (see resample_chunks).
+  Step k of chunk t is the hand's world position at query_ns[t] + horizon_s * k / chunk (linear
+  between samples) seen from the camera at frame t: a hand that stays still in the world has a
+  constant chunk whatever the head does. Steps past the track's end, or between samples where the
+  hand is untracked, are masked and 0.
+  """
+  points, ok = resample_chunks(t_ns, points_world, query_ns, horizon_s, chunk, valid=valid,
+                               max_gap_ns=max_gap_ns)  # (T, chunk, 2, 3) world, (T, chunk, 2)
+  cam = to_current_frame(np.asarray(points, np.float64), T_cam_world)
+  cam = np.where(ok[..., None], cam, 0.0)
+  return HandChunks(pose=cam.reshape(cam.shape[:2] + (6,)).astype(np.float32), pose_mask=ok)

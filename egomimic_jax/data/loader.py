@@ -2,6 +2,7 @@
 
   source = DatasetSource("<data_dir>/robot_dataset/bowl/1.0.0", ROBOT, global_batch=64, seed=0,
                          place=functools.partial(sharding.put_batch, mesh=mesh))
+  hands = DatasetSource("<data_dir>/hand_dataset/bowl/1.0.0", HAND, global_batch=64, seed=0)
   source.get(step)           -> process-local numpy batch (B_local, ...), schema.py's contract
   source.device_batch(step)  -> place(get(step)): the global batch on the mesh's data axis
 
@@ -11,6 +12,11 @@ epoch). So batch i is a pure function of (seed, i) (a resumed run calls get(k) a
 killed run would have seen), every record is seen once per epoch, a batch may straddle two epochs,
 and the robot and hand sources shuffle independently. Each process reads only its own slice
 [process_index * B_local, (process_index + 1) * B_local) of the global batch.
+
+Either embodiment's dataset: a robot batch has the head and wrist images and joint actions, a hand
+batch the head image, proprio (6,) and pose actions only (schema.py). Fields a record carries beyond
+the batch (masks/, line/, timestamps) are not read here. The dataset must be of the embodiment asked
+for (its statistics name it), or the source raises.
 
 The dataset's records hold unnormalized arrays; batches come out normalized with the statistics
 stored beside the dataset (norm_stats.json, train split only), mode "no_action_norm" for the
@@ -41,7 +47,10 @@ from egomimic_jax.data import schema
 from egomimic_jax.data.normalization import NormStats, normalize
 
 NORM_STATS = "norm_stats.json"
-_BATCH_KEYS = ("proprio", "pose_actions", "pose_mask", "joint_actions", "joint_mask")
+# What a batch of each embodiment reads from a record (schema.py).
+_BATCH_KEYS = {schema.ROBOT: ("proprio", "pose_actions", "pose_mask", "joint_actions", "joint_mask"),
+               schema.HAND: ("proprio", "pose_actions", "pose_mask")}
+_CAMERAS = {schema.ROBOT: ("head",) + schema.WRIST_CAMERAS, schema.HAND: ("head",)}
 
 
 def permutation(n: int, seed: int, embodiment: int, epoch: int) -> np.ndarray:
@@ -98,6 +107,24 @@ class _Prefetcher:
     self.pool.shutdown(wait=True)
 
 
+def _check_embodiment(dataset_dir, embodiment: int, stats: NormStats, record: dict) -> None:
+  """Raises ValueError when a dataset is not of `embodiment` (schema.ROBOT or HAND)."""
+  if embodiment not in schema.EMBODIMENT_NAMES:
+    raise ValueError(f"embodiment {embodiment!r}: expected schema.ROBOT or schema.HAND")
+  name = schema.EMBODIMENT_NAMES[embodiment]
+  if stats.embodiment != name:
+    raise ValueError(f"{dataset_dir / NORM_STATS}: statistics of a {stats.embodiment!r} dataset; "
+                     f"expected {name!r} for embodiment={embodiment}")
+  missing = [f"images/{c}" for c in _CAMERAS[embodiment] if c not in record["images"]]
+  missing += [k for k in _BATCH_KEYS[embodiment] if k not in record]
+  if missing:
+    raise ValueError(f"{dataset_dir}: records lack {missing}; expected a {name} dataset")
+  proprio = schema.ROBOT_PROPRIO if embodiment == schema.ROBOT else schema.HAND_PROPRIO
+  if record["proprio"].shape != (proprio,):
+    raise ValueError(f"{dataset_dir}: proprio {record['proprio'].shape}; expected ({proprio},) "
+                     f"for a {name} dataset")
+
+
 class DatasetSource:
   """BatchSource (batch_source.py) over one split of a built dataset (module docstring).
 
@@ -137,9 +164,11 @@ class DatasetSource:
     self.stats = NormStats.load(stats_path).with_mode("gaussian" if action_norm
                                                       else "no_action_norm")
     first = self.data[0]
+    _check_embodiment(self.dataset_dir, embodiment, self.stats, first)
     self.head_hw = tuple(first["images"]["head"].shape[:2])
-    wrists = [first["images"][c] for c in schema.WRIST_CAMERAS if c in first["images"]]
-    self.wrist_hw = tuple(wrists[0].shape[:2]) if wrists else self.head_hw
+    # A hand batch has no wrist images; its wrist_hw only fills the spec's argument.
+    self.wrist_hw = (tuple(first["images"][schema.WRIST_CAMERAS[0]].shape[:2])
+                     if embodiment == schema.ROBOT else self.head_hw)
     self._chunk_index = np.arange(chunk) * schema.CHUNK // chunk
     self._host = _Prefetcher(self._read, prefetch)
     self._device = _Prefetcher(self._place, prefetch) if place is not None else None
@@ -151,8 +180,8 @@ class DatasetSource:
 
   def _read(self, step: int) -> dict:
     records = self.data.__getitems__(self.indices(step).tolist())
-    images = {k: np.stack([r["images"][k] for r in records]) for k in records[0]["images"]}
-    out = {k: np.stack([r[k] for r in records]) for k in _BATCH_KEYS if k in records[0]}
+    images = {k: np.stack([r["images"][k] for r in records]) for k in _CAMERAS[self.embodiment]}
+    out = {k: np.stack([r[k] for r in records]) for k in _BATCH_KEYS[self.embodiment]}
     for k in ("pose_actions", "pose_mask", "joint_actions", "joint_mask"):
       if k in out:
         out[k] = out[k][:, self._chunk_index]

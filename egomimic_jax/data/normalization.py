@@ -30,8 +30,10 @@ import numpy as np
 FORMAT = "egomimic_jax.normalization/1"
 MODES = ("gaussian", "no_action_norm")
 ACTION_KEYS = ("pose_actions", "joint_actions")
-# The mask of each normalized field in a batch (schema.py); None: every row counts.
-MASK_KEYS = {"proprio": None, "pose_actions": "pose_mask", "joint_actions": "joint_mask"}
+# The mask of each normalized field in a batch (schema.py); a mask absent from the batch: every row
+# counts. proprio_mask (N, 2) is a builder's, not the schema's: a hand dataset's missing hands (0)
+# are not samples of where hands are.
+MASK_KEYS = {"proprio": "proprio_mask", "pose_actions": "pose_mask", "joint_actions": "joint_mask"}
 DEFAULT_EPSILON = 1e-3  # m for positions, rad for joints: well under any real motion's spread
 
 
@@ -184,7 +186,7 @@ class StatsAccumulator:
     """Adds each field of MASK_KEYS present in `batch` (schema layout) under its mask."""
     for key, mask_key in MASK_KEYS.items():
       if key in batch:
-        self.add(key, batch[key], None if mask_key is None else batch[mask_key])
+        self.add(key, batch[key], batch.get(mask_key))
 
   def merge(self, other: StatsAccumulator):
     for k, acc in other.fields.items():

@@ -29,6 +29,7 @@ import jax.numpy as jnp
 import numpy as np
 
 ROBOT, HAND = 0, 1
+EMBODIMENT_NAMES = {ROBOT: "robot", HAND: "hand"}  # as normalization statistics name them
 CHUNK = 100
 POSE_DIM = 6
 JOINT_DIM = 14

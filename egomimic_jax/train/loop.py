@@ -62,7 +62,8 @@ def make_sources(config, mesh) -> dict:
 
 def _dataset_sources(config, mesh) -> dict:
   """Dataset sources of data.robot_dataset and, when the method trains on human data,
-  data.hand_dataset; batches are prefetched onto the mesh by the source."""
+  data.hand_dataset (data_pipelines/build.py --robot / --hand); batches are prefetched onto the
+  mesh by the source. Both datasets' head images must have data.head_hw."""
   d = config.data
   if d.mask or d.line:
     log.warning("data.mask/data.line: the dataset loader does not mask images yet; batches "
@@ -82,9 +83,12 @@ def _dataset_sources(config, mesh) -> dict:
                                process_count=jax.process_count(), place=place)
     hw = [tuple(d.head_hw)] + ([tuple(d.wrist_hw)] if emb == ROBOT else [])
     if [src.head_hw] + ([src.wrist_hw] if emb == ROBOT else []) != hw:
-      raise ValueError(f"{path}: images are head {src.head_hw}, wrist {src.wrist_hw}; the config "
-                       f"asks for data.head_hw={tuple(d.head_hw)}, "
-                       f"data.wrist_hw={tuple(d.wrist_hw)}: set them to the dataset's sizes")
+      # The hand dataset has head images only, rectified to a size chosen at build time.
+      have = f"head {src.head_hw}" + (f", wrist {src.wrist_hw}" if emb == ROBOT else "")
+      raise ValueError(f"{path}: images are {have}; the config asks for "
+                       f"data.head_hw={tuple(d.head_hw)}, data.wrist_hw={tuple(d.wrist_hw)}: set "
+                       "them to the dataset's sizes"
+                       + ("" if emb == ROBOT else " (or rebuild it with --hand_hw)"))
     out[emb] = src
   return out
 

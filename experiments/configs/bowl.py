@@ -12,10 +12,13 @@ A CPU-sized run (tiny model, 32x32 images, 20 steps; about a minute on 2 cores, 
   python -m experiments.cotrain --config=bowl.py:smoke --workdir=/tmp/smoke
 By default training reads synthetic batches (data.source="synthetic"): the run exercises the whole
 pipeline but learns nothing about the task. To train on the robot demonstrations, build the dataset
-and point the config at it (a method without human data until the hand dataset exists):
+and point the config at it (a method without human data):
   python -m data_pipelines.build --config=bowl.py --robot=data/bowl/robot --out=data/tfds
   python -m experiments.cotrain --config=bowl.py --config.method=act --config.data.source=tfds \
     --config.data.robot_dataset=data/tfds/robot_dataset/bowl/1.0.0 --workdir=runs/act
+Methods with human data also need the hand dataset, built from Aria recordings (MPS layout) at
+data.head_hw, and --config.data.hand_dataset=data/tfds/hand_dataset/bowl/1.0.0:
+  python -m data_pipelines.build --config=bowl.py --hand=data/bowl/aria --out=data/tfds
 
 Expected: the teleoperator scores 4.76 points per 40 s episode on average (100 MJX episodes, 95%
 interval 4.48-5.03; docs/PERFORMANCE.md). GPU collection throughput is not yet measured.

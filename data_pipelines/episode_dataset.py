@@ -1,0 +1,177 @@
+"""What the robot and the hand TFDS builders share: episode ids, splits, features, the skip loop.
+
+Both datasets (robot_dataset.py, hand_dataset.py) hold one record per observation step, read from a
+folder of raw episodes given as TFDS's manual_dir. An `EpisodeBuilder` subclass says how to list the
+episodes of a folder (`episode_paths`) and how to turn one into records (`read_episode`, raising
+RecordingError on a bad one); this class does the rest:
+
+  ids      `episode_id(name)`: a stable int63 from the episode's name (not its folder);
+  splits   `validation` when that id falls in the lowest `val_fraction` of the range, else `train`:
+           adding episodes never moves old ones; an empty split is not written;
+  skips    an episode that raises RecordingError is left out and listed in `builder.report`
+           (file, field, error), the others are written;
+  stats    the train split's unnormalized fields accumulate in `builder.train_stats`;
+  report   counts summed over episodes (`EpisodeRecords.counts`), zlib bytes of the stored images
+           (`image_bytes`, per camera or mask) and one entry per episode (`info`).
+
+data_pipelines/build.py turns the report into build_report.json (bytes per frame and on disk) and
+saves the statistics beside the dataset.
+"""
+
+from __future__ import annotations
+
+import abc
+import dataclasses
+import hashlib
+import inspect
+import pathlib
+import zlib
+
+import numpy as np
+import tensorflow_datasets as tfds
+from etils import epath
+
+from data_pipelines.errors import RecordingError
+from egomimic_jax.data.normalization import StatsAccumulator
+
+DEFAULT_VAL_FRACTION = 0.1
+SPLITS = ("train", "validation")
+
+
+def episode_id(path) -> int:
+  """Stable int63 id of an episode from its file or recording name (not its folder: moving a
+  collection keeps ids and splits)."""
+  digest = hashlib.sha256(pathlib.Path(path).name.encode()).digest()
+  return int.from_bytes(digest[:8], "little") >> 1
+
+
+def split_of(path, val_fraction: float = DEFAULT_VAL_FRACTION) -> str:
+  return "validation" if episode_id(path) / 2.0 ** 63 < val_fraction else "train"
+
+
+def zlib_image(channels: int | None = 3) -> tfds.features.Tensor:
+  """(H, W, channels) uint8, or (H, W) for channels=None, zlib-compressed, any size per record."""
+  shape = (None, None) if channels is None else (None, None, channels)
+  return tfds.features.Tensor(shape=shape, dtype=np.uint8, encoding="zlib")
+
+
+def stored_bytes(array: np.ndarray) -> int:
+  """zlib bytes of an array at the level TFDS compresses with: what the report says a frame costs."""
+  return len(zlib.compress(np.ascontiguousarray(array).tobytes()))
+
+
+def overlay_features() -> dict:
+  """The fields the visual masking of both embodiments needs (egomimic_jax/data/masking.py):
+
+    masks/head   (H, W) uint8 zlib      1 where the arms (robot) or hands and forearms (human) are
+    line/head    (2, 2, 2) float32      per arm/hand (left, right) the red line's two endpoints
+                                        (u, v) in pixels of images/head
+    line/valid   (2,) bool              whether that arm's/hand's line is drawn
+  """
+  return {"masks": {"head": zlib_image(None)},
+          "line": {"head": tfds.features.Tensor(shape=(2, 2, 2), dtype=np.float32),
+                   "valid": tfds.features.Tensor(shape=(2,), dtype=np.bool_)}}
+
+
+@dataclasses.dataclass
+class EpisodeRecords:
+  """The records of one episode and what the build report and statistics take from it.
+
+  examples: [(key, record)] in step order. stats_fields: unnormalized (N, ...) arrays for
+  `StatsAccumulator.add_batch` (normalization.MASK_KEYS layout). counts: int counters summed into
+  the report (e.g. dropped steps). image_bytes: stored zlib bytes of the episode's images per name,
+  summed over its records (build.py divides by the records). info: the episode's report entry.
+  """
+  path: pathlib.Path
+  examples: list
+  stats_fields: dict
+  counts: dict = dataclasses.field(default_factory=dict)
+  image_bytes: dict = dataclasses.field(default_factory=dict)
+  info: dict = dataclasses.field(default_factory=dict)
+
+
+class EpisodeBuilder(tfds.core.GeneratorBasedBuilder, skip_registration=True):
+  """A per-step dataset over a folder of episodes (module docstring). Subclasses set EMBODIMENT
+  (normalization statistics' name), UNIT (what an episode is called in progress bars), EPISODES,
+  DESCRIPTION and implement `record_features`, `episode_paths` and `read_episode`."""
+
+  EMBODIMENT = ""
+  UNIT = "episode"
+  EPISODES = "episodes"  # what `episode_paths` looks for, for the error on an empty folder
+  DESCRIPTION = ""
+
+  @tfds.core.utils.classproperty
+  @classmethod
+  def code_path(cls) -> epath.Path:
+    # TFDS finds a builder's source through importlib_resources, which it does not install (it is
+    # an optional part of etils); the file is all it needs (for checksums beside it: none here).
+    return epath.Path(inspect.getfile(cls))
+
+  def __init__(self, *, val_fraction: float = DEFAULT_VAL_FRACTION, progress=None, **kwargs):
+    """progress: optional callable(episode_path, ok) called after each episode (a progress bar)."""
+    self.val_fraction = val_fraction
+    self.progress = progress
+    self.train_stats = StatsAccumulator()
+    self.report = dict(episodes_read=0, episodes_skipped=0, skipped=[], steps=0,
+                       steps_per_split={s: 0 for s in SPLITS},
+                       episodes_per_split={s: 0 for s in SPLITS}, image_bytes={}, episodes={})
+    super().__init__(**kwargs)
+
+  def _info(self) -> tfds.core.DatasetInfo:
+    return self.dataset_info_from_configs(
+        features=self.record_features(), supervised_keys=None,
+        homepage="https://egomimic.github.io/", description=self.DESCRIPTION)
+
+  @abc.abstractmethod
+  def record_features(self) -> tfds.features.FeaturesDict:
+    """The features of one record."""
+
+  @abc.abstractmethod
+  def episode_paths(self, root: pathlib.Path) -> list[pathlib.Path]:
+    """The episodes of a source folder, sorted (also the progress bar's total)."""
+
+  @abc.abstractmethod
+  def read_episode(self, path: pathlib.Path) -> EpisodeRecords:
+    """One episode's records. Raises RecordingError on a bad episode (it is then skipped)."""
+
+  def prepare(self, root: pathlib.Path) -> None:
+    """Reads what every episode of `root` needs (e.g. a rig calibration); errors fail the build."""
+
+  def write_beside(self, dataset_dir: pathlib.Path, root: pathlib.Path) -> None:
+    """Writes the files a dataset needs beside its records (build.py calls it once built)."""
+
+  def _split_generators(self, dl_manager):
+    root = pathlib.Path(dl_manager.manual_dir)
+    self.prepare(root)
+    paths = self.episode_paths(root)
+    if not paths:
+      raise RecordingError(root, "folder", self.EPISODES, "none")
+    by_split = {s: [p for p in paths if split_of(p, self.val_fraction) == s] for s in SPLITS}
+    return {s: self._generate_examples(ps, s) for s, ps in by_split.items() if ps}
+
+  def _generate_examples(self, paths, split: str):
+    r = self.report
+    for path in paths:
+      try:
+        ep = self.read_episode(path)
+      except RecordingError as e:
+        r["episodes_skipped"] += 1
+        r["skipped"].append({"file": path.name, "field": e.field, "error": str(e)})
+        if self.progress:
+          self.progress(path, False)
+        continue
+      r["episodes_read"] += 1
+      r["steps"] += len(ep.examples)
+      r["steps_per_split"][split] += len(ep.examples)
+      r["episodes_per_split"][split] += 1
+      for k, v in ep.counts.items():
+        r[k] = r.get(k, 0) + v
+      for k, v in ep.image_bytes.items():
+        r["image_bytes"][k] = r["image_bytes"].get(k, 0) + v
+      r["episodes"][path.name] = {"episode_id": episode_id(path), "split": split,
+                                  "steps": len(ep.examples), **ep.info}
+      if split == "train":
+        self.train_stats.add_batch(ep.stats_fields)
+      if self.progress:
+        self.progress(path, True)
+      yield from ep.examples
