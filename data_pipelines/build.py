@@ -10,11 +10,12 @@ config, or the task name itself (`--config=bowl`). The hand images are rectified
 `data.head_hw` (what training reads; the loader does not resize), or to --hand_hw, default
 (240, 320) for a bare task name. Output, under --out (a TFDS data_dir):
 
-  <out>/robot_dataset/<task>/1.0.0/   array_record shards, dataset_info.json, features.json
+  <out>/robot_dataset/<task>/1.1.0/   array_record shards, dataset_info.json, features.json
                                      norm_stats.json    train-split statistics (NormStats)
                                      calibration.json   the rig calibration the steps were made with
                                      build_report.json  episodes read / skipped (with the error),
-                                                        steps per split, zlib bytes per frame,
+                                                        steps per split, zlib bytes per frame
+                                                        (head, wrist, head mask),
                                                         bytes on disk (and per step)
   <out>/hand_dataset/<task>/1.0.0/    the same, with camera.json (the rectified pinhole) instead of
                                      calibration.json, and the frames each drop rule left out

@@ -61,7 +61,8 @@ def stored_bytes(array: np.ndarray) -> int:
 
 
 def overlay_features() -> dict:
-  """The fields the visual masking of both embodiments needs (egomimic_jax/data/masking.py):
+  """The fields the visual modes of both embodiments read (masking.VISUAL_MODES; the loader draws
+  them, egomimic_jax/data/batch_overlay.py):
 
     masks/head   (H, W) uint8 zlib      1 where the arms (robot) or hands and forearms (human) are
     line/head    (2, 2, 2) float32      per arm/hand (left, right) the red line's two endpoints

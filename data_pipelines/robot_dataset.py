@@ -10,6 +10,10 @@ Layout: one record per observation step, every feature a flat `Tensor`:
   images/head         (H, W, 3) uint8 zlib  head camera, undistorted pinhole (the calibration's K)
   images/left_wrist   (h, w, 3) uint8 zlib
   images/right_wrist  (h, w, 3) uint8 zlib
+  masks/head          (H, W) uint8 zlib     0/1 kinematic mask of both arms in images/head
+  line/head           (2, 2, 2) float32     per arm (left, right) the overlay line's endpoints
+                                            (u, v) px in images/head: gripper, then elbow keypoint
+  line/valid          (2,) bool             the line's endpoints lie in front of the camera
   proprio             (20,) float32         unnormalized (schema.ROBOT_PROPRIO)
   pose_actions        (100, 6) float32      unnormalized, head-camera frame of this step
   pose_mask           (100, 2) bool
@@ -22,10 +26,17 @@ Layout: one record per observation step, every feature a flat `Tensor`:
 Why per step and not per episode: training samples single steps uniformly at random, so a record
 must be the unit a batch is made of. A whole-episode record would decode (zlib) every frame of the
 episode to use one; nested `Dataset` features come back as lazy per-step sources, slow to index
-(DESIGN.md 5). A per-step record is one array_record read plus three small zlib inflates. The action
+(DESIGN.md 5). A per-step record is one array_record read plus four small zlib inflates. The action
 chunks are stored precomputed (8 KB a step) so the loader does no geometry. Image sizes are
 dynamic in the features (the shape is stored per record), so one config serves every resolution a
 collection is rendered at.
+
+Masks and lines (data_pipelines/robot_masks.py) are what the methods' visual modes need
+(masking.VISUAL_MODES); the loader draws them, so one dataset serves every mode. They come from
+forward kinematics of the joints at each head frame's capture time and the calibration's
+T_camera_base, in the undistorted image's K. A 0/1 mask inflates from a few hundred bytes: far
+less than storing a masked and a line-overlaid copy of every frame. The hand dataset carries the
+same fields (episode_dataset.overlay_features).
 
 Steps without a valid head frame (before the first frame, or a dropped-frame gap; reader.py) are not
 observations and are left out; their actions still appear in the chunks of earlier steps.
@@ -44,11 +55,12 @@ import shutil
 import numpy as np
 import tensorflow_datasets as tfds
 
+from data_pipelines import robot_masks
 from data_pipelines.aloha import reader
 from data_pipelines.aloha.rig_calibration import RigCalibration, read_rig_calibration
 # split_of stays importable from here: the split of a robot episode file is asked for by name.
 from data_pipelines.episode_dataset import (EpisodeBuilder, EpisodeRecords, episode_id, split_of,  # noqa: F401
-                                            stored_bytes, zlib_image)
+                                            overlay_features, stored_bytes, zlib_image)
 from data_pipelines.errors import RecordingError
 from egomimic_jax.data import chunking, schema
 
@@ -100,6 +112,7 @@ def features() -> tfds.features.FeaturesDict:
   C = schema.CHUNK
   return tfds.features.FeaturesDict({
       "images": {"head": zlib_image(), "left_wrist": zlib_image(), "right_wrist": zlib_image()},
+      **overlay_features(),
       "proprio": tfds.features.Tensor(shape=(schema.ROBOT_PROPRIO,), dtype=np.float32),
       "pose_actions": tfds.features.Tensor(shape=(C, schema.POSE_DIM), dtype=np.float32),
       "pose_mask": tfds.features.Tensor(shape=(C, 2), dtype=np.bool_),
@@ -123,32 +136,46 @@ def episode_steps(path, cal: RigCalibration, task: str | None = None) -> Episode
   wrists = [ep.images[k] for k in reader.WRISTS]
   eid = episode_id(path)
   keep = np.flatnonzero(ep.head_valid)
-  undist = {}  # head frames shared by several steps are undistorted once
-  examples, head_bytes, wrist_bytes = [], 0, 0
+  frames = np.unique(ep.head_index[keep])  # head frames shared by several steps are done once
+  slot = {int(hi): k for k, hi in enumerate(frames)}
+  q_frames = robot_masks.frame_joints(ep.qpos, ep.timestamp_ns, ep.head_timestamp_ns[frames])
+  masks, lines, line_valid = robot_masks.episode_masks(q_frames, cal.T_camera_base, cal.K,
+                                                       cal.height, cal.width)
+  undist = {}
+  examples, head_bytes, wrist_bytes, mask_bytes = [], 0, 0, 0
   for t in keep:
     hi = int(ep.head_index[t])
+    f = slot[hi]
     if hi not in undist:
       undist[hi] = undistort(head[hi], cal)
     images = {"head": undist[hi], "left_wrist": wrists[0][t], "right_wrist": wrists[1][t]}
     head_bytes += stored_bytes(images["head"])
     wrist_bytes += sum(stored_bytes(images[k]) for k in schema.WRIST_CAMERAS)
+    mask_bytes += stored_bytes(masks[f])
     examples.append((f"{eid}_{t}", {
-        "images": images, "proprio": proprio[t], "pose_actions": ch.pose[t],
-        "pose_mask": ch.pose_mask[t], "joint_actions": ch.joints[t], "joint_mask": ch.joint_mask[t],
+        "images": images, "masks": {"head": masks[f]},
+        "line": {"head": lines[f], "valid": line_valid[f]}, "proprio": proprio[t],
+        "pose_actions": ch.pose[t], "pose_mask": ch.pose_mask[t], "joint_actions": ch.joints[t],
+        "joint_mask": ch.joint_mask[t],
         "timestamp_ns": ep.timestamp_ns[t], "episode_id": eid, "step": np.int32(t)}))
   stats_fields = {"proprio": proprio[keep], "pose_actions": ch.pose[keep],
                   "pose_mask": ch.pose_mask[keep], "joint_actions": ch.joints[keep],
                   "joint_mask": ch.joint_mask[keep]}
   return EpisodeRecords(pathlib.Path(path), examples, stats_fields,
                         counts={"steps_without_head_frame": ep.num_steps - len(keep)},
-                        image_bytes={"head": head_bytes, "wrist": wrist_bytes / 2})
+                        image_bytes={"head": head_bytes, "wrist": wrist_bytes / 2,
+                                     "mask": mask_bytes})
 
 
 class RobotDataset(EpisodeBuilder):
   """Robot episodes, one record per step (module docstring). Build with data_pipelines.build."""
 
-  VERSION = tfds.core.Version("1.0.0")
-  RELEASE_NOTES = {"1.0.0": "Per-step records: zlib uint8 images, precomputed 100-step chunks."}
+  VERSION = tfds.core.Version("1.1.0")
+  RELEASE_NOTES = {
+      "1.0.0": "Per-step records: zlib uint8 images, precomputed 100-step chunks.",
+      "1.1.0": "masks/head (zlib uint8 0/1 kinematic arm mask), line/head and line/valid (the "
+               "overlay line per arm) for the visual modes; the loader draws them.",
+  }
   BUILDER_CONFIGS = [RobotConfig(name="bowl", task="bowl",
                                  description="Bowl task: put the toy in the bowl and pour it out.")]
   MANUAL_DOWNLOAD_INSTRUCTIONS = (

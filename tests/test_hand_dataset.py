@@ -1,5 +1,6 @@
 """Hand TFDS dataset: camera-frame chunks through the head's motion, records built from MPS
-recordings, skipped recordings, the CLI's atomic build, hand batches from the loader."""
+recordings, skipped recordings, the CLI's atomic build, hand batches from the loader (with the
+visual modes drawn)."""
 
 import json
 
@@ -15,7 +16,7 @@ from data_pipelines.aria import rotations, time_alignment, undistort
 from data_pipelines.aria.synthetic import head_trajectory
 from data_pipelines.aria.trajectory import trajectory_from_poses
 from data_pipelines.errors import RecordingError
-from egomimic_jax.data import chunking, loader, schema
+from egomimic_jax.data import chunking, loader, masking, schema
 from egomimic_jax.data.normalization import NormStats
 
 B = 4
@@ -239,6 +240,28 @@ def test_cli_build_is_atomic(built, tmp_path, capsys, monkeypatch):
   assert (d / build.REPORT).read_text() == first  # the old build is whole
 
 
+def test_hand_source_draws_the_stored_masks_and_lines(built):
+  root, _, _ = built
+  d = build.dataset_dir(root / "tfds", "bowl", "hand")
+  raw = loader.DatasetSource(d, schema.HAND, B, prefetch=0)
+  src = loader.DatasetSource(d, schema.HAND, B, prefetch=0, visual_mode="mask_line")
+  th = masking.line_thickness(*hr.HW)
+  blacked = 0
+  for step in range(3):
+    head, before = src.get(step)["images"]["head"], raw.get(step)["images"]["head"]
+    for img, was, i in zip(head, before, src.indices(step)):
+      r = src.data[int(i)]
+      mask = r["masks"]["head"].astype(bool)
+      line = np.asarray(masking.line_mask(*hr.HW, r["line"]["head"], th, r["line"]["valid"]))
+      assert np.all(img[mask & ~line] == 0)  # masked pixels are black
+      np.testing.assert_array_equal(img[line], np.broadcast_to(masking.RED, img[line].shape))
+      np.testing.assert_array_equal(img[~mask & ~line], was[~mask & ~line])
+      blacked += int((was[mask & ~line] != 0).any(-1).sum())
+  assert blacked > 0  # the masks covered pixels that were not black already
+  raw.close()
+  src.close()
+
+
 def test_hand_source_serves_schema_batches_and_the_loop_builds_it(built, tmp_path):
   root, _, _ = built
   d = build.dataset_dir(root / "tfds", "bowl", "hand")
@@ -265,6 +288,8 @@ def test_hand_source_serves_schema_batches_and_the_loop_builds_it(built, tmp_pat
   sources = loop.make_sources(methods.resolve(c), sharding.make_mesh())
   hand = sources[schema.HAND]
   assert isinstance(hand, loader.DatasetSource) and hand.embodiment == schema.HAND
+  # egomimic: data.mask and data.line on, for both embodiments.
+  assert hand.visual_mode == sources[schema.ROBOT].visual_mode == "mask_line"
   hb = hand.get(0)
   assert hb["pose_actions"].shape == (c.data.hand_batch, c.data.chunk, schema.POSE_DIM)
   assert "left_wrist" not in hb["images"] and "joint_actions" not in hb
