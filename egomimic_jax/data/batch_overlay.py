@@ -2,8 +2,8 @@
 
   images = overlay_batch(images, masks, lines, valid, "mask_line")
 
-Inputs are the dataset fields both embodiments store per step (robot:
-data_pipelines/robot_masks.py):
+Inputs are the dataset fields both embodiments store per step (episode_dataset.overlay_features;
+robot: data_pipelines/robot_masks.py, hand: data_pipelines/hand_frames.py):
 
   masks/head  (B, H, W) uint8 0/1       what to black out
   line/head   (B, L, 2, 2) float32      L lines (per arm or hand) of two endpoints (u, v) px
