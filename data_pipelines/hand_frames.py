@@ -4,7 +4,9 @@ Which file gives what (a recording has one or both MPS hand files):
   positions (wrist, palm)   hand_tracking/wrist_and_palm_poses.csv, else hand_tracking_results.csv
                             (wrist = origin of T_device_wrist, palm = landmark 20, palm_center);
   mask landmarks            hand_tracking_results.csv's 21 landmarks when the file exists, else the
-                            mask is drawn from the wrist and palm alone (masking.hand_mask).
+                            mask is drawn from the wrist and palm alone (masking.hand_mask);
+  forearm                   from the wrist toward an elbow guessed from the head pose and gravity
+                            (masking.elbow_guess, forearm_direction; MPS tracks no elbow).
 A hand is tracked at a frame time as data_pipelines/aria/time_alignment.sample_hand_track decides
 (between two tracked samples at most 150 ms apart, or within 17 ms of one).
 
@@ -87,6 +89,7 @@ class HandsAtFrames:
   palm: np.ndarray
   landmarks: np.ndarray | None
   landmark_valid: np.ndarray | None
+  up: np.ndarray | None = None  # (M, 3) against gravity in each frame's camera frame (SLAM)
 
   def points(self, point: str) -> np.ndarray:
     return self.palm if point == "palm" else self.wrist
@@ -109,20 +112,29 @@ def hands_at_frames(rec: MPSRecording, track: HandTrack, frame_ns: np.ndarray,
     lm = time_alignment.sample_hand_landmarks(rec.hand_tracking, frame_ns)
     landmark_valid = lm.valid
     landmarks = _to_camera(T_camera_device, lm.values["landmarks_device"], landmark_valid)
+  # Gravity in the camera frame, for the forearm's direction (masking.elbow_guess).
+  T_wd, _ = time_alignment.interpolate_T_world_device(rec.trajectory, frame_ns, max_gap_us=None)
+  g = rec.trajectory.gravity_world[len(rec.trajectory) // 2]
+  up_world = -g / max(np.linalg.norm(g), 1e-9)
+  R_world_camera = T_wd[:, :3, :3] @ T_camera_device[:3, :3].T
+  up = np.einsum("mji,j->mi", R_world_camera, up_world)
   return HandsAtFrames(s.valid, _to_camera(T_camera_device, s.values["wrist"], s.valid),
                        _to_camera(T_camera_device, s.values["palm"], s.valid), landmarks,
-                       landmark_valid)
+                       landmark_valid, up)
 
 
 @functools.partial(jax.jit, static_argnames=("height", "width"))
-def _overlay(K, wrist, palm, valid, landmarks, landmark_valid, *, height, width):
-  def one(w, p, v, lm, lv):
+def _overlay(K, wrist, palm, valid, landmarks, landmark_valid, up, *, height, width):
+  def one(side, w, p, v, lm, lv):
     lv = None if lv is None else jnp.broadcast_to(lv, (NUM_LANDMARKS,))
-    m = masking.hand_mask(K, height, width, w, p, lm, lv, valid=v)
+    # The camera sits at the eyes; its x axis is the view's rightward axis (upright pinhole).
+    elbow = masking.elbow_guess(jnp.zeros(3), jnp.array([1.0, 0.0, 0.0]), side, up)
+    fore = masking.forearm_direction(w, p, elbow)
+    m = masking.hand_mask(K, height, width, w, p, lm, lv, forearm_dir=fore, valid=v)
     line, ok = masking.hand_line(m, w, p, K)
     return m, line, ok & v
 
-  masks, lines, ok = jax.vmap(one)(wrist, palm, valid, landmarks, landmark_valid)
+  masks, lines, ok = jax.vmap(one)(jnp.arange(2), wrist, palm, valid, landmarks, landmark_valid)
   return jnp.any(masks, 0), lines, ok
 
 
@@ -135,5 +147,6 @@ def hand_overlay(K: np.ndarray, height: int, width: int, hands: HandsAtFrames, i
   mask, lines, ok = _overlay(np.asarray(K, np.float32), hands.wrist[i].astype(np.float32),
                              hands.palm[i].astype(np.float32), hands.valid[i],
                              None if lm is None else lm.astype(np.float32), lv,
-                             height=int(height), width=int(width))
+                             np.asarray(hands.up[i], np.float32), height=int(height),
+                             width=int(width))
   return np.asarray(mask, np.uint8), np.asarray(lines, np.float32), np.asarray(ok, bool)

@@ -102,8 +102,14 @@ class HumanCollector:
     return jax.lax.scan(frame_block, carry, None, length=self.chunk // FRAME_EVERY)
 
   # ---- host side -------------------------------------------------------------------------------
-  def collect(self, ids, out: pathlib.Path, seed: int, n_real: int | None = None, bar=None):
-    """Simulates episodes `ids` as one batch; writes the first `n_real` -> their points."""
+  def collect(self, ids, out: pathlib.Path, seed: int, n_real: int | None = None, bar=None,
+              tracks_out: list | None = None):
+    """Simulates episodes `ids` as one batch; writes the first `n_real` -> their points.
+
+    tracks_out: a list that receives, per written episode, the simulator's own noise-free tracks
+    (T_world_rgb (T, 4, 4) per control step, landmarks (F, 2, 21, 3) world, T_world_wrist
+    (F, 2, 4, 4), frame_step (F,)), to check the files against.
+    """
     n_real = len(ids) if n_real is None else n_real
     env = self.env
     keys = jnp.stack([jax.random.fold_in(jax.random.key(seed + 7919), i) for i in ids])
@@ -145,6 +151,8 @@ class HumanCollector:
     points = []
     for b, (i, lay) in enumerate(zip(ids[:n_real], layouts)):
       tr = {k: np.concatenate(v) for k, v in tracks[b].items()}
+      if tracks_out is not None:
+        tracks_out.append(tr)
       rng = np.random.default_rng([seed, i])
       self._write_mps(lay, tr, rng)
       pts = int(s.task.points[b])

@@ -11,7 +11,7 @@ import pytest
 
 from data_pipelines.aria import load_mps_recording, rotations, synthetic, undistort
 from egomimic_jax import geometry
-from egomimic_jax.sim import aria_camera, human_env, human_expert, human_scene
+from egomimic_jax.sim import aria_camera, human_env, human_expert, human_scene, render
 
 
 @pytest.fixture(scope="module")
@@ -22,7 +22,7 @@ def env():
 def test_scene_has_two_hands_with_mps_landmarks(env):
   m = env.mj_model
   assert env.landmark_site.shape == (2, 21)
-  assert m.nmocap == 2 and m.neq == 2
+  assert m.nmocap == 4 and m.neq == 2  # two hand targets (welded) and two forearms
   # Only the pads of the hands collide (with the toy, the walls and the table).
   colliding = [mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, g) for g in env.hand_geoms
                if m.geom_contype[g]]
@@ -35,7 +35,7 @@ def test_scene_has_two_hands_with_mps_landmarks(env):
 def test_hands_follow_their_targets_through_the_physics(env):
   """A commanded move of the right hand: MJX agrees with MuJoCo's own C engine, and the hand
   reaches the target (the weld pulls it; nothing teleports)."""
-  s = env.reset(jax.random.key(0))
+  s = jax.jit(env.reset)(jax.random.key(0))
   target = env.rest_pos.at[1].add(jnp.array([0.08, 0.05, -0.03]))
   quat = jnp.tile(jnp.array([1.0, 0, 0, 0]), (2, 1))
   action = dict(pos=target, quat=quat, finger=jnp.array([0.04, 0.02]), elbow=jnp.zeros((2, 3)))
@@ -93,12 +93,13 @@ def recording(tmp_path_factory):
                           tracking_noise=0.0)
   out = tmp_path_factory.mktemp("human")
   c = human_recorder.HumanCollector(cfg)
-  points = c.collect([0], out, seed=0)
-  return out, c, points
+  tracks = []
+  points = c.collect([0], out, seed=0, tracks_out=tracks)
+  return out, c, points, tracks[0]
 
 
 def test_recording_reads_back_with_the_mps_readers(recording):
-  out, c, _ = recording
+  out, c, _, tracks = recording
   rec = load_mps_recording(out / "mps_episode_000000_vrs")
   t = rec.trajectory.tracking_timestamp_us
   assert len(t) == 120 and np.all(np.diff(t) > 0)
@@ -114,9 +115,9 @@ def test_recording_reads_back_with_the_mps_readers(recording):
 
 
 def test_recorded_hands_are_the_simulated_hands_in_the_device_frame(recording):
-  """Without noise, landmarks taken back to the world through the SLAM poses are the landmark
-  sites of the simulated hands (re-simulated here from the same seed)."""
-  out, c, _ = recording
+  """Without noise, landmarks read from the files and taken back to the world through the SLAM
+  poses are the landmark sites of the simulated hands."""
+  out, c, _, tracks = recording
   rec = load_mps_recording(out / "mps_episode_000000_vrs")
   hands = rec.hand_tracking
   traj = rec.trajectory
@@ -128,16 +129,9 @@ def test_recorded_hands_are_the_simulated_hands_in_the_device_frame(recording):
   assert valid.mean() > 0.5
   lm_world = np.einsum("fij,fhlj->fhli", T_wd[:, :3, :3], hands.landmarks_device) \
       + T_wd[:, None, None, :3, 3]
-  # The same episode, re-simulated: landmark sites at the frame steps.
-  key = jax.random.fold_in(jax.random.key(0 + 7919), 0)
-  s, x = c._init_one(key)
-  sites = []
-  for step in range(120):
-    if step % 4 == 0:
-      sites.append(np.asarray(c.env.observe(s)["landmarks"]))
-    x, a, _ = c.expert.act(x, s)
-    s = c.env.step(s, a)
-  sites = np.stack(sites)
+  # The simulator's own landmark sites at the frame steps.
+  sites = tracks["landmarks"]
+  assert sites.shape == (30, 2, 21, 3)
   err = np.linalg.norm(lm_world - sites, axis=-1)[valid]
   assert np.max(err) < 2e-3
   # The palm (landmark 20) in wrist_and_palm_poses.csv is the same point.
@@ -146,7 +140,7 @@ def test_recorded_hands_are_the_simulated_hands_in_the_device_frame(recording):
 
 
 def test_head_moves_and_looks_at_the_table(recording):
-  out, _, _ = recording
+  out, _, _, _ = recording
   rec = load_mps_recording(out / "mps_episode_000000_vrs", rgb="none")
   T_wd = rec.trajectory.T_world_device
   T_wr = T_wd @ rec.rgb_calibration.T_device_camera
@@ -160,7 +154,7 @@ def test_head_moves_and_looks_at_the_table(recording):
 
 def test_episode_sidecar_records_collection_time(recording):
   import json
-  out, _, points = recording
+  out, _, points, _ = recording
   meta = json.loads((out / "episode_000000_episode.json").read_text())
   assert meta["embodiment"] == "hand" and meta["points"] == points[0]
   assert meta["collection_time_s"] == pytest.approx(1.0 + 1.0)
@@ -177,3 +171,58 @@ def test_human_scores_points_about_4x_faster_than_the_robot():
   pts = np.asarray(s.task.points)
   assert not np.any(np.asarray(s.blowup))
   assert pts.mean() >= 2.0, pts
+
+
+def test_hand_mask_matches_rendered_segmentation(env):
+  """The kinematic hand + forearm mask (tracked landmarks, the pipelines' elbow guess) against the
+  renderer's hand and forearm pixels in the upright pinhole view, over a human episode."""
+  from egomimic_jax.data import masking
+  H, W = 96, 128
+  focal = 266.5 * H / 480
+  K = np.array([[focal, 0, (W - 1) / 2], [0, focal, (H - 1) / 2], [0, 0, 1.0]])
+  rm = render.build(env.mj_model, H, W)
+  ex = human_expert.HumanExpert(env)
+  pos, quat = ex.start_pose()
+  s = jax.jit(env.reset)(jax.random.key(3), pos, quat)
+  x = jax.jit(ex.init)(s, jax.random.key(4))
+
+  @jax.jit
+  def advance(s, x):
+    def body(c, _):
+      s, x = c
+      x, a, T_up = ex.act(x, s)
+      return (env.step(s, a), x), T_up
+    (s, x), T_up = jax.lax.scan(body, (s, x), None, length=30)
+    return s, x, T_up[-1]
+
+  @jax.jit
+  def views(s, T_up):
+    """Ground truth (H, W) side per pixel (-1 none) and the kinematic masks (2, H, W)."""
+    geoms = render.geoms_from_data(s.data, s.fields["geom_size"], s.fields["geom_rgba"])
+    fovy = 2 * jnp.degrees(jnp.arctan(H / 2 / focal))
+    _, _, seg = render.render(rm, geoms, aria_camera.mj_camera(T_up, fovy), s.light)
+    side = jnp.full(env.mj_model.ngeom + 1, -1).at[env.hand_geoms].set(env.hand_geom_side)
+    gt = side[seg]
+    T_cw = geometry.inv_T(T_up)
+    lm = env.observe(s)["landmarks"] @ T_cw[:3, :3].T + T_cw[:3, 3]  # (2, 21, 3)
+    up = T_cw[:3, :3] @ jnp.array([0.0, 0.0, 1.0])
+
+    def one(i):
+      w, p = lm[i, 5], lm[i, 20]
+      elbow = masking.elbow_guess(jnp.zeros(3), jnp.array([1.0, 0, 0]), i, up)
+      fore = masking.forearm_direction(w, p, elbow)
+      return masking.hand_mask(jnp.asarray(K, jnp.float32), H, W, w, p, lm[i],
+                               forearm_dir=fore, valid=p[2] > 0.05)
+    return gt, jnp.stack([one(0), one(1)])
+
+  ious = {0: [], 1: []}
+  for _ in range(14):
+    s, x, T_up = advance(s, x)
+    gt, masks = map(np.asarray, views(s, T_up))
+    for i in range(2):
+      g = gt == i
+      if g.sum() >= 30:  # the hand is in view
+        ious[i].append((g & masks[i]).sum() / (g | masks[i]).sum())
+  means = {h: float(np.mean(v)) for h, v in ious.items() if v}
+  print("hand mask IoU vs segmentation", means, {h: len(v) for h, v in ious.items()})
+  assert len(means) == 2 and all(v >= 0.8 for v in means.values()), means

@@ -246,14 +246,14 @@ HAND_BONES = np.array([
     (5, 14), (14, 15), (15, 16), (16, 3),
     (5, 17), (17, 18), (18, 19), (19, 4),
 ])
-HAND_RADIUS = 0.045  # m, the palm disc around the wrist and palm points
+HAND_RADIUS = 0.04  # m, the palm disc around the wrist and palm points
 # Where a seated person's elbows are, relative to the eyes (m): below, beside (toward the hand's
 # side) and behind, along gravity and the view's horizontal axes. Hand tracking gives no elbow;
 # this guess (and `forearm_direction`) is the forearm both the simulated human and the kinematic
 # hand mask use.
 ELBOW_BELOW, ELBOW_BESIDE, ELBOW_BEHIND = 0.42, 0.22, 0.04
-FOREARM_LENGTH = 0.25  # m
-FOREARM_RADIUS = 0.035  # m
+FOREARM_LENGTH = 0.27  # m, wrist to the end of what a head camera sees of it
+FOREARM_RADIUS = 0.03  # m
 
 
 def elbow_guess(eye, right, side: int, up=(0.0, 0.0, 1.0)):

@@ -70,18 +70,27 @@ class HumanEnv(BowlEnv):
     self.landmark_site = np.array([[name(S, f"{s}/lm_{i}") for i in range(NUM_LANDMARKS)]
                                    for s in SIDES])
     self.wrist_site = np.array([name(S, f"{s}/wrist") for s in SIDES])
+    # Every geom of the hands and forearms (the ground truth of the hand masks).
     self.hand_geoms = np.array([g for g in range(m.ngeom)
                                 if m.geom_bodyid[g] in set(self._hand_bodies(m))])
+    side_of = lambda g: SIDES.index(mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_BODY,
+                                                      self._root(m, m.geom_bodyid[g])).split("/")[0])
+    self.hand_geom_side = np.array([side_of(g) for g in self.hand_geoms])
     self.rest_pos = jnp.asarray([human_scene.REST_POS[s] for s in SIDES], jnp.float32)
 
   @staticmethod
-  def _hand_bodies(m):
+  def _root(m, b):
+    while m.body_parentid[b] != 0:
+      b = m.body_parentid[b]
+    return b
+
+  @classmethod
+  def _hand_bodies(cls, m):
     out = []
     for b in range(m.nbody):
-      root = b
-      while m.body_parentid[root] != 0:
-        root = m.body_parentid[root]
-      if mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_BODY, root) in [f"{s}/hand" for s in SIDES]:
+      root = cls._root(m, b)
+      names = [f"{s}/{b}" for s in SIDES for b in ("hand", "forearm")]
+      if mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_BODY, root) in names:
         out.append(b)
     return out
 

@@ -89,7 +89,7 @@ def landmark_layout(side: str) -> dict[int, tuple[str, np.ndarray]]:
 
 
 FOREARM_SKIN = 0.13  # m of bare forearm from the wrist, then the sleeve
-FOREARM_LENGTH = 0.30
+FOREARM_LENGTH = 0.28
 
 
 def _forearm_body(side: str, pos) -> ET.Element:
@@ -97,8 +97,8 @@ def _forearm_body(side: str, pos) -> ET.Element:
   every step from the hand's pose and the elbow guess (human_env.HumanEnv.step)."""
   p = f"{side}/"
   body = ET.Element("body", name=p + "forearm", mocap="true", pos=_fmt(pos))
-  _capsule(body, p + "forearm_skin", [0.01, 0, 0], [FOREARM_SKIN, 0, 0], 0.024, SKIN)
-  _capsule(body, p + "sleeve", [FOREARM_SKIN, 0, 0], [FOREARM_LENGTH, 0, 0], 0.033, SLEEVE)
+  _capsule(body, p + "forearm_skin", [0.01, 0, 0], [FOREARM_SKIN, 0, 0], 0.027, SKIN)
+  _capsule(body, p + "sleeve", [FOREARM_SKIN, 0, 0], [FOREARM_LENGTH, 0, 0], 0.031, SLEEVE)
   return body
 
 
@@ -148,7 +148,7 @@ def _hand_body(side: str, pos) -> tuple[ET.Element, ET.Element, list[ET.Element]
   for i, (b, pos_) in sorted(lay.items()):
     parent = hand if b == "hand" else pads[0 if b == "index" else 1]
     _site(parent, f"{p}lm_{i}", pos_)
-  ET.SubElement(hand, "site", name=p + "wrist", pos=_fmt(wrist), size="0.004", group="4")
+  ET.SubElement(hand, "site", name=p + "wrist", pos=_fmt(lay[5][1]), size="0.004", group="4")
   acts = [ET.Element("position", name=p + f, joint=p + f, kp="1500", ctrlrange=f"{FINGER_CLOSED} {FINGER_OPEN + 0.01}",
                      forcerange="-12 12") for f in ("index", "thumb")]
   return hand, target, acts
