@@ -52,7 +52,8 @@ def run(n: int, seed: int = 0, steps: int | None = None, batch: int | None = Non
   wall = time.time() - t0
   res = {k: np.concatenate([o[k] for o in outs]).tolist() for k in outs[0]}
   pts = np.asarray(res["points"])
-  return dict(embodiment=embodiment, n=n, seed=seed, steps=steps, episode_s=steps / env.cfg.control_hz, wall_s=wall,
+  return dict(embodiment=embodiment, n=n, seed=seed, steps=steps,
+              episode_s=steps / env.cfg.control_hz, wall_s=wall,
               device=str(jax.devices()[0]), mean_points=float(pts.mean()),
               histogram={int(k): int(v) for k, v in sorted(collections.Counter(pts.tolist()).items())},
               blowup_frac=float(np.mean(res["blowup"])),
@@ -60,7 +61,8 @@ def run(n: int, seed: int = 0, steps: int | None = None, batch: int | None = Non
 
 
 def main():
-  ap = argparse.ArgumentParser()
+  ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+  ap.add_argument("--embodiment", default="robot", choices=["robot", "hand"])
   ap.add_argument("--n", type=int, default=20)
   ap.add_argument("--seed", type=int, default=0)
   ap.add_argument("--steps", type=int, default=None, help="control steps (default: a full episode)")

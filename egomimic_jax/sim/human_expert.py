@@ -28,7 +28,7 @@ from flax import struct
 
 from egomimic_jax import geometry
 from egomimic_jax.data import masking
-from egomimic_jax.sim import aria_camera, bowl_task, human_scene
+from egomimic_jax.sim import aria_camera, bowl_task, human_scene, objects
 from egomimic_jax.sim.env import EnvState
 from egomimic_jax.sim.human_env import HumanEnv
 from egomimic_jax.sim.robot_expert import _horizontal, _min_jerk, _slerp_R
@@ -48,11 +48,11 @@ PHASES = (
     ("descend_rim", 0.24, BOWL_HAND, RIM_OPEN, False),
     ("pinch_rim", 0.14, BOWL_HAND, CLOSED, False),
     ("lift_bowl", 0.35, BOWL_HAND, CLOSED, False),
-    ("pour", 0.40, BOWL_HAND, CLOSED, False),
+    ("pour", 0.50, BOWL_HAND, CLOSED, False),
     ("pour_hold", 0.30, BOWL_HAND, CLOSED, False),
-    ("unpour", 0.35, BOWL_HAND, CLOSED, False),
+    ("unpour", 0.45, BOWL_HAND, CLOSED, False),
     ("lower_bowl", 0.35, BOWL_HAND, CLOSED, False),
-    ("release_rim", 0.12, BOWL_HAND, RIM_OPEN, False),
+    ("release_rim", 0.16, BOWL_HAND, OPEN, False),
     ("retreat", 0.30, BOWL_HAND, RELAXED, True),
 )
 PHASE = {n: i for i, (n, *_) in enumerate(PHASES)}
@@ -71,8 +71,8 @@ class HumanExpertConfig:
   above: float = 0.06  # m above a grasp for the approach
   drop_height: float = 0.07  # m above the rim when dropping the toy
   lift_z: float = 0.24  # pinch-point height while pouring
-  pour_angle: tuple[float, float] = (1.7, 2.1)  # rad
-  rim_depth: float = 0.014  # pinch point below the rim's top
+  pour_angle: tuple[float, float] = (1.6, 1.9)  # rad
+  rim_depth: float = 0.02  # pinch point below the rim's top
   finger_pitch: float = 0.95  # rad below horizontal of the fingers pinching the toy
   rim_pitch: float = 1.2  # rad below horizontal of the fingers pinching the rim
   # Head (upright RGB view): eye position, drift and bob amplitudes (m), gaze filter time (s).
@@ -130,6 +130,7 @@ class HumanExpert:
     self.env, self.cfg = env, cfg
     self.dt = 1.0 / env.cfg.control_hz
     self.rest_R = jnp.stack([rest_rot(-1.0), rest_rot(1.0)])
+    self.flare = jnp.array([b.flare for b in objects.BOWLS], jnp.float32)
 
   # ---- waypoints -------------------------------------------------------------------------------
   def _toy_grasp(self, es: EnvState, hand, rng):
@@ -158,10 +159,15 @@ class HumanExpert:
     z = jnp.array([0.0, 0.0, 1.0])
     t = jnp.cross(z, r)
     t = jnp.where(jnp.dot(t[:2], (c - env.rest_pos[hand])[:2]) < 0, -t, t)
+    # The pads close along the wall's normal, so that they lie flat on the flared wall (closing
+    # horizontally they would touch it along one edge, about which the bowl then pivots).
+    flare = self.flare[es.bowl]
+    normal = jnp.cos(flare) * r - jnp.sin(flare) * z
+    down = -(jnp.sin(flare) * r + jnp.cos(flare) * z)  # along the wall, toward the bottom
     pitch = cfg.rim_pitch + jax.random.uniform(k2, (), minval=-0.15, maxval=0.15)
-    x = jnp.cos(pitch) * t - jnp.sin(pitch) * z
-    p = c + env.rim_radius[es.bowl] * r + (env.rim_z[es.bowl] - cfg.rim_depth) * z
-    return p, _frame(x, r), r
+    x = jnp.cos(pitch) * t + jnp.sin(pitch) * down
+    top = c + env.rim_radius[es.bowl] * r + env.rim_z[es.bowl] * z
+    return top + cfg.rim_depth * down, _frame(x, normal), down
 
   def _next_phase(self, x: HumanExpertState, es: EnvState, phase) -> HumanExpertState:
     env, cfg = self.env, self.cfg
@@ -175,7 +181,7 @@ class HumanExpert:
     noise = jax.random.normal(k_n, (3,)) * cfg.pos_noise * jnp.array([1.0, 1.0, 0.3])
     up = jnp.array([0.0, 0.0, 1.0])
     g_p, g_R = self._toy_grasp(es, toy_hand, k_g)
-    r_p, r_R, r_dir = self._rim_grasp(es, bowl_hand, k_g)
+    r_p, r_R, r_down = self._rim_grasp(es, bowl_hand, k_g)
     anchor_p = jnp.where(phase == PHASE["reach_rim"], r_p, x.anchor_p)
     anchor_R = jnp.where(phase == PHASE["reach_rim"], r_R, x.anchor_R)
     pour = jnp.where(phase == PHASE["pour"],
@@ -194,12 +200,13 @@ class HumanExpert:
         "carry_toy": (bowl_p + (env.rim_z[es.bowl] + cfg.drop_height) * up + 2 * noise,
                       x.R1[toy_hand]),
         "drop_toy": (x.p1[toy_hand], x.R1[toy_hand]),
-        "reach_rim": (r_p + cfg.above * up + noise * jnp.array([1.0, 1.0, 0.0]), r_R),
+        # Down onto the rim along the wall (vertically the outer pad would hit the flared wall).
+        "reach_rim": (r_p - cfg.above * r_down + noise * jnp.array([1.0, 1.0, 0.0]), r_R),
         "descend_rim": (anchor_p, anchor_R),
         "pinch_rim": (x.p1[hb], x.R1[hb]),
         "lift_bowl": (lift_p, anchor_R),
         "pour": (lift_p, R_tip),
-        "pour_hold": (lift_p, R_tip),
+        "pour_hold": (x.p1[hb], x.R1[hb]),
         "unpour": (lift_p, x.lift_R),
         "lower_bowl": (anchor_p + jnp.array([0.0, 0.0, 0.004]), anchor_R),
         "release_rim": (x.p1[hb], x.R1[hb]),
@@ -221,6 +228,8 @@ class HumanExpert:
     dur = jnp.maximum(1, jnp.round(DURATIONS[phase] * scale / cfg.speed / self.dt)).astype(jnp.int32)
     bend = jax.random.normal(k_b, (2, 3)) * cfg.bend * jnp.array([0.5, 0.5, 0.0])
     bend = bend.at[:, 2].set(jnp.abs(jax.random.normal(k_b, (2,))) * cfg.bend)
+    # Leaving the bowl, the hand goes up before it goes home (a pad must not drag the rim along).
+    bend = bend.at[:, 2].add(jnp.where(phase == PHASE["retreat"], 0.05, 0.0))
     bend = jnp.where(BENDS[phase], bend, 0.0) * (jnp.arange(2) == busy)[:, None]
     f1 = jnp.full((2,), RELAXED).at[busy].set(FINGERS[phase])
     # A hand that keeps holding (the toy while the bowl hand starts) is not forced open.
@@ -274,7 +283,10 @@ class HumanExpert:
     in_bowl = bowl_task.toy_in_bowl(d.xpos[env.toy_body], d.xpos[env.bowl_body],
                                     d.xmat[env.bowl_body].reshape(3, 3), env.rim_radius[es.bowl],
                                     env.rim_z[es.bowl])
-    missed_bowl = (x.phase == PHASE["drop_toy"]) & ~in_bowl
+    # (Right after opening the toy is still falling: above the bowl's opening counts as in.)
+    off = d.xpos[env.toy_body][:2] - d.xpos[env.bowl_body][:2]
+    over_bowl = (jnp.linalg.norm(off) < env.rim_radius[es.bowl]) & (toy_z > d.xpos[env.bowl_body][2])
+    missed_bowl = (x.phase == PHASE["drop_toy"]) & ~(in_bowl | over_bowl)
     restart = missed | (done & missed_bowl)
     nxt = jnp.where(restart, PHASE["reach_toy"], nxt)
     wrapped = nxt >= len(PHASES)

@@ -40,7 +40,7 @@ TIMESTEP = 1.0 / 240.0  # 2 physics steps per 120 Hz control step
 _PALM_BACK = -0.085  # wrist along x
 _PALM_FRONT = -0.03  # knuckles along x
 _FINGER_Y = (0.02, 0.0, -0.02)  # middle, ring, pinky seen from the index side... along +y -> -y
-FINGER_CLOSED = 0.012  # pad offset from the pinch point when closed on nothing, m
+FINGER_CLOSED = 0.006  # pad offset from the pinch point when closed on nothing (pads touch), m
 FINGER_OPEN = 0.05
 
 WELD_SOLREF = "0.006 1"
@@ -149,8 +149,8 @@ def _hand_body(side: str, pos) -> tuple[ET.Element, ET.Element, list[ET.Element]
     parent = hand if b == "hand" else pads[0 if b == "index" else 1]
     _site(parent, f"{p}lm_{i}", pos_)
   ET.SubElement(hand, "site", name=p + "wrist", pos=_fmt(lay[5][1]), size="0.004", group="4")
-  acts = [ET.Element("position", name=p + f, joint=p + f, kp="1500", ctrlrange=f"{FINGER_CLOSED} {FINGER_OPEN + 0.01}",
-                     forcerange="-12 12") for f in ("index", "thumb")]
+  acts = [ET.Element("position", name=p + f, joint=p + f, kp="4000", ctrlrange=f"{FINGER_CLOSED} {FINGER_OPEN + 0.01}",
+                     forcerange="-25 25") for f in ("index", "thumb")]
   return hand, target, acts
 
 
