@@ -101,6 +101,7 @@ class HumanExpertState:
   bowl_hand: jax.Array  # () int32
   anchor_p: jax.Array  # (3,) rim grasp pinch point
   anchor_R: jax.Array  # (3, 3)
+  anchor_c: jax.Array  # (3,) bowl center when the rim was grasped
   lift_R: jax.Array  # (3, 3) hand orientation of the lifted bowl
   pour: jax.Array  # () rad, this cycle's tip
   gaze: jax.Array  # (3,) filtered gaze point, world
@@ -138,6 +139,11 @@ class HumanExpert:
     d = es.data
     toy_p = d.xpos[env.toy_body]
     axis = _horizontal(d.xmat[env.toy_body].reshape(3, 3)[:, 0])
+    # Next to the bowl the fingers point at it, so the pads close across the line to it and
+    # neither lands on the bowl's wall.
+    to_bowl = d.xpos[env.bowl_body] - toy_p
+    near = jnp.linalg.norm(to_bowl[:2]) < env.rim_radius[es.bowl] + 0.07
+    axis = jnp.where(near, _horizontal(to_bowl), axis)
     # Fingers along the toy's long axis, pointing away from the hand's rest spot.
     away = toy_p - env.rest_pos[hand]
     axis = jnp.where(jnp.dot(axis[:2], away[:2]) < 0, -axis, axis)
@@ -183,6 +189,15 @@ class HumanExpert:
     g_p, g_R = self._toy_grasp(es, toy_hand, k_g)
     r_p, r_R, r_down = self._rim_grasp(es, bowl_hand, k_g)
     anchor_p = jnp.where(phase == PHASE["reach_rim"], r_p, x.anchor_p)
+    anchor_c = jnp.where(phase == PHASE["reach_rim"], bowl_p, x.anchor_c)
+    # Set the bowl down clear of where the dumped toy lies (on it, the bowl sits tilted and the
+    # next pick knocks it over): shift the spot away from the toy by what is missing.
+    need = env.rim_radius[es.bowl] + 0.05
+    off = (anchor_c - toy_p)[:2]
+    dist = jnp.linalg.norm(off)
+    on_table = toy_p[2] < env.toy_rest_z[es.toy] + 0.02
+    push = jnp.where(on_table, jnp.maximum(need - dist, 0.0), 0.0) * off / jnp.maximum(dist, 1e-6)
+    set_down = anchor_p.at[:2].add(push)
     anchor_R = jnp.where(phase == PHASE["reach_rim"], r_R, x.anchor_R)
     pour = jnp.where(phase == PHASE["pour"],
                      jax.random.uniform(k_p, (), minval=cfg.pour_angle[0], maxval=cfg.pour_angle[1]),
@@ -208,7 +223,7 @@ class HumanExpert:
         "pour": (lift_p, R_tip),
         "pour_hold": (x.p1[hb], x.R1[hb]),
         "unpour": (lift_p, x.lift_R),
-        "lower_bowl": (anchor_p + jnp.array([0.0, 0.0, 0.004]), anchor_R),
+        "lower_bowl": (set_down + jnp.array([0.0, 0.0, 0.004]), anchor_R),
         "release_rim": (x.p1[hb], x.R1[hb]),
         "retreat": (env.rest_pos[hb], self.rest_R[hb]),
     }
@@ -236,6 +251,7 @@ class HumanExpert:
     lift_R = jnp.where(phase == PHASE["lift_bowl"], anchor_R, x.lift_R)
     return x.replace(phase=phase, t0=es.t, dur=dur, p0=x.p_cmd, R0=x.R_cmd, p1=p1, R1=R1, bend=bend,
                      f0=x.f1, f1=f1, toy_hand=toy_hand, bowl_hand=bowl_hand, anchor_p=anchor_p,
+                     anchor_c=anchor_c,
                      anchor_R=anchor_R, lift_R=lift_R, pour=pour, rng=rng)
 
   # ---- control ---------------------------------------------------------------------------------
@@ -248,6 +264,7 @@ class HumanExpert:
         phase=jnp.int32(0), t0=es.t, dur=jnp.int32(1), p0=p, R0=R, p1=p, R1=R,
         bend=jnp.zeros((2, 3)), f0=jnp.full((2,), RELAXED), f1=jnp.full((2,), RELAXED), p_cmd=p,
         R_cmd=R, toy_hand=jnp.int32(1), bowl_hand=jnp.int32(1), anchor_p=p[1], anchor_R=R[1],
+        anchor_c=es.data.xpos[env.bowl_body],
         lift_R=R[1], pour=jnp.float32(1.9),
         gaze=es.data.xpos[env.toy_body],
         head_phase=jax.random.uniform(k0, (5,), minval=0.0, maxval=2 * jnp.pi),
