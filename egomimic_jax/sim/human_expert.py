@@ -64,7 +64,7 @@ BENDS = jnp.array([p[4] for p in PHASES])
 
 @dataclasses.dataclass(frozen=True)
 class HumanExpertConfig:
-  speed: float = 1.0  # >1 is faster
+  speed: float = 1.35  # >1 is faster; 1.35: about 4x the teleoperator's cycle
   timing_jitter: tuple[float, float] = (0.75, 1.3)  # duration factor range per segment
   bend: float = 0.03  # m, typical via offset of transport segments
   pos_noise: float = 0.005  # m, per waypoint
