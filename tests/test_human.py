@@ -226,3 +226,16 @@ def test_hand_mask_matches_rendered_segmentation(env):
   means = {h: float(np.mean(v)) for h, v in ious.items() if v}
   print("hand mask IoU vs segmentation", means, {h: len(v) for h, v in ious.items()})
   assert len(means) == 2 and all(v >= 0.8 for v in means.values()), means
+
+
+def test_new_scene_for_human_data_only():
+  """collect.hand.scene_variant="new": the human's table, wall and light differ from the scene the
+  robot data is recorded in (the paper's generalization test)."""
+  from egomimic_jax.sim.env import SCENE_VARIANTS
+  env_new = human_env.make(human_env.HumanEnvConfig(scene_variant="new"))
+  s = jax.jit(env_new.reset)(jax.random.key(0))
+  table = np.asarray(s.fields["geom_rgba"][env_new.table_geom, :3])
+  wall = np.asarray(s.fields["geom_rgba"][env_new.wall_geom, :3])
+  np.testing.assert_allclose(table, SCENE_VARIANTS["new"][0], atol=0.081)
+  np.testing.assert_allclose(wall, SCENE_VARIANTS["new"][1], atol=1e-6)
+  assert np.abs(table - np.asarray(SCENE_VARIANTS["default"][0])).max() > 0.15
