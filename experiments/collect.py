@@ -17,14 +17,12 @@ import time
 
 import jax
 import jax.numpy as jnp
-import mujoco
 import numpy as np
 from absl import app, flags
 from ml_collections import config_flags
 from tqdm import tqdm
 
 from data_pipelines.aloha import hdf5_writer
-from egomimic_jax.robots import viperx
 from egomimic_jax.sim import cameras as cam_lib
 from egomimic_jax.sim import env as env_lib
 from egomimic_jax.sim import objects, robot_expert, scene
@@ -41,19 +39,7 @@ HEAD_OFFSETS = (0, 2, 3)  # head frames in each 5-step (100 ms) block: 30 fps on
 
 def rig_calibration(env: env_lib.BowlEnv, head_hw) -> dict:
   """Nominal rig calibration (the per-episode mount perturbation is, as in a lab, not in it)."""
-  m = env.mj_model
-  d = mujoco.MjData(m)
-  mujoco.mj_forward(m, d)  # cameras are placed by mj_camlight, which mj_kinematics skips
-  cid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_CAMERA, cam_lib.HEAD)
-  T_world_cam = cam_lib.T_world_camera_cv(d.cam_xpos[cid], d.cam_xmat[cid])
-  out = dict(head_camera=dict(
-      name=cam_lib.HEAD, model="pinhole", height=head_hw[0], width=head_hw[1],
-      K=cam_lib.intrinsics(m.cam_fovy[cid], *head_hw).tolist(), distortion=[0.0] * 5,
-      frame="OpenCV (x right, y down, z forward)"))
-  for arm in scene.ARMS:
-    T_world_base = viperx.T_world_base_from_model(m, arm)
-    out[f"T_camera_base_{arm}"] = (np.linalg.inv(T_world_cam) @ T_world_base).tolist()
-  return out
+  return cam_lib.rig_calibration(env.mj_model, head_hw)
 
 
 class RobotCollector:

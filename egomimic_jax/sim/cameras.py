@@ -14,7 +14,8 @@ import mujoco
 import numpy as np
 
 from egomimic_jax import geometry
-from egomimic_jax.sim import render
+from egomimic_jax.robots import viperx
+from egomimic_jax.sim import render, scene
 
 HEAD = "cam_high"
 WRISTS = ("left/wrist_cam", "right/wrist_cam")
@@ -64,3 +65,22 @@ def T_world_camera_cv(cam_xpos, cam_xmat) -> np.ndarray:
   T[:3, :3] = np.asarray(cam_xmat).reshape(3, 3)
   T[:3, 3] = cam_xpos
   return T @ np.asarray(geometry.T_MJCAM_CV)
+
+
+def rig_calibration(mj_model: mujoco.MjModel, head_hw) -> dict:
+  """The rig's nominal calibration (what collections write as calibration.json): head-camera
+  pinhole at head_hw (H, W) and T_camera_base_<arm> (4, 4) per arm, OpenCV camera axes. The
+  per-episode mount perturbation is, as in a lab, not in it."""
+  m = mj_model
+  d = mujoco.MjData(m)
+  mujoco.mj_forward(m, d)  # cameras are placed by mj_camlight, which mj_kinematics skips
+  cid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_CAMERA, HEAD)
+  T_world_cam = T_world_camera_cv(d.cam_xpos[cid], d.cam_xmat[cid])
+  out = dict(head_camera=dict(
+      name=HEAD, model="pinhole", height=head_hw[0], width=head_hw[1],
+      K=intrinsics(m.cam_fovy[cid], *head_hw).tolist(), distortion=[0.0] * 5,
+      frame="OpenCV (x right, y down, z forward)"))
+  for arm in scene.ARMS:
+    T_world_base = viperx.T_world_base_from_model(m, arm)
+    out[f"T_camera_base_{arm}"] = (np.linalg.inv(T_world_cam) @ T_world_base).tolist()
+  return out

@@ -7,6 +7,10 @@ run inside `step`. qpos/qvel observations use the same 14-vector layout (gripper
 
 A physical blow-up (non-finite state or runaway velocity) sets `state.blowup`; the environment then
 freezes at its last good state instead of propagating NaNs through a batch.
+
+Object placement: `reset(rng)` samples where the bowl and the toy stand; `reset(rng, layout)` puts
+them at given table positions (an evaluation grid, egomimic_jax/eval/conditions.py), everything
+else (templates, colors, yaws, light, mount) still drawn from `rng`.
 """
 
 from __future__ import annotations
@@ -138,9 +142,12 @@ class BowlEnv:
     yaws = jax.random.uniform(k3, (2,), minval=-math.pi, maxval=math.pi)
     return cand_b[i], cand_t[i], yaws
 
-  def _reset_scene(self, ks):
+  def _reset_scene(self, ks, layout=None):
     """Object templates, colors, light and layout of a new episode (keys ks[0..7]).
 
+    layout: None, or (2, 2) world (x, y) of the bowl's and the toy's centers (m); a NaN entry is
+    drawn as without a layout (so one batch can mix placed and sampled episodes). A placement is
+    taken as given: eval/conditions.py checks its grids against the area and the gap.
     -> (fields, light, toy, bowl, qpos with the objects placed)."""
     cfg = self.cfg
     toy = jax.random.randint(ks[0], (), 0, len(objects.TOYS))
@@ -162,6 +169,10 @@ class BowlEnv:
                  diffuse=diffuse * jax.random.uniform(ks[5], (), minval=0.85, maxval=1.15),
                  ambient=ambient * jax.random.uniform(ks[6], (), minval=0.85, maxval=1.15))
     bowl_xy, toy_xy, yaws = self._sample_layout(ks[7], toy, bowl)
+    if layout is not None:
+      layout = jnp.asarray(layout, jnp.float32)
+      bowl_xy = jnp.where(jnp.isnan(layout[0]), bowl_xy, layout[0])
+      toy_xy = jnp.where(jnp.isnan(layout[1]), toy_xy, layout[1])
     qpos = jnp.asarray(self.mj_model.qpos0, jnp.float32)
     yaw_q = lambda y: jnp.array([jnp.cos(y / 2), 0, 0, jnp.sin(y / 2)])
     qpos = qpos.at[self.toy_qadr:self.toy_qadr + 7].set(
@@ -169,10 +180,11 @@ class BowlEnv:
     qpos = qpos.at[self.bowl_qadr:self.bowl_qadr + 7].set(jnp.r_[bowl_xy, 1e-3, yaw_q(yaws[0])])
     return fields, light, toy, bowl, qpos
 
-  def reset(self, rng) -> EnvState:
+  def reset(self, rng, layout=None) -> EnvState:
+    """A new episode from `rng`; layout (2, 2): bowl and toy (x, y) as in `_reset_scene`."""
     cfg = self.cfg
     ks = jax.random.split(rng, 10)
-    fields, light, toy, bowl, qpos = self._reset_scene(ks)
+    fields, light, toy, bowl, qpos = self._reset_scene(ks, layout)
     # The paper perturbs the robot while collecting: shift each arm's mount a few mm.
     body_pos = jnp.asarray(self.mj_model.body_pos, jnp.float32)
     dpos = jax.random.uniform(ks[3], (2, 3), minval=-cfg.base_perturb, maxval=cfg.base_perturb)

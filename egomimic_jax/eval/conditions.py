@@ -1,0 +1,106 @@
+"""Evaluation conditions: which scene each evaluated episode starts from.
+
+The paper evaluates the bowl task on 9 combinations of bowl and toy positions, 5 rollouts each (45).
+Here a condition is one episode's reset: an rng key (templates, colors, yaws, light, mount, arm
+noise) and a layout, the bowl's and the toy's table positions (env.reset's `layout`):
+
+  grid    episode i stands on cell i mod 9 of BOWL_GRID (3 bowl spots x 3 toy spots), so N = 45
+          episodes are the paper's 9 x 5; its rng key still varies everything else
+  random  the layout is drawn from the key, as in data collection
+
+Every policy of one evaluation sees the same conditions (a paired comparison: differences between
+policies are not differences between scenes). Keys are fold_in(key(seed), i), so episode i of a
+larger evaluation is episode i of a smaller one.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import itertools
+
+import jax
+import numpy as np
+
+from egomimic_jax.sim import env as env_lib
+from egomimic_jax.sim import objects
+
+# World (x, y) m of the table spots. Bowls stand in front of the right arm's shoulder (-0.02, -0.22),
+# toys toward the middle of the table; every bowl spot is far enough from every toy spot for the
+# largest bowl and toy (`check_grid`).
+BOWL_SPOTS = ((0.30, -0.32), (0.40, -0.26), (0.30, -0.16))
+TOY_SPOTS = ((0.22, 0.06), (0.36, 0.08), (0.48, 0.00))
+LAYOUTS = ("grid", "random")
+
+
+@dataclasses.dataclass(frozen=True)
+class Grid:
+  """Cells: every (bowl spot, toy spot) pair; cell c = bowl c // len(toys), toy c % len(toys)."""
+  bowl_spots: tuple = BOWL_SPOTS
+  toy_spots: tuple = TOY_SPOTS
+
+  @property
+  def cells(self) -> np.ndarray:
+    """(C, 2, 2) float32: per cell the bowl's and the toy's (x, y)."""
+    return np.array([[b, t] for b, t in itertools.product(self.bowl_spots, self.toy_spots)],
+                    np.float32)
+
+  def label(self, c: int) -> str:
+    nt = len(self.toy_spots)
+    return f"bowl{c // nt}-toy{c % nt}"
+
+
+BOWL_GRID = Grid()
+
+
+def check_grid(grid: Grid, cfg: env_lib.EnvConfig = env_lib.EnvConfig()) -> None:
+  """Raises ValueError naming the first cell that the area or the gap rules out, for the largest
+  bowl and toy templates (the rules env._sample_layout draws by)."""
+  rim = max(b.rim_radius for b in objects.BOWLS) + 0.01
+  half = max(t.half_extent_x for t in objects.TOYS)
+  lo, hi = np.array([cfg.area_x[0], cfg.area_y[0]]), np.array([cfg.area_x[1], cfg.area_y[1]])
+  for c, (b, t) in enumerate(grid.cells):
+    if np.any(b < lo + rim) or np.any(b > hi - rim):
+      raise ValueError(f"grid cell {c} ({grid.label(c)}): bowl at {b.tolist()} puts its rim outside "
+                       f"the area x {cfg.area_x}, y {cfg.area_y}")
+    if np.any(t < lo + 0.03) or np.any(t > hi - 0.03):
+      raise ValueError(f"grid cell {c} ({grid.label(c)}): toy at {t.tolist()} is outside the area")
+    need = rim + half + cfg.min_separation
+    if np.linalg.norm(b - t) <= need:
+      raise ValueError(f"grid cell {c} ({grid.label(c)}): bowl and toy {np.linalg.norm(b - t):.3f} m "
+                       f"apart; expected more than {need:.3f} m")
+
+
+@dataclasses.dataclass(frozen=True)
+class Conditions:
+  """N episodes' starts. keys (N,) rng keys; layouts (N, 2, 2) float32 bowl, toy (x, y) world m
+  (NaN: drawn from the key); labels (N,) the condition each episode belongs to ("bowl0-toy2", or
+  "random"), the unit of the per-condition breakdown; seed, layout: how they were made."""
+  keys: jax.Array
+  layouts: np.ndarray
+  labels: tuple
+  seed: int
+  layout: str
+
+  def __len__(self) -> int:
+    return len(self.labels)
+
+  def take(self, index) -> "Conditions":
+    index = np.asarray(index)
+    return Conditions(self.keys[index], self.layouts[index],
+                      tuple(self.labels[i] for i in index), self.seed, self.layout)
+
+
+def make(episodes: int, seed: int = 0, layout: str = "grid", grid: Grid = BOWL_GRID) -> Conditions:
+  """Conditions of episodes 0..episodes-1 (module docstring)."""
+  if layout not in LAYOUTS:
+    raise ValueError(f"layout {layout!r}: expected one of {LAYOUTS}")
+  if episodes < 1:
+    raise ValueError(f"episodes={episodes}: expected at least 1")
+  base = jax.random.key(seed)
+  keys = jax.vmap(lambda i: jax.random.fold_in(base, i))(np.arange(episodes))
+  if layout == "random":
+    return Conditions(keys, np.full((episodes, 2, 2), np.nan, np.float32),
+                      ("random",) * episodes, seed, layout)
+  check_grid(grid)
+  cells = np.arange(episodes) % len(grid.cells)
+  return Conditions(keys, grid.cells[cells], tuple(grid.label(c) for c in cells), seed, layout)

@@ -1,0 +1,78 @@
+"""PNG plots of evaluation summaries (matplotlib, the `plots` extra; Agg, no display needed).
+
+  points_bars(summaries, "points.png")                       mean points per policy, 95% intervals
+  scaling_curve(curve, reference, "scaling.png")             points vs human hours at fixed robot
+                                                             hours, a baseline as a band
+
+Each returns the path written, or None when matplotlib is not installed (reports then have tables
+only).
+"""
+
+from __future__ import annotations
+
+import pathlib
+
+
+def _pyplot():
+  try:
+    import matplotlib
+  except ImportError:
+    return None
+  matplotlib.use("Agg")
+  import matplotlib.pyplot as plt  # noqa: PLC0415
+  return plt
+
+
+def points_bars(summaries, path, title: str = "Mean points per episode (95% bootstrap CI)"):
+  """summaries: report.summarize dicts -> a bar chart of points_mean with [lo, hi] error bars."""
+  plt = _pyplot()
+  if plt is None:
+    return None
+  names = [s["name"] for s in summaries]
+  mean = [s["points_mean"] for s in summaries]
+  err = [[s["points_mean"] - s["points_lo"] for s in summaries],
+         [s["points_hi"] - s["points_mean"] for s in summaries]]
+  fig, ax = plt.subplots(figsize=(max(4.0, 1.1 * len(names) + 1.5), 3.6), dpi=120)
+  ax.bar(range(len(names)), mean, yerr=err, capsize=4, color="#4878a8")
+  ax.set_xticks(range(len(names)), names, rotation=20, ha="right")
+  ax.set_ylabel("points")
+  ax.set_title(title, fontsize=10)
+  ax.set_ylim(bottom=0)
+  for i, s in enumerate(summaries):
+    ax.text(i, 0.02, f"n={s['n']}", ha="center", va="bottom", fontsize=7, color="white")
+  fig.tight_layout()
+  path = pathlib.Path(path)
+  fig.savefig(path)
+  plt.close(fig)
+  return path
+
+
+def scaling_curve(curve, path, reference=None, xlabel: str = "human data (hours)",
+                  title: str = "Points vs human data at fixed robot data", label: str | None = None):
+  """curve: [(x, summary)] points against x (hours of human data); reference: (label, summary)
+  drawn as a horizontal line with its interval band (e.g. ACT on the same total hours)."""
+  plt = _pyplot()
+  if plt is None:
+    return None
+  curve = sorted(curve, key=lambda c: c[0])
+  xs = [c[0] for c in curve]
+  mean = [c[1]["points_mean"] for c in curve]
+  lo = [c[1]["points_lo"] for c in curve]
+  hi = [c[1]["points_hi"] for c in curve]
+  fig, ax = plt.subplots(figsize=(5.0, 3.6), dpi=120)
+  ax.plot(xs, mean, "o-", color="#4878a8", label=label or curve[0][1].get("method", "policy"))
+  ax.fill_between(xs, lo, hi, color="#4878a8", alpha=0.25)
+  if reference is not None:
+    label, s = reference
+    ax.axhline(s["points_mean"], color="#c44e52", ls="--", label=label)
+    ax.axhspan(s["points_lo"], s["points_hi"], color="#c44e52", alpha=0.15)
+  ax.set_xlabel(xlabel)
+  ax.set_ylabel("mean points per episode")
+  ax.set_title(title, fontsize=10)
+  ax.set_ylim(bottom=0)
+  ax.legend(fontsize=8)
+  fig.tight_layout()
+  path = pathlib.Path(path)
+  fig.savefig(path)
+  plt.close(fig)
+  return path

@@ -1,0 +1,353 @@
+"""Policy-in-the-loop rollouts: E environments for each of P policies of one spec, one program.
+
+Receding horizon, as the paper deploys the policy: every `infer_every_s` (1 s) the cameras are
+rendered at the policy's image sizes, its visual mode is drawn, proprio is normalized with the
+policy's own statistics, and the policy predicts a joint chunk (4 s at 25 Hz for chunk 100);
+the control loop executes its first `execute_s` (1 s) at the 50 Hz control rate, each step's target
+linearly interpolated between the chunk's steps (chunk step k lies `policies.chunk_offsets` control
+steps ahead). With `ensemble`, each step's target is instead a weighted mean over every buffered
+chunk still within its first `execute_s` (ACT's temporal ensembling: the i-th oldest gets weight
+exp(-ensemble_k i)); that only differs when inference runs more often than execute_s.
+
+Layout of one program (jit; physics, rendering, masking, the networks and the task metrics all in
+it): state arrays are (P, E, ...): policies stacked on the first axis (vmap over their parameters),
+environments on the second, which is sharded over the mesh's 'data' axis, so the same program runs
+on one CPU, one GPU or all GPUs of a host (E a multiple of the device count; `run` pads). Every
+policy of the program starts from the same E conditions (a paired comparison).
+
+Policies whose specs differ (architecture, image size, visual mode, chunk length) cannot share one
+vmap: `evaluate` runs one program per group of equal specs (policies.group), one after another.
+
+Time: `init` resets, then `segment` advances `segment_s` of simulated time per call (carry donated),
+so a caller can show progress and a long episode never is one huge dispatch. With video_episodes V,
+the first V environments of every policy also record the video camera every `video_every` control
+steps, the policy's input image and its predicted chunk at every inference (eval/video.py draws
+them). A physical blow-up freezes its environment (sim/env.py) and is reported with the results.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import math
+import time
+from typing import Callable
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from flax import struct
+from jax.sharding import NamedSharding, PartitionSpec as P
+
+from egomimic_jax.eval import conditions as cond_lib
+from egomimic_jax.eval import observation, policies
+from egomimic_jax.sim import cameras
+from egomimic_jax.sim import env as env_lib
+from egomimic_jax.train import sharding
+
+
+@dataclasses.dataclass(frozen=True)
+class RolloutConfig:
+  infer_every_s: float = 1.0  # 1 Hz inference
+  execute_s: float = 1.0  # of each chunk (>= infer_every_s)
+  ensemble: bool = False
+  ensemble_k: float = 0.01
+  segment_s: float = 5.0  # simulated seconds per dispatched call (progress granularity)
+  video_episodes: int = 0  # the first V episodes of every policy record a video
+  video_every: int = 5  # control steps per video frame (10 fps at 50 Hz)
+  video_hw: tuple = (240, 320)
+
+  def __post_init__(self):
+    object.__setattr__(self, "video_hw", tuple(int(x) for x in self.video_hw))
+
+
+@dataclasses.dataclass(frozen=True)
+class Timing:
+  """RolloutConfig in control steps for one env config and chunk length."""
+  infer_steps: int
+  execute_steps: int
+  buffer: int  # chunks kept for ensembling
+  infers: int  # inferences per episode
+  segment_infers: int  # inferences per dispatched call
+  frame_block: int  # control steps between recorded frames
+
+  @property
+  def segments(self) -> int:
+    return self.infers // self.segment_infers
+
+
+def _steps(seconds: float, hz: float, field: str) -> int:
+  n = seconds * hz
+  if n < 1 or abs(n - round(n)) > 1e-6:
+    raise ValueError(f"RolloutConfig.{field}={seconds} s is not a positive whole number of "
+                     f"{hz:g} Hz control steps")
+  return int(round(n))
+
+
+def timing(rcfg: RolloutConfig, env_cfg: env_lib.EnvConfig, chunk: int) -> Timing:
+  hz = env_cfg.control_hz
+  infer = _steps(rcfg.infer_every_s, hz, "infer_every_s")
+  execute = _steps(rcfg.execute_s, hz, "execute_s")
+  if execute < infer:
+    raise ValueError(f"RolloutConfig: execute_s={rcfg.execute_s} is shorter than infer_every_s="
+                     f"{rcfg.infer_every_s}: the steps in between would have no action")
+  if env_cfg.episode_steps % infer:
+    raise ValueError(f"EnvConfig.episode_s={env_cfg.episode_s} is not a multiple of "
+                     f"infer_every_s={rcfg.infer_every_s}")
+  horizon = int(policies.chunk_offsets(chunk)[-1]) + 1
+  if execute > horizon and chunk > 1:
+    raise ValueError(f"RolloutConfig.execute_s={rcfg.execute_s}: a chunk of {chunk} steps reaches "
+                     f"{horizon} control steps ahead")
+  infers = env_cfg.episode_steps // infer
+  want = max(1, int(round(rcfg.segment_s / rcfg.infer_every_s)))
+  seg = max(d for d in range(1, infers + 1) if infers % d == 0 and d <= want)
+  block = infer
+  if rcfg.video_episodes:
+    if infer % rcfg.video_every:
+      raise ValueError(f"RolloutConfig.video_every={rcfg.video_every} must divide the {infer} "
+                       "control steps between inferences")
+    block = rcfg.video_every
+  return Timing(infer, execute, math.ceil(execute / infer), infers, seg, block)
+
+
+def interpolate(chunk, offsets, d):
+  """The target `d` control steps after the observation: chunk (C, 14) at offsets (C,) steps,
+  linear in between, held past the last step. -> (14,)."""
+  if chunk.shape[0] == 1:
+    return chunk[0]
+  off = jnp.asarray(offsets)
+  i = jnp.clip(jnp.searchsorted(off, d, side="right") - 1, 0, len(offsets) - 2)
+  lo, hi = off[i], off[i + 1]
+  alpha = jnp.clip((d - lo).astype(jnp.float32) / (hi - lo).astype(jnp.float32), 0.0, 1.0)
+  return chunk[i] + alpha * (chunk[i + 1] - chunk[i])
+
+
+def buffered_action(chunks, t0, valid, t, offsets, execute_steps: int, ensemble: bool = False,
+                    k: float = 0.01):
+  """One environment's target at control step t (()) from its chunk buffer: chunks (K, C, 14)
+  oldest first, predicted at steps t0 (K,), valid (K,) -> (14,). Without ensembling the newest
+  chunk's; with it the mean over chunks with 0 <= t - t0 < execute_steps, the i-th oldest
+  weighted exp(-k i)."""
+  d = t - t0
+  a = jax.vmap(lambda c, dd: interpolate(c, offsets, dd))(chunks, d)  # (K, 14)
+  if not ensemble:
+    return a[-1]
+  use = valid & (d >= 0) & (d < execute_steps)
+  rank = jnp.cumsum(use) - 1
+  w = jnp.where(use, jnp.exp(-k * rank), 0.0)
+  return jnp.sum(w[:, None] * a, 0) / jnp.maximum(jnp.sum(w), 1e-12)
+
+
+@struct.dataclass
+class Carry:
+  """state (P, E) EnvState; chunks (P, E, K, C, 14) the last K predictions, oldest first;
+  t0 (P, E, K) int32 control step each was predicted at; valid (P, E, K) bool; episode (E,) int32
+  the index of each environment's condition."""
+  state: env_lib.EnvState
+  chunks: jax.Array
+  t0: jax.Array
+  valid: jax.Array
+  episode: jax.Array
+
+
+class Program:
+  """The compiled rollout of one spec (module docstring). `init(params, keys, layouts, episode)`
+  -> Carry; `segment(params, carry)` -> (carry, record or None); `metrics(carry)` -> dict."""
+
+  def __init__(self, env: env_lib.BowlEnv, spec: policies.PolicySpec, rcfg: RolloutConfig,
+               mesh=None):
+    self.env, self.spec, self.rcfg = env, spec, rcfg
+    self.mesh = sharding.make_mesh() if mesh is None else mesh
+    self.timing = timing(rcfg, env.cfg, spec.chunk)
+    self.offsets = policies.chunk_offsets(spec.chunk)
+    self.sensors = observation.Sensors(env, spec)
+    self.video_rig = (cameras.CameraRig.build(env.mj_model, rcfg.video_hw, (8, 8))
+                      if rcfg.video_episodes else None)
+    self.reset = reset_fn(env.cfg, self.mesh)
+    self.init = jax.jit(self._init)
+    self.segment = jax.jit(self._segment, donate_argnums=1)
+    self.metrics = jax.jit(self._metrics)
+
+  @property
+  def devices(self) -> int:
+    return self.mesh.devices.size
+
+  def _constrain(self, tree):
+    """(P, E, ...) leaves: E on the data axis; (E,) leaves likewise."""
+    def one(x):
+      spec = P(sharding.DATA_AXIS) if x.ndim == 1 else P(None, sharding.DATA_AXIS)
+      return jax.lax.with_sharding_constraint(x, NamedSharding(self.mesh, spec))
+    return jax.tree.map(one, tree)
+
+  def _init(self, params, states, episode) -> Carry:
+    """states: (E,) reset EnvStates (`reset_fn`) -> every policy's copy and empty chunk buffers."""
+    n_pol = jax.tree.leaves(params)[0].shape[0]
+    s = jax.tree.map(lambda x: jnp.broadcast_to(x[None], (n_pol,) + x.shape), states)
+    E, K, C = episode.shape[0], self.timing.buffer, self.spec.chunk
+    carry = Carry(state=s, chunks=jnp.zeros((n_pol, E, K, C, 14), jnp.float32),
+                  t0=jnp.zeros((n_pol, E, K), jnp.int32), valid=jnp.zeros((n_pol, E, K), bool),
+                  episode=episode.astype(jnp.int32))
+    return self._constrain(carry)
+
+  def _action(self, chunks, t0, valid, t):
+    return buffered_action(chunks, t0, valid, t, self.offsets, self.timing.execute_steps,
+                           self.rcfg.ensemble, self.rcfg.ensemble_k)
+
+  def _observe(self, carry: Carry) -> dict:
+    obs = jax.vmap(jax.vmap(self.sensors))(carry.state)
+    obs["t"] = carry.state.t
+    obs["episode"] = jnp.broadcast_to(carry.episode[None], carry.state.t.shape)
+    return obs
+
+  def _segment(self, params, carry: Carry):
+    tm, V = self.timing, self.rcfg.video_episodes
+    step_all = jax.vmap(jax.vmap(self.env.step))
+    act_all = jax.vmap(jax.vmap(self._action))
+
+    def control(c: Carry, _):
+      a = act_all(c.chunks, c.t0, c.valid, c.state.t)
+      return c.replace(state=step_all(c.state, a)), None
+
+    def block(c: Carry, _):
+      rec = None
+      if V:
+        sv = jax.tree.map(lambda x: x[:, :V], c.state)
+        rgb = jax.vmap(jax.vmap(lambda s: self.video_rig.render_head(s)[0]))(sv)
+        rec = dict(frame=rgb, points=sv.task.points, t=sv.t)
+      c, _ = jax.lax.scan(control, c, None, length=tm.frame_block)
+      return c, rec
+
+    def period(c: Carry, _):
+      obs = self._observe(c)
+      chunk = jax.vmap(lambda p, o: policies.predict(self.spec, p, o))(params, obs)
+      t = c.state.t[..., None]
+      c = c.replace(chunks=jnp.concatenate([c.chunks[:, :, 1:], chunk[:, :, None]], 2),
+                    t0=jnp.concatenate([c.t0[:, :, 1:], t], 2),
+                    valid=jnp.concatenate([c.valid[:, :, 1:], jnp.ones_like(t, bool)], 2))
+      c = self._constrain(c)
+      c, frames = jax.lax.scan(block, c, None, length=tm.infer_steps // tm.frame_block)
+      rec = None
+      if V:
+        rec = dict(frames=frames, chunk=chunk[:, :V], t=c.state.t[:, :V] - tm.infer_steps)
+        if "images" in obs:
+          rec["input"] = obs["images"]["head"][:, :V]
+      return c, rec
+
+    return jax.lax.scan(period, carry, None, length=tm.segment_infers)
+
+  def _metrics(self, carry: Carry) -> dict:
+    s, e = carry.state, self.env
+    return dict(points=s.task.points, n_filled=s.task.n_filled, n_emptied=s.task.n_emptied,
+                blowup=s.blowup, t=s.t, toy_pos=s.data.xpos[..., e.toy_body, :],
+                bowl_pos=s.data.xpos[..., e.bowl_body, :], qpos=s.data.qpos[..., e.qadr14])
+
+
+@functools.lru_cache(maxsize=16)
+def reset_fn(env_cfg: env_lib.EnvConfig, mesh):
+  """jit(vmap(env.reset)) over (keys (E,), layouts (E, 2, 2)), E on the mesh's data axis. Keyed on
+  the env config without its episode length, which resets do not read, so programs of different
+  episode lengths (and the expert's rollouts, eval/replay.py) share one compilation."""
+  env = env_lib.make(dataclasses.replace(env_cfg, episode_s=env_lib.EnvConfig.episode_s))
+  data = NamedSharding(mesh, P(sharding.DATA_AXIS))
+  return jax.jit(jax.vmap(env.reset), in_shardings=(data, data))
+
+
+@functools.lru_cache(maxsize=16)
+def program(env: env_lib.BowlEnv, spec: policies.PolicySpec, rcfg: RolloutConfig, mesh=None):
+  """A Program, cached: repeated evaluations of one spec in a process compile once per shape."""
+  return Program(env, spec, rcfg, mesh)
+
+
+@dataclasses.dataclass
+class PolicyResults:
+  """One policy's episodes, in condition order. points, n_filled, n_emptied (N,) int; blowup (N,)
+  bool; toy_pos, bowl_pos (N, 3) final world positions; qpos (N, 14) final joints; labels (N,)
+  conditions; videos: per
+  recorded episode dict(episode, frames (F, h, w, 3) uint8, frame_points (F,), frame_t (F,),
+  chunks (I, C, 14), infer_t (I,), inputs (I, H, W, 3) uint8 or None)."""
+  name: str
+  meta: dict
+  spec: policies.PolicySpec
+  points: np.ndarray
+  n_filled: np.ndarray
+  n_emptied: np.ndarray
+  blowup: np.ndarray
+  toy_pos: np.ndarray
+  bowl_pos: np.ndarray
+  qpos: np.ndarray
+  labels: tuple
+  videos: list
+
+
+def _pad(n: int, multiple: int) -> int:
+  return -(-n // multiple) * multiple
+
+
+def _collect_video(recs: list, p: int, v: int, episode: int) -> dict:
+  """Stacks segment records of policy p, recorded environment v."""
+  frames = np.concatenate([r["frames"]["frame"][:, :, p, v].reshape((-1,) + r["frames"]["frame"]
+                                                                    .shape[4:]) for r in recs])
+  pts = np.concatenate([r["frames"]["points"][:, :, p, v].reshape(-1) for r in recs])
+  ft = np.concatenate([r["frames"]["t"][:, :, p, v].reshape(-1) for r in recs])
+  chunks = np.concatenate([r["chunk"][:, p, v] for r in recs])
+  it = np.concatenate([r["t"][:, p, v] for r in recs])
+  inputs = (np.concatenate([r["input"][:, p, v] for r in recs]) if "input" in recs[0] else None)
+  return dict(episode=episode, frames=frames, frame_points=pts, frame_t=ft, chunks=chunks,
+              infer_t=it, inputs=inputs)
+
+
+def evaluate(env_cfg: env_lib.EnvConfig, pols: list, conds: cond_lib.Conditions,
+             rcfg: RolloutConfig = RolloutConfig(), mesh=None, batch_envs: int | None = None,
+             progress: Callable[[float], None] | None = None) -> tuple[list, dict]:
+  """Every policy on every condition -> ([PolicyResults] in `pols` order, timing dict).
+
+  batch_envs: environments per policy per dispatch (default: all conditions at once; padded to a
+  multiple of the device count). progress(k) is called with episodes finished (fractional).
+  Timing: wall_s, per group compile-inclusive seconds, robot_s (simulated policy-seconds).
+  """
+  env = env_lib.make(env_cfg)
+  N = len(conds)
+  if rcfg.video_episodes > N:
+    rcfg = dataclasses.replace(rcfg, video_episodes=N)
+  out: list = [None] * len(pols)
+  info = dict(groups=[], wall_s=0.0, robot_s=0.0)
+  t_all = time.perf_counter()
+  for spec, idx in policies.group(pols):
+    prog = program(env, spec, rcfg, mesh)
+    params = policies.stack([pols[i].params for i in idx])
+    B = _pad(min(batch_envs or N, N), prog.devices)
+    V = rcfg.video_episodes
+    acc = {k: [] for k in ("points", "n_filled", "n_emptied", "blowup", "toy_pos", "bowl_pos",
+                           "qpos")}
+    videos = [[] for _ in idx]
+    t_group = time.perf_counter()
+    for start in range(0, N, B):
+      ep = np.arange(start, start + B)
+      real = ep < N
+      ep = np.where(real, ep, N - 1)  # padding repeats the last condition; dropped below
+      c = conds.take(ep)
+      states = prog.reset(c.keys, jnp.asarray(c.layouts))
+      carry = prog.init(params, states, ep.astype(np.int32))
+      recs = []
+      for _ in range(prog.timing.segments):
+        carry, rec = prog.segment(params, carry)
+        if rec is not None and start == 0:
+          recs.append(jax.device_get(rec))
+        if progress is not None:
+          progress(len(idx) * int(real.sum()) / prog.timing.segments)
+      m = jax.device_get(prog.metrics(carry))
+      for k in acc:
+        acc[k].append(np.asarray(m[k])[:, real])
+      if recs:
+        for j in range(len(idx)):
+          videos[j] = [_collect_video(recs, j, v, int(ep[v])) for v in range(min(V, int(real.sum())))]
+    seconds = time.perf_counter() - t_group
+    info["groups"].append(dict(kind=spec.kind, policies=[pols[i].name for i in idx],
+                               envs_per_dispatch=B, devices=prog.devices, wall_s=seconds))
+    for j, i in enumerate(idx):
+      cat = {k: np.concatenate([a[j] for a in v]) for k, v in acc.items()}
+      out[i] = PolicyResults(name=pols[i].name, meta=pols[i].meta, spec=spec, labels=conds.labels,
+                             videos=videos[j], **cat)
+  info["wall_s"] = time.perf_counter() - t_all
+  info["robot_s"] = len(pols) * N * env_cfg.episode_s
+  return out, info

@@ -1,0 +1,129 @@
+"""Evaluate trained policies in the simulated lab: all of them in one batched program per spec.
+
+  python -m experiments.evaluate --checkpoints=runs/act,runs/egomimic --episodes=45 --scene=default \
+    --out=results/bowl_default
+  python -m experiments.evaluate --checkpoints=runs/egomimic --episodes=45 --scene=new --out=...
+
+--checkpoints are cotrain run folders (or one stage's checkpoints/ folder); each policy runs with
+its own normalization statistics and visual mode from its checkpoint. Episodes follow the paper's
+protocol by default: 40 s each, on the 9-cell grid of bowl/toy placements (45 = 9 x 5; --layout=
+random draws placements like the collection), inference at 1 Hz executing the first 1 s of every
+chunk. Every policy sees the same episodes.
+
+Writes into --out: report.md (tables and per-condition breakdown), summary.json, episodes.csv,
+policies.{md,csv}, conditions.csv, table_i/table_ii.{md,csv,json} when their methods are present,
+points.png (with matplotlib), videos/<policy>_ep<i>.mp4 of the first --videos episodes.
+"""
+
+from __future__ import annotations
+
+import pathlib
+import shlex
+import sys
+import time
+
+from absl import app, flags
+
+_CHECKPOINTS = flags.DEFINE_list("checkpoints", None, "Run folders (or stage checkpoint folders).")
+_NAMES = flags.DEFINE_list("names", None, "Report names of the policies (default: folder names).")
+_EPISODES = flags.DEFINE_integer("episodes", 45, "Episodes per policy.")
+_SCENE = flags.DEFINE_enum("scene", "default", ["default", "new"], "Scene variant.")
+_LAYOUT = flags.DEFINE_enum("layout", "grid", ["grid", "random"], "Object placements.")
+_SEED = flags.DEFINE_integer("seed", 0, "Seed of the episodes' conditions.")
+_EPISODE_S = flags.DEFINE_float("episode_s", 40.0, "Episode length (s).")
+_INFER_EVERY_S = flags.DEFINE_float("infer_every_s", 1.0, "Seconds between inferences.")
+_EXECUTE_S = flags.DEFINE_float("execute_s", 1.0, "Seconds of each chunk executed.")
+_ENSEMBLE = flags.DEFINE_bool("ensemble", False, "Temporal ensembling of overlapping chunks.")
+_BATCH = flags.DEFINE_integer("batch_envs", 0, "Environments per policy per dispatch (0: all).")
+_VIDEOS = flags.DEFINE_integer("videos", 2, "Episodes per policy recorded as MP4.")
+_VIDEO_HW = flags.DEFINE_list("video_hw", ["240", "320"], "Video camera HEIGHT,WIDTH.")
+_OUT = flags.DEFINE_string("out", None, "Output folder.")
+
+_BAR = "{l_bar}{bar}| {n:.1f}/{total} episodes [{elapsed}<{remaining}{postfix}]"
+
+
+def unique_names(paths, names=None) -> list[str]:
+  names = list(names) if names else [pathlib.Path(p).name for p in paths]
+  if len(names) != len(paths):
+    raise ValueError(f"--names has {len(names)} entries for {len(paths)} checkpoints")
+  seen: dict[str, int] = {}
+  out = []
+  for n in names:
+    seen[n] = seen.get(n, 0) + 1
+    out.append(n if seen[n] == 1 else f"{n}_{seen[n]}")
+  return out
+
+
+def run(checkpoints, out, *, names=None, episodes: int = 45, scene: str = "default",
+        layout: str = "grid", seed: int = 0, episode_s: float = 40.0, rollout_config=None,
+        batch_envs: int = 0, policies_list=None, command: str = "") -> dict:
+  """Loads the checkpoints (plus any ready `policies_list`), evaluates them, writes the reports
+  -> {'results', 'summaries', 'info', 'paths'}."""
+  from tqdm import tqdm  # noqa: PLC0415
+
+  from egomimic_jax.eval import conditions, observation, plots, policies, report, rollout, video
+  from egomimic_jax.sim import env as env_lib
+
+  rcfg = rollout_config or rollout.RolloutConfig()
+  names = unique_names(checkpoints, names) if checkpoints else []
+  pols = [policies.from_checkpoint(p, n) for p, n in zip(checkpoints or [], names)]
+  pols += list(policies_list or [])
+  if not pols:
+    raise ValueError("evaluate: no policies (give --checkpoints)")
+  env_cfg = env_lib.EnvConfig(episode_s=episode_s, scene_variant=scene)
+  conds = conditions.make(episodes, seed, layout)
+  groups = policies.group(pols)
+  print(f"{len(pols)} policies in {len(groups)} program(s), {episodes} episodes each "
+        f"({scene} scene, {layout} layout, {episode_s:g} s)", flush=True)
+  t0 = time.perf_counter()
+  with tqdm(total=len(pols) * episodes, unit="ep", dynamic_ncols=True, bar_format=_BAR) as bar:
+    def progress(k):
+      bar.n = round(bar.n + k, 6)
+      el = time.perf_counter() - t0
+      bar.set_postfix(robot_s_per_s=f"{bar.n * episode_s / max(el, 1e-9):.1f}")
+    results, info = rollout.evaluate(env_cfg, pols, conds, rcfg, batch_envs=batch_envs or None,
+                                     progress=progress)
+  info.update(scene=scene, layout=layout, episodes=episodes, seed=seed, episode_s=episode_s,
+              infer_every_s=rcfg.infer_every_s, execute_s=rcfg.execute_s, ensemble=rcfg.ensemble,
+              devices=info["groups"][0]["devices"],
+              robot_s_per_wall_s=info["robot_s"] / max(info["wall_s"], 1e-9), command=command)
+  out = pathlib.Path(out)
+  paths = report.write(out, results, info, column=f"bowl ({scene})",
+                       title=f"Bowl task, {scene} scene")
+  summaries = [report.summarize(r) for r in results]
+  png = plots.points_bars(summaries, out / "points.png")
+  if png is not None:
+    paths["points_png"] = png
+  env = env_lib.make(env_cfg)
+  T, K = observation.calibration(env, rcfg.video_hw)
+  fps = env_cfg.control_hz / rcfg.video_every
+  for r in results:
+    tm = rollout.timing(rcfg, env_cfg, r.spec.chunk)
+    for v in r.videos:
+      p = video.write_rollout(out / "videos" / f"{r.name}_ep{v['episode']}.mp4", v, T, K,
+                              policies.chunk_offsets(r.spec.chunk), tm.execute_steps, fps,
+                              title=r.name, control_hz=env_cfg.control_hz)
+      paths.setdefault("videos", []).append(p)
+  print(report.markdown(report.policy_rows(summaries)))
+  print(f"wall {info['wall_s']:.0f} s, {info['robot_s_per_wall_s']:.1f} robot-s per s; "
+        f"reports in {out}")
+  return dict(results=results, summaries=summaries, info=info, paths=paths)
+
+
+def main(argv):
+  del argv
+  from egomimic_jax.eval import rollout  # noqa: PLC0415 (after flag parsing: JAX may touch devices)
+
+  if not _CHECKPOINTS.value or not _OUT.value:
+    raise app.UsageError("--checkpoints and --out are required")
+  rcfg = rollout.RolloutConfig(infer_every_s=_INFER_EVERY_S.value, execute_s=_EXECUTE_S.value,
+                               ensemble=_ENSEMBLE.value, video_episodes=_VIDEOS.value,
+                               video_hw=tuple(int(x) for x in _VIDEO_HW.value))
+  run(_CHECKPOINTS.value, _OUT.value, names=_NAMES.value, episodes=_EPISODES.value,
+      scene=_SCENE.value, layout=_LAYOUT.value, seed=_SEED.value, episode_s=_EPISODE_S.value,
+      rollout_config=rcfg, batch_envs=_BATCH.value,
+      command="python -m experiments.evaluate " + shlex.join(sys.argv[1:]))
+
+
+if __name__ == "__main__":
+  app.run(main)
