@@ -24,20 +24,26 @@ import time
 
 from absl import app, flags
 
-_CHECKPOINTS = flags.DEFINE_list("checkpoints", None, "Run folders (or stage checkpoint folders).")
-_NAMES = flags.DEFINE_list("names", None, "Report names of the policies (default: folder names).")
-_EPISODES = flags.DEFINE_integer("episodes", 45, "Episodes per policy.")
-_SCENE = flags.DEFINE_enum("scene", "default", ["default", "new"], "Scene variant.")
-_LAYOUT = flags.DEFINE_enum("layout", "grid", ["grid", "random"], "Object placements.")
-_SEED = flags.DEFINE_integer("seed", 0, "Seed of the episodes' conditions.")
-_EPISODE_S = flags.DEFINE_float("episode_s", 40.0, "Episode length (s).")
-_INFER_EVERY_S = flags.DEFINE_float("infer_every_s", 1.0, "Seconds between inferences.")
-_EXECUTE_S = flags.DEFINE_float("execute_s", 1.0, "Seconds of each chunk executed.")
-_ENSEMBLE = flags.DEFINE_bool("ensemble", False, "Temporal ensembling of overlapping chunks.")
-_BATCH = flags.DEFINE_integer("batch_envs", 0, "Environments per policy per dispatch (0: all).")
-_VIDEOS = flags.DEFINE_integer("videos", 2, "Episodes per policy recorded as MP4.")
-_VIDEO_HW = flags.DEFINE_list("video_hw", ["240", "320"], "Video camera HEIGHT,WIDTH.")
-_OUT = flags.DEFINE_string("out", None, "Output folder.")
+
+
+def define_flags() -> None:
+  """The command line's flags (defined only when run as a script: sweep.py and scaling.py import
+  `run` and have flags of their own)."""
+  flags.DEFINE_list("checkpoints", None, "Run folders (or stage checkpoint folders).")
+  flags.DEFINE_list("names", None, "Report names of the policies (default: folder names).")
+  flags.DEFINE_integer("episodes", 45, "Episodes per policy.")
+  flags.DEFINE_enum("scene", "default", ["default", "new"], "Scene variant.")
+  flags.DEFINE_enum("layout", "grid", ["grid", "random"], "Object placements.")
+  flags.DEFINE_integer("seed", 0, "Seed of the episodes' conditions.")
+  flags.DEFINE_float("episode_s", 40.0, "Episode length (s).")
+  flags.DEFINE_float("infer_every_s", 1.0, "Seconds between inferences.")
+  flags.DEFINE_float("execute_s", 1.0, "Seconds of each chunk executed.")
+  flags.DEFINE_bool("ensemble", False, "Temporal ensembling of overlapping chunks.")
+  flags.DEFINE_integer("batch_envs", 0, "Environments per policy per dispatch (0: all).")
+  flags.DEFINE_integer("videos", 2, "Episodes per policy recorded as MP4.")
+  flags.DEFINE_list("video_hw", ["240", "320"], "Video camera HEIGHT,WIDTH.")
+  flags.DEFINE_string("out", None, "Output folder.")
+
 
 _BAR = "{l_bar}{bar}| {n:.1f}/{total} episodes [{elapsed}<{remaining}{postfix}]"
 
@@ -114,16 +120,16 @@ def main(argv):
   del argv
   from egomimic_jax.eval import rollout  # noqa: PLC0415 (after flag parsing: JAX may touch devices)
 
-  if not _CHECKPOINTS.value or not _OUT.value:
-    raise app.UsageError("--checkpoints and --out are required")
-  rcfg = rollout.RolloutConfig(infer_every_s=_INFER_EVERY_S.value, execute_s=_EXECUTE_S.value,
-                               ensemble=_ENSEMBLE.value, video_episodes=_VIDEOS.value,
-                               video_hw=tuple(int(x) for x in _VIDEO_HW.value))
-  run(_CHECKPOINTS.value, _OUT.value, names=_NAMES.value, episodes=_EPISODES.value,
-      scene=_SCENE.value, layout=_LAYOUT.value, seed=_SEED.value, episode_s=_EPISODE_S.value,
-      rollout_config=rcfg, batch_envs=_BATCH.value,
+  F = flags.FLAGS
+  rcfg = rollout.RolloutConfig(infer_every_s=F.infer_every_s, execute_s=F.execute_s,
+                               ensemble=F.ensemble, video_episodes=F.videos,
+                               video_hw=tuple(int(x) for x in F.video_hw))
+  run(F.checkpoints, F.out, names=F.names, episodes=F.episodes, scene=F.scene, layout=F.layout,
+      seed=F.seed, episode_s=F.episode_s, rollout_config=rcfg, batch_envs=F.batch_envs,
       command="python -m experiments.evaluate " + shlex.join(sys.argv[1:]))
 
 
 if __name__ == "__main__":
+  define_flags()
+  flags.mark_flags_as_required(["checkpoints", "out"])
   app.run(main)

@@ -208,3 +208,28 @@ def _describe(info: dict) -> str:
   parts.append(f"- success: at least {SUCCESS_POINTS} points (one fill and one dump); a blow-up is "
                "a failed episode with 0 points")
   return "\n".join(parts)
+
+
+def load_results(out_dir) -> list:
+  """An evaluation folder's episodes.csv and summary.json back as rollout.PolicyResults (the
+  per-episode fields the summaries read; final positions are not stored), in policy order."""
+  from egomimic_jax.eval import policies, rollout  # noqa: PLC0415 (only to rebuild results)
+
+  out_dir = pathlib.Path(out_dir)
+  order = [p["name"] for p in json.loads((out_dir / "summary.json").read_text())["policies"]]
+  rows: dict = {n: [] for n in order}
+  with open(out_dir / "episodes.csv", newline="") as f:
+    for r in csv.DictReader(f):
+      rows[r["policy"]].append(r)
+  out = []
+  for name in order:
+    rs = sorted(rows[name], key=lambda r: int(r["episode"]))
+    flag = lambda k: np.array([r[k] == "True" for r in rs])
+    n = len(rs)
+    out.append(rollout.PolicyResults(
+        name=name, meta=dict(method=rs[0]["method"] if rs else ""),
+        spec=policies.PolicySpec(kind="replay"), points=np.array([int(r["raw_points"]) for r in rs]),
+        n_filled=flag("filled").astype(int), n_emptied=flag("emptied").astype(int),
+        blowup=flag("blowup"), toy_pos=np.full((n, 3), np.nan), bowl_pos=np.full((n, 3), np.nan),
+        qpos=np.full((n, 14), np.nan), labels=tuple(r["condition"] for r in rs), videos=[]))
+  return out

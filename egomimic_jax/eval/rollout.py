@@ -43,6 +43,7 @@ from egomimic_jax.eval import conditions as cond_lib
 from egomimic_jax.eval import observation, policies
 from egomimic_jax.sim import cameras
 from egomimic_jax.sim import env as env_lib
+from egomimic_jax.sim import robot_expert
 from egomimic_jax.train import sharding
 
 
@@ -142,17 +143,25 @@ def buffered_action(chunks, t0, valid, t, offsets, execute_steps: int, ensemble:
 class Carry:
   """state (P, E) EnvState; chunks (P, E, K, C, 14) the last K predictions, oldest first;
   t0 (P, E, K) int32 control step each was predicted at; valid (P, E, K) bool; episode (E,) int32
-  the index of each environment's condition."""
+  the index of each environment's condition; expert (P, E) ExpertState of the scripted
+  teleoperator (replay programs only, else None)."""
   state: env_lib.EnvState
   chunks: jax.Array
   t0: jax.Array
   valid: jax.Array
   episode: jax.Array
+  expert: robot_expert.ExpertState | None = None
 
 
 class Program:
-  """The compiled rollout of one spec (module docstring). `init(params, keys, layouts, episode)`
-  -> Carry; `segment(params, carry)` -> (carry, record or None); `metrics(carry)` -> dict."""
+  """The compiled rollout of one spec (module docstring). `reset(keys, layouts)` -> (E,) states;
+  `init(params, states, episode, keys)` -> Carry; `segment(params, carry)` -> (carry, record or
+  None); `metrics(carry)` -> dict.
+
+  A replay program (spec.kind "replay") also carries the scripted teleoperator: a policy whose
+  params say closed_loop acts through it at every control step instead of through chunks, and the
+  program records every executed target, so the expert's streams and their replays come from one
+  compilation (eval/replay.py)."""
 
   def __init__(self, env: env_lib.BowlEnv, spec: policies.PolicySpec, rcfg: RolloutConfig,
                mesh=None):
@@ -161,6 +170,7 @@ class Program:
     self.timing = timing(rcfg, env.cfg, spec.chunk)
     self.offsets = policies.chunk_offsets(spec.chunk)
     self.sensors = observation.Sensors(env, spec)
+    self.expert = robot_expert.BowlExpert(env) if spec.kind == "replay" else None
     self.video_rig = (cameras.CameraRig.build(env.mj_model, rcfg.video_hw, (8, 8))
                       if rcfg.video_episodes else None)
     self.reset = reset_fn(env.cfg, self.mesh)
@@ -179,14 +189,19 @@ class Program:
       return jax.lax.with_sharding_constraint(x, NamedSharding(self.mesh, spec))
     return jax.tree.map(one, tree)
 
-  def _init(self, params, states, episode) -> Carry:
-    """states: (E,) reset EnvStates (`reset_fn`) -> every policy's copy and empty chunk buffers."""
+  def _init(self, params, states, episode, keys) -> Carry:
+    """states: (E,) reset EnvStates (`reset_fn`) of the conditions' keys (E,) -> every policy's
+    copy, empty chunk buffers (and the teleoperator, seeded with fold_in(key, 1))."""
     n_pol = jax.tree.leaves(params)[0].shape[0]
-    s = jax.tree.map(lambda x: jnp.broadcast_to(x[None], (n_pol,) + x.shape), states)
+    per_policy = lambda t: jax.tree.map(lambda x: jnp.broadcast_to(x[None], (n_pol,) + x.shape), t)
+    expert = None
+    if self.expert is not None:
+      ks = jax.vmap(lambda k: jax.random.fold_in(k, 1))(keys)
+      expert = per_policy(jax.vmap(self.expert.init)(states, ks))
     E, K, C = episode.shape[0], self.timing.buffer, self.spec.chunk
-    carry = Carry(state=s, chunks=jnp.zeros((n_pol, E, K, C, 14), jnp.float32),
+    carry = Carry(state=per_policy(states), chunks=jnp.zeros((n_pol, E, K, C, 14), jnp.float32),
                   t0=jnp.zeros((n_pol, E, K), jnp.int32), valid=jnp.zeros((n_pol, E, K), bool),
-                  episode=episode.astype(jnp.int32))
+                  episode=episode.astype(jnp.int32), expert=expert)
     return self._constrain(carry)
 
   def _action(self, chunks, t0, valid, t):
@@ -206,15 +221,21 @@ class Program:
 
     def control(c: Carry, _):
       a = act_all(c.chunks, c.t0, c.valid, c.state.t)
-      return c.replace(state=step_all(c.state, a)), None
+      if self.expert is None:
+        return c.replace(state=step_all(c.state, a)), None
+      x, a_expert = jax.vmap(jax.vmap(self.expert.act))(c.expert, c.state)
+      a = jnp.where(params["closed_loop"][:, None, None], a_expert, a)
+      return c.replace(state=step_all(c.state, a), expert=x), a
 
     def block(c: Carry, _):
-      rec = None
+      rec = {}
       if V:
         sv = jax.tree.map(lambda x: x[:, :V], c.state)
         rgb = jax.vmap(jax.vmap(lambda s: self.video_rig.render_head(s)[0]))(sv)
         rec = dict(frame=rgb, points=sv.task.points, t=sv.t)
-      c, _ = jax.lax.scan(control, c, None, length=tm.frame_block)
+      c, actions = jax.lax.scan(control, c, None, length=tm.frame_block)
+      if actions is not None:
+        rec["actions"] = actions  # (frame_block, P, E, 14)
       return c, rec
 
     def period(c: Carry, _):
@@ -226,9 +247,12 @@ class Program:
                     valid=jnp.concatenate([c.valid[:, :, 1:], jnp.ones_like(t, bool)], 2))
       c = self._constrain(c)
       c, frames = jax.lax.scan(block, c, None, length=tm.infer_steps // tm.frame_block)
-      rec = None
+      rec = {}
+      if "actions" in frames:  # (blocks, frame_block, P, E, 14) -> (infer_steps, P, E, 14)
+        a = frames.pop("actions")
+        rec["actions"] = a.reshape((-1,) + a.shape[2:])
       if V:
-        rec = dict(frames=frames, chunk=chunk[:, :V], t=c.state.t[:, :V] - tm.infer_steps)
+        rec.update(frames=frames, chunk=chunk[:, :V], t=c.state.t[:, :V] - tm.infer_steps)
         if "images" in obs:
           rec["input"] = obs["images"]["head"][:, :V]
       return c, rec
@@ -261,8 +285,9 @@ def program(env: env_lib.BowlEnv, spec: policies.PolicySpec, rcfg: RolloutConfig
 @dataclasses.dataclass
 class PolicyResults:
   """One policy's episodes, in condition order. points, n_filled, n_emptied (N,) int; blowup (N,)
-  bool; toy_pos, bowl_pos (N, 3) final world positions; qpos (N, 14) final joints; labels (N,)
-  conditions; videos: per
+  bool; toy_pos, bowl_pos (N, 3) final world positions; qpos (N, 14) final joints; actions
+  (N, T, 14) every executed target (replay programs only, else None); labels (N,) conditions;
+  videos: per
   recorded episode dict(episode, frames (F, h, w, 3) uint8, frame_points (F,), frame_t (F,),
   chunks (I, C, 14), infer_t (I,), inputs (I, H, W, 3) uint8 or None)."""
   name: str
@@ -277,6 +302,7 @@ class PolicyResults:
   qpos: np.ndarray
   labels: tuple
   videos: list
+  actions: np.ndarray | None = None
 
 
 def _pad(n: int, multiple: int) -> int:
@@ -320,6 +346,7 @@ def evaluate(env_cfg: env_lib.EnvConfig, pols: list, conds: cond_lib.Conditions,
     acc = {k: [] for k in ("points", "n_filled", "n_emptied", "blowup", "toy_pos", "bowl_pos",
                            "qpos")}
     videos = [[] for _ in idx]
+    actions = []  # per dispatch: (P, B_real, T, 14), replay programs only
     t_group = time.perf_counter()
     for start in range(0, N, B):
       ep = np.arange(start, start + B)
@@ -327,17 +354,22 @@ def evaluate(env_cfg: env_lib.EnvConfig, pols: list, conds: cond_lib.Conditions,
       ep = np.where(real, ep, N - 1)  # padding repeats the last condition; dropped below
       c = conds.take(ep)
       states = prog.reset(c.keys, jnp.asarray(c.layouts))
-      carry = prog.init(params, states, ep.astype(np.int32))
-      recs = []
+      carry = prog.init(params, states, ep.astype(np.int32), c.keys)
+      recs, acts = [], []
       for _ in range(prog.timing.segments):
         carry, rec = prog.segment(params, carry)
-        if rec is not None and start == 0:
+        if "actions" in rec:  # (segment_infers, infer_steps, P, E, 14)
+          a = np.asarray(jax.device_get(rec.pop("actions")))
+          acts.append(a.reshape((-1,) + a.shape[2:]))
+        if rec and start == 0:
           recs.append(jax.device_get(rec))
         if progress is not None:
           progress(len(idx) * int(real.sum()) / prog.timing.segments)
       m = jax.device_get(prog.metrics(carry))
       for k in acc:
         acc[k].append(np.asarray(m[k])[:, real])
+      if acts:
+        actions.append(np.concatenate(acts).transpose(1, 2, 0, 3)[:, real])
       if recs:
         for j in range(len(idx)):
           videos[j] = [_collect_video(recs, j, v, int(ep[v])) for v in range(min(V, int(real.sum())))]
@@ -347,7 +379,9 @@ def evaluate(env_cfg: env_lib.EnvConfig, pols: list, conds: cond_lib.Conditions,
     for j, i in enumerate(idx):
       cat = {k: np.concatenate([a[j] for a in v]) for k, v in acc.items()}
       out[i] = PolicyResults(name=pols[i].name, meta=pols[i].meta, spec=spec, labels=conds.labels,
-                             videos=videos[j], **cat)
+                             videos=videos[j],
+                             actions=np.concatenate([a[j] for a in actions]) if actions else None,
+                             **cat)
   info["wall_s"] = time.perf_counter() - t_all
   info["robot_s"] = len(pols) * N * env_cfg.episode_s
   return out, info

@@ -4,7 +4,7 @@ Each frame: left, the video camera (cam_high at RolloutConfig.video_hw) with the
 take through the latest predicted joint chunk (forward kinematics of the chunk through the rig's
 nominal T_camera_base, projected with the video image's K): thick over the part that is executed,
 thin beyond it, a dot at the target of this step; right, the image the policy was given at that
-inference (visual mode applied), scaled to the same height. Left arm cyan, right arm orange.
+inference (visual mode applied), scaled to the same height. Left arm magenta, right arm orange.
 
   path = write_rollout(out / "egomimic_ep0.mp4", video, T_camera_base, K, offsets, execute_steps)
 
@@ -20,7 +20,7 @@ import numpy as np
 
 from egomimic_jax.data import robot_pose
 
-ARM_COLORS = ((0, 220, 255), (255, 150, 0))  # RGB: left cyan, right orange
+ARM_COLORS = ((255, 60, 255), (255, 150, 0))  # RGB: left magenta, right orange (bowls render cyan)
 
 
 def project(points, K):

@@ -1,0 +1,212 @@
+"""Evaluation throughput with vision policies in the loop: the batched MJX program vs one environment
+at a time through MuJoCo's C engine (the way ACT and LeRobot evaluate).
+
+  python bench/bench_eval.py --config=bowl.py:smoke --envs=4 --policies=2 --episode_s=4   # CPU
+  python bench/bench_eval.py --config=bowl.py --envs=512 --policies=2 --episode_s=10 \
+    --out=eval_bench.json                                            # E x P = 1024 on one GPU
+
+Batched: `--policies` untrained policies of the config's method (same architecture, different
+random weights, identity normalization) x `--envs` grid conditions in one rollout program
+(egomimic_jax/eval/rollout.py): physics, the policy's cameras, its visual mode, inference at 1 Hz,
+chunk execution at 50 Hz. The first episode includes compilation and is reported apart; a second,
+whole episode is timed.
+
+One at a time (`--cpu_episodes`, 0 to skip): the first policy on the first conditions, each episode
+with MuJoCo C physics (mj_step, one thread) of the episode's toy and bowl templates from the same
+reset state, MuJoCo's OpenGL renderer (MUJOCO_GL=egl) for the cameras, the same jitted overlay,
+proprio and policy call for a batch of one on JAX's default device, and the same chunk
+interpolation on the host. Colors are the templates' (no per-episode jitter): rendering cost is
+the same.
+
+Rates: robot-seconds per wall-second (simulated policy-time / wall time) and control steps per
+second over every environment of every policy.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import sys
+import time
+from pathlib import Path
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+import jax  # noqa: E402
+import jax.numpy as jnp  # noqa: E402
+import mujoco  # noqa: E402
+import numpy as np  # noqa: E402
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+from egomimic_jax.eval import conditions, observation, policies, rollout  # noqa: E402
+from egomimic_jax.sim import cameras, scene  # noqa: E402
+from egomimic_jax.sim import env as env_lib  # noqa: E402
+from egomimic_jax.train import sharding  # noqa: E402
+from experiments import config_loading  # noqa: E402
+
+
+def load_config(value: str):
+  import importlib.util  # noqa: PLC0415
+
+  path, _, variant = config_loading.resolve(value).partition(":")
+  spec = importlib.util.spec_from_file_location("_bench_config", path)
+  module = importlib.util.module_from_spec(spec)
+  spec.loader.exec_module(module)
+  return module.get_config(variant or None)
+
+
+def bench_batched(env, pols, conds, rcfg) -> dict:
+  prog = rollout.program(env, pols[0].spec, rcfg, None)
+  params = jax.device_put(policies.stack([p.params for p in pols]))
+  E, P = len(conds), len(pols)
+  ep = np.arange(E, dtype=np.int32)
+
+  def episode():
+    states = prog.reset(conds.keys, jnp.asarray(conds.layouts))
+    carry = prog.init(params, states, ep, conds.keys)
+    for _ in range(prog.timing.segments):
+      carry, _ = prog.segment(params, carry)
+    m = prog.metrics(carry)
+    jax.block_until_ready(m)
+    return jax.device_get(m)
+
+  t0 = time.perf_counter()
+  episode()
+  first = time.perf_counter() - t0
+  t0 = time.perf_counter()
+  m = episode()
+  wall = time.perf_counter() - t0
+  steps = P * E * env.cfg.episode_steps
+  return dict(engine="mjx batched", devices=prog.devices, envs=E, policies=P,
+              episode_s=env.cfg.episode_s, first_episode_s=first, wall_s=wall,
+              robot_s_per_wall_s=P * E * env.cfg.episode_s / wall, env_steps_per_s=steps / wall,
+              inferences_per_s=P * E * prog.timing.infers / wall,
+              blowups=int(np.sum(m["blowup"])))
+
+
+class OneEnv:
+  """One episode of one policy: MuJoCo C physics and OpenGL cameras, the policy on JAX's device."""
+
+  def __init__(self, env, pol, rcfg):
+    self.env, self.pol, self.spec = env, pol, pol.spec
+    self.timing = rollout.timing(rcfg, env.cfg, self.spec.chunk)
+    self.offsets = policies.chunk_offsets(self.spec.chunk)
+    self.T, self.K = observation.calibration(env, self.spec.head_hw)
+    spec = self.spec
+    self.params = jax.device_put(pol.params)
+
+    @jax.jit
+    def infer(params, head, wrists, q14, t):
+      obs = {"proprio": observation.proprio(q14, self.T)[None], "t": t[None],
+             "episode": jnp.zeros((1,), jnp.int32)}
+      img = observation.overlay(head, q14, self.T, self.K, spec.visual_mode)
+      obs["images"] = {"head": img[None]}
+      if spec.wrist_hw is not None:
+        obs["images"].update(left_wrist=wrists[0][None], right_wrist=wrists[1][None])
+      return policies.predict(spec, params, obs)[0]
+
+    self.infer = infer
+
+  def run(self, state: env_lib.EnvState) -> float:
+    """Simulates one episode from an MJX reset state -> wall seconds."""
+    env, spec = self.env, self.spec
+    m = scene.bowl_model(int(state.toy), int(state.bowl))
+    d = mujoco.MjData(m)
+    d.qpos[:] = np.asarray(state.data.qpos)
+    d.ctrl[:] = np.asarray(state.ctrl)
+    mujoco.mj_forward(m, d)
+    head = mujoco.Renderer(m, *spec.head_hw)
+    wrist = mujoco.Renderer(m, *spec.wrist_hw) if spec.wrist_hw else None
+    lo, hi = m.actuator_ctrlrange[:, 0], m.actuator_ctrlrange[:, 1]
+    wrist_imgs = np.zeros((2, 8, 8, 3), np.uint8)
+    n = self.timing.infer_steps
+    t0 = time.perf_counter()
+    for t in range(env.cfg.episode_steps):
+      if t % n == 0:
+        head.update_scene(d, camera=cameras.HEAD)
+        h_img = head.render()
+        if wrist is not None:
+          imgs = []
+          for cam in cameras.WRISTS:
+            wrist.update_scene(d, camera=cam)
+            imgs.append(wrist.render())
+          wrist_imgs = np.stack(imgs)
+        chunk = np.asarray(self.infer(self.params, h_img, wrist_imgs,
+                                      d.qpos[env.qadr14].astype(np.float32), jnp.int32(t)))
+        # The next n targets at once (the batched program interpolates the same way).
+        a = np.stack([np.interp(np.arange(n), self.offsets, chunk[:, j]) for j in range(14)], -1)
+        ctrl = np.clip(np.concatenate([a[:, :7], a[:, 6:7], a[:, 7:], a[:, 13:14]], -1), lo, hi)
+      d.ctrl[:] = ctrl[t % n]
+      for _ in range(env.substeps):
+        mujoco.mj_step(m, d)
+    wall = time.perf_counter() - t0
+    head.close()
+    if wrist is not None:
+      wrist.close()
+    return wall
+
+
+def bench_one_at_a_time(env, pol, conds, rcfg, episodes: int) -> dict:
+  one = OneEnv(env, pol, rcfg)
+  states = rollout.reset_fn(env.cfg, sharding.make_mesh())(conds.keys,
+                                                                   jnp.asarray(conds.layouts))
+  first = jax.tree.map(lambda x: x[0], states)
+  t0 = time.perf_counter()
+  one.run(first)  # compiles the policy call, warms the renderer
+  warm = time.perf_counter() - t0
+  walls = [one.run(jax.tree.map(lambda x, i=i: x[i], states)) for i in range(episodes)]
+  wall = float(np.sum(walls))
+  return dict(engine="mujoco-c + OpenGL, one env at a time", devices=1, envs=1, policies=1,
+              episodes=episodes, episode_s=env.cfg.episode_s, first_episode_s=warm, wall_s=wall,
+              robot_s_per_wall_s=episodes * env.cfg.episode_s / wall,
+              env_steps_per_s=episodes * env.cfg.episode_steps / wall,
+              inferences_per_s=episodes * one.timing.infers / wall)
+
+
+def main(argv=None):
+  p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+  p.add_argument("--config", default="bowl.py:smoke")
+  p.add_argument("--method", default="", help="override the config's method")
+  p.add_argument("--envs", type=int, default=4)
+  p.add_argument("--policies", type=int, default=2)
+  p.add_argument("--episode_s", type=float, default=4.0)
+  p.add_argument("--cpu_episodes", type=int, default=1)
+  p.add_argument("--out", default="")
+  a = p.parse_args(argv)
+  config = load_config(a.config)
+  if a.method:
+    config.method = a.method
+  env = env_lib.make(env_lib.EnvConfig(episode_s=a.episode_s))
+  rcfg = rollout.RolloutConfig(segment_s=a.episode_s)
+  pols = [policies.from_config(config, jax.random.key(i), name=f"init{i}")
+          for i in range(a.policies)]
+  conds = conditions.make(a.envs, seed=0)
+  rows = [bench_batched(env, pols, conds, rcfg)]
+  print(rows[-1], flush=True)
+  if a.cpu_episodes:
+    try:
+      rows.append(bench_one_at_a_time(env, pols[0], conds, rcfg, a.cpu_episodes))
+      print(rows[-1], flush=True)
+    except Exception as e:  # noqa: BLE001 (no GL: report the batched figure alone)
+      print(f"one-at-a-time baseline skipped: {type(e).__name__}: {e}", flush=True)
+  d = jax.devices()[0]
+  meta = dict(device=f"{d.platform}:{getattr(d, 'device_kind', '')}", devices=jax.device_count(),
+              host=platform.node(), jax=jax.__version__, mujoco=mujoco.__version__,
+              date=time.strftime("%Y-%m-%d"), load_average=os.getloadavg()[0], config=a.config,
+              method=config.method, head_hw=list(pols[0].spec.head_hw),
+              wrist_hw=list(pols[0].spec.wrist_hw or []), visual_mode=pols[0].spec.visual_mode)
+  if len(rows) == 2:
+    meta["speedup_robot_s"] = rows[0]["robot_s_per_wall_s"] / rows[1]["robot_s_per_wall_s"]
+  print(f"\n{meta}\n{'engine':40s} {'E x P':>7s} {'robot-s/s':>10s} {'env-steps/s':>12s} "
+        f"{'first ep s':>10s}")
+  for r in rows:
+    print(f"{r['engine']:40s} {r['envs'] * r['policies']:7d} {r['robot_s_per_wall_s']:10.2f} "
+          f"{r['env_steps_per_s']:12.1f} {r['first_episode_s']:10.1f}")
+  if a.out:
+    Path(a.out).write_text(json.dumps(dict(meta=meta, rows=rows), indent=1))
+
+
+if __name__ == "__main__":
+  main()

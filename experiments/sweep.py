@@ -1,0 +1,162 @@
+"""Train a grid of policies (methods x seeds x data amounts), then evaluate all of them at once.
+
+  python -m experiments.sweep --config=bowl.py --methods=act,mimicplay,egomimic_no_human,egomimic \
+    --seeds=0,1 --data=all:data/tfds/robot_dataset/bowl/1.1.0:data/tfds/hand_dataset/bowl/1.0.0 \
+    --scenes=default,new --episodes=45 --out=sweeps/table1
+  python -m experiments.sweep --config=bowl.py:smoke --methods=act,egomimic --seeds=0 \
+    --episodes=3 --episode_s=2 --out=/tmp/sweep_smoke          # CPU-sized, synthetic data
+
+--data=LABEL:ROBOT_DATASET[:HAND_DATASET] (repeatable) names the data amounts: built dataset
+folders (data_pipelines.build; experiments/scaling.py makes them by collection hours). Without it
+the config's own data settings are used (label "config"). Config overrides (--config.train.steps=..)
+apply to every run.
+
+Layout under --out, and what a rerun skips:
+  runs/<method>_<data>_s<seed>/   a cotrain workdir; skipped when its last stage's final
+                                  checkpoint exists (a partial run resumes from its checkpoint)
+  eval_<scene>/                   experiments.evaluate's reports of every run; skipped when its
+                                  summary.json lists exactly the sweep's runs
+  table_i.*, table_ii.*           methods x scenes over all seeds (Markdown, CSV, JSON)
+"""
+
+from __future__ import annotations
+
+import json
+import pathlib
+import shlex
+import sys
+
+from absl import app, flags
+from ml_collections import config_flags
+
+from experiments import config_loading
+
+
+
+def define_flags() -> None:
+  """The command line's flags (only when run as a script: scaling.py imports this module)."""
+  config_flags.DEFINE_config_file("config", None, "Task config (bowl.py[:smoke]).")
+  flags.DEFINE_list("methods", ["act", "egomimic_no_human", "egomimic"], "Methods.")
+  flags.DEFINE_list("seeds", ["0"], "Training seeds.")
+  flags.DEFINE_multi_string("data", [], "LABEL:ROBOT_DATASET[:HAND_DATASET] (repeatable).")
+  flags.DEFINE_list("scenes", ["default"], "Scenes to evaluate in (default, new).")
+  flags.DEFINE_integer("episodes", 45, "Evaluation episodes per policy and scene.")
+  flags.DEFINE_float("episode_s", 40.0, "Evaluation episode length (s).")
+  flags.DEFINE_integer("videos", 1, "Episodes per policy recorded as MP4.")
+  flags.DEFINE_string("out", None, "Sweep folder.")
+
+
+def parse_data(entries) -> dict:
+  """['LABEL:ROBOT[:HAND]'] -> {label: (robot_dataset, hand_dataset or '')}; [] -> config's own."""
+  out = {}
+  for e in entries:
+    parts = e.split(":")
+    if len(parts) not in (2, 3) or not parts[0] or not parts[1]:
+      raise ValueError(f"--data={e!r}: expected LABEL:ROBOT_DATASET[:HAND_DATASET]")
+    if parts[0] in out:
+      raise ValueError(f"--data: label {parts[0]!r} given twice")
+    out[parts[0]] = (parts[1], parts[2] if len(parts) == 3 else "")
+  return out or {"config": None}
+
+
+def run_config(base, method: str, seed: int, data):
+  """A copy of the config for one run: method, seed and (data=(robot, hand)) its datasets."""
+  import ml_collections  # noqa: PLC0415
+
+  from egomimic_jax.train import methods  # noqa: PLC0415
+
+  c = ml_collections.ConfigDict(base.to_dict())
+  c.method, c.seed = method, int(seed)
+  if data is not None:
+    robot, hand = data
+    c.data.source = "tfds"
+    c.data.robot_dataset = robot
+    c.data.hand_dataset = hand
+    if methods.get(method).hand and c.data.get("hand") is not False and not hand:
+      raise ValueError(f"method {method!r} trains on human data: data amount {data} has no hand "
+                       "dataset (LABEL:ROBOT:HAND)")
+  return c
+
+
+def is_finished(config, workdir) -> bool:
+  """Whether a cotrain workdir holds its last stage's final checkpoint (and its summary)."""
+  from egomimic_jax.train import methods  # noqa: PLC0415
+
+  workdir = pathlib.Path(workdir)
+  last = methods.stages(methods.resolve(config))[-1]
+  return ((workdir / "summary.md").is_file()
+          and (workdir / "checkpoints" / last.name / str(last.steps)).is_dir())
+
+
+def train_all(runs: dict) -> None:
+  """{workdir: config}: trains every unfinished run (resuming partial ones)."""
+  from egomimic_jax.train import loop  # noqa: PLC0415
+
+  for workdir, config in runs.items():
+    if is_finished(config, workdir):
+      print(f"{workdir}: finished, skipped", flush=True)
+      continue
+    print(f"{workdir}: training {config.method} (seed {config.seed})", flush=True)
+    loop.train(config, workdir)
+
+
+def evaluate_all(workdirs, out_dir, scene: str, **kwargs) -> pathlib.Path:
+  """experiments.evaluate of every run into out_dir, unless its summary already lists them all."""
+  from experiments import evaluate  # noqa: PLC0415
+
+  out_dir = pathlib.Path(out_dir)
+  names = [pathlib.Path(w).name for w in workdirs]
+  summary = out_dir / "summary.json"
+  if summary.is_file():
+    done = [p["name"] for p in json.loads(summary.read_text())["policies"]]
+    if sorted(done) == sorted(names):
+      print(f"{out_dir}: evaluated, skipped", flush=True)
+      return out_dir
+  evaluate.run([str(w) for w in workdirs], out_dir, names=names, scene=scene, **kwargs)
+  return out_dir
+
+
+def write_tables(out, eval_dirs: dict) -> dict:
+  """Table I and II over every evaluation ({column label: eval folder}) into `out`."""
+  from egomimic_jax.eval import report  # noqa: PLC0415
+
+  columns = {label: report.load_results(d) for label, d in eval_dirs.items()}
+  out = pathlib.Path(out)
+  paths = {}
+  for key, rows in (("table_i", report.TABLE_I), ("table_ii", report.TABLE_II)):
+    cells, records = report.method_table(columns, rows)
+    if not cells:
+      continue
+    (out / f"{key}.md").write_text(report.markdown(cells))
+    report.write_csv(out / f"{key}.csv", records)
+    report.write_json(out / f"{key}.json", records)
+    paths[key] = out / f"{key}.md"
+    print(f"{key}:\n{report.markdown(cells)}")
+  return paths
+
+
+def main(argv):
+  del argv
+  from egomimic_jax.eval import rollout  # noqa: PLC0415
+
+  F = flags.FLAGS
+  out = pathlib.Path(F.out)
+  data = parse_data(F.data)
+  runs = {}
+  for label, d in data.items():
+    for method in F.methods:
+      for seed in F.seeds:
+        runs[out / "runs" / f"{method}_{label}_s{seed}"] = run_config(F.config, method, int(seed), d)
+  train_all(runs)
+  rcfg = rollout.RolloutConfig(video_episodes=F.videos)
+  command = "python -m experiments.sweep " + shlex.join(sys.argv[1:])
+  evals = {f"bowl ({s})": evaluate_all(list(runs), out / f"eval_{s}", s, episodes=F.episodes,
+                                       episode_s=F.episode_s, rollout_config=rcfg, command=command)
+           for s in F.scenes}
+  write_tables(out, evals)
+
+
+if __name__ == "__main__":
+  define_flags()
+  flags.mark_flags_as_required(["config", "out"])
+  app.run(main, argv=config_loading.resolve_argv(sys.argv))
