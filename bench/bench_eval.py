@@ -1,5 +1,5 @@
-"""Evaluation throughput with vision policies in the loop: the batched MJX program vs one environment
-at a time through MuJoCo's C engine (the way ACT and LeRobot evaluate).
+"""Evaluation throughput with vision policies in the loop: the batched MJX program vs one
+environment at a time through MuJoCo's C engine (the way ACT and LeRobot evaluate).
 
   python bench/bench_eval.py --config=bowl.py:smoke --envs=4 --policies=2 --episode_s=4   # CPU
   python bench/bench_eval.py --config=bowl.py --envs=512 --policies=2 --episode_s=10 \
@@ -166,7 +166,8 @@ def bench_one_at_a_time(env, pol, conds, rcfg, episodes: int) -> dict:
 
 
 def main(argv=None):
-  p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+  p = argparse.ArgumentParser(description=__doc__,
+                              formatter_class=argparse.RawDescriptionHelpFormatter)
   p.add_argument("--config", default="bowl.py:smoke")
   p.add_argument("--method", default="", help="override the config's method")
   p.add_argument("--envs", type=int, default=4)

@@ -1,7 +1,7 @@
 """Evaluate trained policies in the simulated lab: all of them in one batched program per spec.
 
-  python -m experiments.evaluate --checkpoints=runs/act,runs/egomimic --episodes=45 --scene=default \
-    --out=results/bowl_default
+  python -m experiments.evaluate --checkpoints=runs/act,runs/egomimic --episodes=45 \
+    --scene=default --out=results/bowl_default
   python -m experiments.evaluate --checkpoints=runs/egomimic --episodes=45 --scene=new --out=...
 
 --checkpoints are cotrain run folders (or one stage's checkpoints/ folder); each policy runs with

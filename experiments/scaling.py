@@ -1,7 +1,8 @@
 """The paper's scaling experiment: is an hour of human data worth more than an hour of robot data?
 
-  python -m experiments.scaling --config=bowl.py --robot_raw=data/bowl/robot --hand_raw=data/bowl/aria \
-    --robot_hours=2 --extra_hours=1 --human_hours=0,0.5,1 --seeds=0 --episodes=45 --out=sweeps/scaling
+  python -m experiments.scaling --config=bowl.py --robot_raw=data/bowl/robot \
+    --hand_raw=data/bowl/aria --robot_hours=2 --extra_hours=1 --human_hours=0,0.5,1 --seeds=0 \
+    --episodes=45 --out=sweeps/scaling
 
 Hours are collection time, summed from each raw episode's collection_time_s (the robot HDF5
 attribute, the human recording's <name>_episode.json; data_pipelines/collection_time.py): episodes

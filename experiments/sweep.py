@@ -146,7 +146,8 @@ def main(argv):
   for label, d in data.items():
     for method in F.methods:
       for seed in F.seeds:
-        runs[out / "runs" / f"{method}_{label}_s{seed}"] = run_config(F.config, method, int(seed), d)
+        workdir = out / "runs" / f"{method}_{label}_s{seed}"
+        runs[workdir] = run_config(F.config, method, int(seed), d)
   train_all(runs)
   rcfg = rollout.RolloutConfig(video_episodes=F.videos)
   command = "python -m experiments.sweep " + shlex.join(sys.argv[1:])

@@ -1,4 +1,4 @@
-"""Collection-time accounting of raw episodes and subsets by hours (experiments/scaling.py's data)."""
+"""Collection-time accounting of raw episodes, subsets by hours (experiments/scaling.py's data)."""
 
 import json
 

@@ -1,4 +1,4 @@
-"""The rollout executes what a policy says: the expert's own chunks, replayed, score like the expert.
+"""The rollout executes what a policy says: the expert's chunks, replayed, score like the expert.
 
 One 6 s episode on each of three grid cells (the expert's first fill takes about 5 s). The expert
 (closed loop) and its replay run in one compiled replay program; the reset program is shared with

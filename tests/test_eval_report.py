@@ -1,4 +1,4 @@
-"""Evaluation pieces that need no simulation: conditions, chunk execution, reports, videos, plots."""
+"""Evaluation without simulation: conditions, chunk execution, reports, videos, plots."""
 
 import csv
 import json

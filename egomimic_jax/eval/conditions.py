@@ -24,9 +24,9 @@ import numpy as np
 from egomimic_jax.sim import env as env_lib
 from egomimic_jax.sim import objects
 
-# World (x, y) m of the table spots. Bowls stand in front of the right arm's shoulder (-0.02, -0.22),
-# toys toward the middle of the table; every bowl spot is far enough from every toy spot for the
-# largest bowl and toy (`check_grid`).
+# World (x, y) m of the table spots. Bowls stand in front of the right arm's shoulder
+# (-0.02, -0.22), toys toward the middle of the table; every bowl spot is far enough from every
+# toy spot for the largest bowl and toy (`check_grid`).
 BOWL_SPOTS = ((0.30, -0.32), (0.40, -0.26), (0.30, -0.16))
 TOY_SPOTS = ((0.22, 0.06), (0.36, 0.08), (0.48, 0.00))
 LAYOUTS = ("grid", "random")
@@ -60,14 +60,14 @@ def check_grid(grid: Grid, cfg: env_lib.EnvConfig = env_lib.EnvConfig()) -> None
   lo, hi = np.array([cfg.area_x[0], cfg.area_y[0]]), np.array([cfg.area_x[1], cfg.area_y[1]])
   for c, (b, t) in enumerate(grid.cells):
     if np.any(b < lo + rim) or np.any(b > hi - rim):
-      raise ValueError(f"grid cell {c} ({grid.label(c)}): bowl at {b.tolist()} puts its rim outside "
-                       f"the area x {cfg.area_x}, y {cfg.area_y}")
+      raise ValueError(f"grid cell {c} ({grid.label(c)}): bowl at {b.tolist()} puts its rim "
+                       f"outside the area x {cfg.area_x}, y {cfg.area_y}")
     if np.any(t < lo + 0.03) or np.any(t > hi - 0.03):
       raise ValueError(f"grid cell {c} ({grid.label(c)}): toy at {t.tolist()} is outside the area")
     need = rim + half + cfg.min_separation
     if np.linalg.norm(b - t) <= need:
-      raise ValueError(f"grid cell {c} ({grid.label(c)}): bowl and toy {np.linalg.norm(b - t):.3f} m "
-                       f"apart; expected more than {need:.3f} m")
+      raise ValueError(f"grid cell {c} ({grid.label(c)}): bowl and toy "
+                       f"{np.linalg.norm(b - t):.3f} m apart; expected more than {need:.3f} m")
 
 
 @dataclasses.dataclass(frozen=True)

@@ -37,9 +37,10 @@ def points_bars(summaries, path, title: str = "Mean points per episode (95% boot
   ax.set_xticks(range(len(names)), names, rotation=20, ha="right")
   ax.set_ylabel("points")
   ax.set_title(title, fontsize=10)
-  ax.set_ylim(bottom=0)
+  top = max([1.0] + [s["points_hi"] for s in summaries])
+  ax.set_ylim(0, 1.15 * top)
   for i, s in enumerate(summaries):
-    ax.text(i, 0.02, f"n={s['n']}", ha="center", va="bottom", fontsize=7, color="white")
+    ax.text(i, s["points_hi"] + 0.02 * top, f"n={s['n']}", ha="center", va="bottom", fontsize=7)
   fig.tight_layout()
   path = pathlib.Path(path)
   fig.savefig(path)
@@ -48,7 +49,8 @@ def points_bars(summaries, path, title: str = "Mean points per episode (95% boot
 
 
 def scaling_curve(curve, path, reference=None, xlabel: str = "human data (hours)",
-                  title: str = "Points vs human data at fixed robot data", label: str | None = None):
+                  title: str = "Points vs human data at fixed robot data",
+                  label: str | None = None):
   """curve: [(x, summary)] points against x (hours of human data); reference: (label, summary)
   drawn as a horizontal line with its interval band (e.g. ACT on the same total hours)."""
   plt = _pyplot()

@@ -142,7 +142,8 @@ def predict(spec: PolicySpec, params, obs: dict):
 
 def stage_dir(path) -> pathlib.Path:
   """A run folder (experiments.cotrain's workdir) or one stage's checkpoint folder -> the stage
-  folder that holds the deployable policy: checkpoints/lowlevel (MimicPlay) or checkpoints/policy."""
+  folder that holds the deployable policy: checkpoints/lowlevel (MimicPlay) or
+  checkpoints/policy."""
   path = pathlib.Path(path)
   if (path / "checkpoints").is_dir():
     for stage in ("lowlevel", "policy"):

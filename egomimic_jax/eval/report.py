@@ -1,10 +1,10 @@
 """Evaluation reports: per-policy summaries with intervals, per-condition breakdowns, the paper's
 tables as Markdown, CSV and JSON.
 
-Metrics of one episode (the bowl task, sim/bowl_task.py): points; the stages reached (the toy came to
-rest in the bowl at least once: "filled"; the bowl was emptied at least once: "emptied"); success =
-at least `SUCCESS_POINTS` points (2: one whole fill-and-dump cycle). A physical blow-up is a failed
-episode: 0 points, no stage, no success, and counted in `blowups`.
+Metrics of one episode (the bowl task, sim/bowl_task.py): points; the stages reached (the toy came
+to rest in the bowl at least once: "filled"; the bowl was emptied at least once: "emptied");
+success = at least `SUCCESS_POINTS` points (2: one whole fill-and-dump cycle). A physical blow-up
+is a failed episode: 0 points, no stage, no success, and counted in `blowups`.
 
   s = summarize(results)                        # one policy (or several pooled: seeds of a method)
   rows = method_table({"bowl": results}, TABLE_I)
@@ -41,8 +41,8 @@ def episode_metrics(r) -> dict:
   ok = ~np.asarray(r.blowup, bool)
   points = np.where(ok, np.asarray(r.points), 0)
   return dict(points=points, success=points >= SUCCESS_POINTS,
-              filled=ok & (np.asarray(r.n_filled) >= 1), emptied=ok & (np.asarray(r.n_emptied) >= 1),
-              blowup=~ok)
+              filled=ok & (np.asarray(r.n_filled) >= 1),
+              emptied=ok & (np.asarray(r.n_emptied) >= 1), blowup=~ok)
 
 
 def _stats(m: dict, seed: int = 0) -> dict:
@@ -228,7 +228,8 @@ def load_results(out_dir) -> list:
     n = len(rs)
     out.append(rollout.PolicyResults(
         name=name, meta=dict(method=rs[0]["method"] if rs else ""),
-        spec=policies.PolicySpec(kind="replay"), points=np.array([int(r["raw_points"]) for r in rs]),
+        spec=policies.PolicySpec(kind="replay"),
+        points=np.array([int(r["raw_points"]) for r in rs]),
         n_filled=flag("filled").astype(int), n_emptied=flag("emptied").astype(int),
         blowup=flag("blowup"), toy_pos=np.full((n, 3), np.nan), bowl_pos=np.full((n, 3), np.nan),
         qpos=np.full((n, 14), np.nan), labels=tuple(r["condition"] for r in rs), videos=[]))

@@ -12,14 +12,16 @@ exp(-ensemble_k i)); that only differs when inference runs more often than execu
 Layout of one program (jit; physics, rendering, masking, the networks and the task metrics all in
 it): state arrays are (P, E, ...): policies stacked on the first axis (vmap over their parameters),
 environments on the second, which is sharded over the mesh's 'data' axis, so the same program runs
-on one CPU, one GPU or all GPUs of a host (E a multiple of the device count; `run` pads). Every
-policy of the program starts from the same E conditions (a paired comparison).
+on one CPU, one GPU or all GPUs of a host (E a multiple of the device count; `evaluate` pads).
+Every policy of the program starts from the same E conditions (a paired comparison).
 
 Policies whose specs differ (architecture, image size, visual mode, chunk length) cannot share one
 vmap: `evaluate` runs one program per group of equal specs (policies.group), one after another.
+Equal specs share the compiled program across calls of a process (`program` is cached).
 
-Time: `init` resets, then `segment` advances `segment_s` of simulated time per call (carry donated),
-so a caller can show progress and a long episode never is one huge dispatch. With video_episodes V,
+Time: `reset_fn` resets the conditions (one compilation for every program of an env config),
+`init` copies them for every policy, then `segment` advances `segment_s` of simulated time per
+call (carry donated), so a caller can show progress and a long episode never is one huge dispatch. With video_episodes V,
 the first V environments of every policy also record the video camera every `video_every` control
 steps, the policy's input image and its predicted chunk at every inference (eval/video.py draws
 them). A physical blow-up freezes its environment (sim/env.py) and is reported with the results.
@@ -372,7 +374,8 @@ def evaluate(env_cfg: env_lib.EnvConfig, pols: list, conds: cond_lib.Conditions,
         actions.append(np.concatenate(acts).transpose(1, 2, 0, 3)[:, real])
       if recs:
         for j in range(len(idx)):
-          videos[j] = [_collect_video(recs, j, v, int(ep[v])) for v in range(min(V, int(real.sum())))]
+          videos[j] = [_collect_video(recs, j, v, int(ep[v]))
+                       for v in range(min(V, int(real.sum())))]
     seconds = time.perf_counter() - t_group
     info["groups"].append(dict(kind=spec.kind, policies=[pols[i].name for i in idx],
                                envs_per_dispatch=B, devices=prog.devices, wall_s=seconds))

@@ -43,6 +43,15 @@ def _scale_to(image, height: int):
   return cv2.resize(image, (max(1, round(w * height / h)), height), interpolation=cv2.INTER_NEAREST)
 
 
+def _put_text(canvas, text: str) -> None:
+  """White text along the top, shrunk to fit the image's width."""
+  font, scale = cv2.FONT_HERSHEY_SIMPLEX, 0.4
+  w = cv2.getTextSize(text, font, scale, 1)[0][0]
+  scale *= min(1.0, (canvas.shape[1] - 8) / max(w, 1))
+  h = cv2.getTextSize(text, font, scale, 1)[0][1]
+  cv2.putText(canvas, text, (4, 4 + h), font, scale, (255, 255, 255), 1, cv2.LINE_AA)
+
+
 def compose(video: dict, T_camera_base, K, offsets, execute_steps: int, title: str = "",
             scale: int = 1, control_hz: float = 50.0) -> np.ndarray:
   """A recorded episode (rollout.PolicyResults.videos entry) -> (F, H, W', 3) uint8 RGB frames."""
@@ -64,18 +73,18 @@ def compose(video: dict, T_camera_base, K, offsets, execute_steps: int, title: s
       for k in range(len(offsets) - 1):
         if ok[k] and ok[k + 1]:
           thick = 2 if executed[k + 1] else 1
-          cv2.line(canvas, tuple(np.round(pts[k]).astype(int)), tuple(np.round(pts[k + 1]).astype(int)),
-                   ARM_COLORS[a], thick * max(1, scale // 2), cv2.LINE_AA)
+          p0, p1 = (tuple(np.round(pts[i_]).astype(int)) for i_ in (k, k + 1))
+          cv2.line(canvas, p0, p1, ARM_COLORS[a], thick * max(1, scale // 2), cv2.LINE_AA)
       # The target of this step: between the chunk steps around d.
       j = int(np.clip(np.searchsorted(offsets, d, side="right") - 1, 0, len(offsets) - 1))
       if ok[j]:
         cv2.circle(canvas, tuple(np.round(pts[j]).astype(int)), 2 * max(1, scale // 2) + 1,
                    ARM_COLORS[a], -1, cv2.LINE_AA)
     label = f"{title} t={t / control_hz:.1f}s points={int(video['frame_points'][f])}"
-    cv2.putText(canvas, label, (4, 14), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (255, 255, 255), 1,
-                cv2.LINE_AA)
+    _put_text(canvas, label)
     if video.get("inputs") is not None:
-      canvas = np.concatenate([canvas, _scale_to(np.asarray(video["inputs"][i]), canvas.shape[0])], 1)
+      policy_input = _scale_to(np.asarray(video["inputs"][i]), canvas.shape[0])
+      canvas = np.concatenate([canvas, policy_input], 1)
     out.append(canvas)
   return np.stack(out)
 
