@@ -21,6 +21,12 @@ data.head_hw, and --config.data.hand_dataset=data/tfds/hand_dataset/bowl/1.0.0:
   python -m experiments.collect --config=bowl.py --embodiment=hand --episodes=100 --out=data/bowl/aria
   python -m data_pipelines.build --config=bowl.py --hand=data/bowl/aria --out=data/tfds
 
+Evaluate trained policies together (one batched MJX program per architecture; 45 episodes on the
+paper's 9 bowl/toy placements, 40 s each), in the default scene or the new one:
+  python -m experiments.evaluate --checkpoints=runs/act,runs/egomimic --episodes=45 --scene=new \
+    --out=results/bowl_new
+Whole tables and the scaling experiment: experiments/sweep.py, experiments/scaling.py.
+
 Expected: the teleoperator scores 4.76 points per 40 s episode on average (100 MJX episodes, 95%
 interval 4.48-5.03; docs/PERFORMANCE.md). GPU collection throughput is not yet measured.
 """
