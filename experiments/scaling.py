@@ -111,8 +111,9 @@ def write_outputs(out: pathlib.Path, runs: list[dict], eval_dir) -> dict:
   rows, cells = [], []
   for (method, rh, hh), rs in groups.items():
     s = report.summarize(rs, name=method)
+    stats = {k: v for k, v in s.items() if k not in ("per_condition", "name", "method")}
     rows.append(dict(method=method, robot_hours=rh, human_hours=hh, total_hours=rh + hh,
-                     seeds=len(rs), **{k: v for k, v in s.items() if k != "per_condition"}))
+                     seeds=len(rs), **stats))
     cells.append({"method": method, "robot h": f"{rh:.2f}", "human h": f"{hh:.2f}",
                   "points (95% CI)": report.points_cell(s), "success (95% CI)": report.rate_cell(s),
                   "episodes": s["n"]})

@@ -164,3 +164,21 @@ def test_plots_are_pngs(tmp_path):
   for p in (bars, curve):
     img = cv2.imread(str(p))
     assert img is not None and img.shape[0] > 100 and img.shape[1] > 100
+
+
+def test_scaling_table_and_curve(tmp_path):
+  from experiments import scaling
+
+  runs = [dict(name="act_robot3h_s0", method="act", robot_h=3.0, human_h=0.0, points=[1, 2, 0]),
+          dict(name="ego_h0", method="egomimic_no_human", robot_h=2.0, human_h=0.0, points=[1, 1, 0]),
+          dict(name="ego_h1_s0", method="egomimic", robot_h=2.0, human_h=1.0, points=[4, 3, 5]),
+          dict(name="ego_h1_s1", method="egomimic", robot_h=2.0, human_h=1.0, points=[6, 3, 5])]
+  report.write(tmp_path / "eval", [_results(r["name"], r["method"], r["points"]) for r in runs], {})
+  paths = scaling.write_outputs(tmp_path, runs, tmp_path / "eval")
+  rows = json.loads((tmp_path / "scaling.json").read_text())
+  assert [(r["method"], r["human_hours"], r["seeds"]) for r in rows] == [
+      ("act", 0.0, 1), ("egomimic_no_human", 0.0, 1), ("egomimic", 1.0, 2)]
+  assert rows[2]["points_mean"] == pytest.approx(26 / 6)
+  assert "| act | 3.00 |" in paths["table"].read_text()
+  if paths["png"] is not None:
+    assert cv2.imread(str(paths["png"])) is not None
