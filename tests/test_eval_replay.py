@@ -13,6 +13,10 @@ from egomimic_jax.eval import conditions, replay, rollout
 from egomimic_jax.sim import env as env_lib
 from egomimic_jax.train import sharding
 
+# About 100 s of MJX compilation on 2 cores: run with `-m slow` (the smoke evaluation in
+# test_eval_smoke.py covers the rollout program in the default run).
+pytestmark = pytest.mark.slow
+
 ENV = env_lib.EnvConfig(episode_s=6.0)
 RCFG = rollout.RolloutConfig(segment_s=6.0)
 
