@@ -162,20 +162,26 @@ def main(argv):
   collector = RobotCollector(cfg)
   hdf5_writer.write_json_atomic(out / "calibration.json",
                                 rig_calibration(collector.env, tuple(cfg.collect.head_hw)))
-  print(f"{len(todo)} of {_EPISODES.value} episodes to collect into {out} "
-        f"(batch {cfg.collect.batch}, {jax.devices()[0].platform})", flush=True)
+  run_batches(collector, todo, out, cfg.seed, int(cfg.collect.batch), "episodes")
+
+
+def run_batches(collector, todo, out: pathlib.Path, seed: int, batch: int, what: str) -> None:
+  """Collects episode ids `todo` in compiled batches of `batch` with a progress bar (robot or
+  human collector: `collect(ids, out, seed, n_real, bar) -> points`)."""
+  print(f"{len(todo)} {what} to collect into {out} (batch {batch}, "
+        f"{jax.devices()[0].platform})", flush=True)
   t0 = time.time()
   points = []
   with tqdm(total=len(todo), unit="ep", dynamic_ncols=True, bar_format=_BAR) as bar:
-    for start in range(0, len(todo), cfg.collect.batch):
-      ids = todo[start:start + cfg.collect.batch]
+    for start in range(0, len(todo), batch):
+      ids = todo[start:start + batch]
       # Pad a short last batch to the compiled size; padded episodes are simulated, not written.
-      pad = ids + [10**8 + k for k in range(cfg.collect.batch - len(ids))]
-      points += collector.collect(pad, out, cfg.seed, n_real=len(ids), bar=bar)
+      pad = ids + [10**8 + k for k in range(batch - len(ids))]
+      points += collector.collect(pad, out, seed, n_real=len(ids), bar=bar)
       bar.set_postfix(points=f"{np.mean(points):.2f}")
   if todo:
     wall = time.time() - t0
-    print(f"collected {len(todo)} episodes in {wall:.0f} s ({60 * len(todo) / wall:.1f} demos/min); "
+    print(f"collected {len(todo)} {what} in {wall:.0f} s ({60 * len(todo) / wall:.1f}/min); "
           f"points mean {np.mean(points):.2f}, min {min(points)}, max {max(points)}")
 
 
@@ -187,22 +193,7 @@ def collect_hand(cfg, out: pathlib.Path, episodes: int) -> None:
   for i in todo:
     human_recorder.remove_partial(out, i)
   collector = human_recorder.HumanCollector(cfg)
-  batch = int(cfg.collect.hand.batch)
-  print(f"{len(todo)} of {episodes} human recordings to collect into {out} "
-        f"(batch {batch}, {jax.devices()[0].platform})", flush=True)
-  t0 = time.time()
-  points = []
-  with tqdm(total=len(todo), unit="ep", dynamic_ncols=True, bar_format=_BAR) as bar:
-    for start in range(0, len(todo), batch):
-      ids = todo[start:start + batch]
-      pad = ids + [10**8 + k for k in range(batch - len(ids))]
-      points += collector.collect(pad, out, cfg.seed, n_real=len(ids), bar=bar)
-      bar.set_postfix(points=f"{np.mean(points):.2f}")
-  if todo:
-    wall = time.time() - t0
-    print(f"collected {len(todo)} human recordings in {wall:.0f} s "
-          f"({60 * len(todo) / wall:.1f} recordings/min); points mean {np.mean(points):.2f}, "
-          f"min {min(points)}, max {max(points)}")
+  run_batches(collector, todo, out, cfg.seed, int(cfg.collect.hand.batch), "human recordings")
 
 
 if __name__ == "__main__":

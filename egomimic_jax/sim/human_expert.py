@@ -110,7 +110,7 @@ class HumanExpertState:
   cycles: jax.Array  # () int32
 
 
-def rest_rot(side_sign):
+def rest_rot():
   """Hand orientation at rest: fingers forward and 30 degrees down, closing along world y."""
   c, s = jnp.cos(0.5), jnp.sin(0.5)
   x = jnp.array([c, 0.0, -s])
@@ -130,7 +130,7 @@ class HumanExpert:
   def __init__(self, env: HumanEnv, cfg: HumanExpertConfig = HumanExpertConfig()):
     self.env, self.cfg = env, cfg
     self.dt = 1.0 / env.cfg.control_hz
-    self.rest_R = jnp.stack([rest_rot(-1.0), rest_rot(1.0)])
+    self.rest_R = jnp.stack([rest_rot(), rest_rot()])
     self.flare = jnp.array([b.flare for b in objects.BOWLS], jnp.float32)
 
   # ---- waypoints -------------------------------------------------------------------------------
@@ -237,8 +237,6 @@ class HumanExpert:
     R1 = self.rest_R
     p1 = p1.at[busy].set(p_busy)
     R1 = R1.at[busy].set(R_busy)
-    # During the pick the bowl hand stays where it is if it still rests; likewise the toy hand
-    # keeps its last pose while the bowl hand works, unless it is the same hand.
     scale = jax.random.uniform(k_t, (), minval=cfg.timing_jitter[0], maxval=cfg.timing_jitter[1])
     dur = jnp.maximum(1, jnp.round(DURATIONS[phase] * scale / cfg.speed / self.dt)).astype(jnp.int32)
     bend = jax.random.normal(k_b, (2, 3)) * cfg.bend * jnp.array([0.5, 0.5, 0.0])
@@ -247,7 +245,6 @@ class HumanExpert:
     bend = bend.at[:, 2].add(jnp.where(phase == PHASE["retreat"], 0.05, 0.0))
     bend = jnp.where(BENDS[phase], bend, 0.0) * (jnp.arange(2) == busy)[:, None]
     f1 = jnp.full((2,), RELAXED).at[busy].set(FINGERS[phase])
-    # A hand that keeps holding (the toy while the bowl hand starts) is not forced open.
     lift_R = jnp.where(phase == PHASE["lift_bowl"], anchor_R, x.lift_R)
     return x.replace(phase=phase, t0=es.t, dur=dur, p0=x.p_cmd, R0=x.R_cmd, p1=p1, R1=R1, bend=bend,
                      f0=x.f1, f1=f1, toy_hand=toy_hand, bowl_hand=bowl_hand, anchor_p=anchor_p,
