@@ -31,26 +31,30 @@ def names(n_train: int = 2, n_val: int = 1) -> tuple[list[str], list[str]]:
   raise AssertionError("no names for the requested split sizes")
 
 
-def write_episode(path, seed: int, offset: float = 0.0, n: int = T):
-  """Joints ramp from `offset`; head frames at 30 fps on the 50 Hz clock (as collect.py)."""
+def write_episode(path, seed: int = 0, offset: float = 0.0, n: int = T, head_offsets=(0, 2, 3),
+                  **attrs):
+  """Joints ramp from `offset`; head frames at `head_offsets` of each 5-step block (default 30 fps
+  on the 50 Hz clock, as collect.py); `attrs` are added to the file's attributes."""
   rng = np.random.default_rng(seed)
   t_ns = np.arange(n, dtype=np.int64) * STEP_NS
   q = (offset + np.linspace(0, 0.5, n, dtype=np.float32))[:, None] * np.ones(14, np.float32)
-  head_steps = np.array([s for s in range(n) if s % 5 in (0, 2, 3)])
+  head_steps = np.array([s for s in range(n) if s % 5 in head_offsets])
   w = hdf5_writer.EpisodeWriter(path, head_hw=HEAD_HW, wrist_hw=WRIST_HW, compression=0)
   w.append_steps(qpos=q, qvel=np.zeros_like(q), action=q + 0.01, timestamp_ns=t_ns,
                  left_wrist=rng.integers(0, 255, (n, *WRIST_HW, 3), np.uint8),
                  right_wrist=rng.integers(0, 255, (n, *WRIST_HW, 3), np.uint8))
   w.append_head(rng.integers(0, 255, (len(head_steps), *HEAD_HW, 3), np.uint8),
                 head_steps.astype(np.int64) * STEP_NS)
-  w.close(dict(sim=True, task="bowl", control_hz=50.0, head_fps=30.0))
+  w.close(dict(sim=True, task="bowl", control_hz=50.0, head_fps=30.0, **attrs))
   return path
 
 
-def write_calibration(path):
+def write_calibration(path, **override):
+  """calibration.json of the collection; `override` replaces top-level fields."""
   obj = dict(head_camera=dict(name="cam_high", model="pinhole", height=HEAD_HW[0], width=HEAD_HW[1],
                               K=[[10.0, 0, 7.5], [0, 10.0, 5.5], [0, 0, 1]], distortion=[0.0] * 5),
              T_camera_base_left=T_LEFT.tolist(), T_camera_base_right=T_RIGHT.tolist())
+  obj.update(override)
   path.write_text(json.dumps(obj))
   return path
 

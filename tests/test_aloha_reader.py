@@ -11,41 +11,13 @@ from data_pipelines.aloha.rig_calibration import read_rig_calibration
 from data_pipelines.errors import RecordingError
 from egomimic_jax.data import schema
 from egomimic_jax.robots import viperx
-
-T = 30  # 0.6 s at 50 Hz
-STEP_NS = 20_000_000
-HEAD_HW, WRIST_HW = (6, 8), (4, 5)
-# Base of each arm inverted (z down) and placed in front of the camera: p_cam = R p_base + t.
-R_FLIP = np.diag([1.0, -1.0, -1.0])
-T_LEFT = np.eye(4)
-T_LEFT[:3, :3], T_LEFT[:3, 3] = R_FLIP, [-0.2, 0.1, 0.9]
-T_RIGHT = T_LEFT.copy()
-T_RIGHT[0, 3] = 0.2
+from robot_collection import HEAD_HW, STEP_NS, T, T_LEFT, WRIST_HW, write_calibration
+from robot_collection import write_episode as _write_episode
 
 
-def write_episode(path, n=T, head_offsets=(0, 2, 3)):
-  """A synthetic episode: joints ramp, head frames at 30 fps on the 50 Hz clock (as collect.py)."""
-  rng = np.random.default_rng(0)
-  t_ns = np.arange(n, dtype=np.int64) * STEP_NS
-  q = np.linspace(0, 0.5, n, dtype=np.float32)[:, None] * np.ones(14, np.float32)
-  head_steps = np.array([s for s in range(n) if s % 5 in head_offsets])
-  w = hdf5_writer.EpisodeWriter(path, head_hw=HEAD_HW, wrist_hw=WRIST_HW, compression=0)
-  w.append_steps(qpos=q, qvel=np.zeros_like(q), action=q + 0.01, timestamp_ns=t_ns,
-                 left_wrist=rng.integers(0, 255, (n, *WRIST_HW, 3), np.uint8),
-                 right_wrist=rng.integers(0, 255, (n, *WRIST_HW, 3), np.uint8))
-  w.append_head(rng.integers(0, 255, (len(head_steps), *HEAD_HW, 3), np.uint8),
-                head_steps.astype(np.int64) * STEP_NS)
-  w.close(dict(sim=True, task="bowl", control_hz=50.0, head_fps=30.0, scene=dict(toy="duck")))
-  return path
-
-
-def write_calibration(path, **override):
-  obj = dict(head_camera=dict(name="cam_high", model="pinhole", height=HEAD_HW[0], width=HEAD_HW[1],
-                              K=[[5.0, 0, 3.5], [0, 5.0, 2.5], [0, 0, 1]], distortion=[0.0] * 5),
-             T_camera_base_left=T_LEFT.tolist(), T_camera_base_right=T_RIGHT.tolist())
-  obj.update(override)
-  path.write_text(json.dumps(obj))
-  return path
+def write_episode(path, **kw):
+  """A synthetic episode with a scene attribute (the reader returns attributes as written)."""
+  return _write_episode(path, scene=dict(toy="duck"), **kw)
 
 
 @pytest.fixture
@@ -188,9 +160,9 @@ def test_non_finite_joints(episode):
 
 def test_head_size_must_match_calibration(episode, tmp_path):
   cal = read_rig_calibration(write_calibration(
-      tmp_path / "cal.json", head_camera=dict(model="pinhole", height=12, width=16,
-                                              K=[[5.0, 0, 8], [0, 5.0, 6], [0, 0, 1]])))
-  expect_error(episode, reader.HEAD, contains="12 x 16", calibration=cal)
+      tmp_path / "cal.json", head_camera=dict(model="pinhole", height=24, width=32,
+                                              K=[[5.0, 0, 16], [0, 5.0, 12], [0, 0, 1]])))
+  expect_error(episode, reader.HEAD, contains="24 x 32", calibration=cal)
 
 
 def test_calibration_errors(tmp_path):
