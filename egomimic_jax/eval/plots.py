@@ -69,6 +69,7 @@ def scaling_curve(curve, path, reference=None, xlabel: str = "human data (hours)
     ax.axhline(s["points_mean"], color="#c44e52", ls="--", label=label)
     ax.axhspan(s["points_lo"], s["points_hi"], color="#c44e52", alpha=0.15)
   ax.set_xlabel(xlabel)
+  ax.xaxis.set_major_locator(plt.MaxNLocator(6))  # short labels even for fractions of an hour
   ax.set_ylabel("mean points per episode")
   ax.set_title(title, fontsize=10)
   ax.set_ylim(bottom=0)
