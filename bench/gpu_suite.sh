@@ -1,9 +1,10 @@
 #!/usr/bin/env bash
 # The GPU figures of docs/PERFORMANCE.md in two parts, each time-boxed step by step so that one
 # 10-minute run returns every figure it reached. Logs and JSON go to OUT_DIR.
-#   bash bench/gpu_suite.sh OUT_DIR 1   physics, renderer, train step, simulated human, robot collection
-#   bash bench/gpu_suite.sh OUT_DIR 2   batched evaluation vs one env at a time, the dataset loader on a
-#                                       fresh collection, a sim-default co-training run
+#   bash bench/gpu_suite.sh OUT_DIR 1   physics, renderer, train step, batched evaluation vs one env at a
+#                                       time (MuJoCo C + OpenGL: needs MUJOCO_GL=egl), robot collection
+#   bash bench/gpu_suite.sh OUT_DIR 2   simulated human, the dataset loader on a fresh collection (needs
+#                                       tensorflow-datasets), a sim-default co-training run
 set -uo pipefail
 out="${1:-bench_out}"
 part="${2:-1}"
@@ -18,23 +19,23 @@ run() {  # run SECONDS NAME CMD...
 nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv | tee "$out/gpu.txt"
 python3 -c "import jax, mujoco; print(jax.__version__, mujoco.__version__, jax.devices())" | tee -a "$out/gpu.txt"
 case "$part" in
-  1)
-    run 160 physics python3 bench/bench_physics.py --batches 1,64,1024,4096 --steps 50 --out "$out/physics.json"
-    run 120 render python3 bench/bench_render.py --batch 1 256 1024 --res 120x160 240x320 --iters 10 \
+  1)  # the headline figures of every issue, in one run
+    run 100 physics python3 bench/bench_physics.py --batches 1,64,1024,4096 --steps 50 --out "$out/physics.json"
+    run 100 render python3 bench/bench_render.py --batch 1 256 1024 --res 120x160 240x320 --iters 10 \
         --out "$out/render.json"
-    run 130 train python3 bench/bench_train.py --setting sim paper --steps 10 --warmup 2 --out "$out/train.json"
-    run 80 human_quality python3 bench/expert_quality.py --embodiment hand --n 64 --out "$out/human_quality.json"
-    run 50 collect_robot python3 -m experiments.collect --config=bowl.py --embodiment=robot --episodes=32 \
+    run 110 train python3 bench/bench_train.py --setting sim paper --steps 10 --warmup 2 --out "$out/train.json"
+    run 170 eval python3 bench/bench_eval.py --config=bowl.py --envs=512 --policies=2 --episode_s=10 \
+        --cpu_episodes=1 --out "$out/eval.json"
+    run 60 collect_robot python3 -m experiments.collect --config=bowl.py --embodiment=robot --episodes=32 \
         --out=/tmp/bench_robot
     ;;
   2)
-    run 170 eval python3 bench/bench_eval.py --config=bowl.py --envs=512 --policies=2 --episode_s=10 \
-        --cpu_episodes=1 --out "$out/eval.json"
+    run 90 human_quality python3 bench/expert_quality.py --embodiment hand --n 64 --out "$out/human_quality.json"
     run 120 collect_small python3 -m experiments.collect --config=bowl.py --embodiment=robot \
         --episodes=16 --config.collect.batch=16 --config.env.episode_s=10 --out=/tmp/bench_loader_raw
     run 90 loader python3 bench/bench_loader.py --robot /tmp/bench_loader_raw --batch 64 --steps 30 \
         --out "$out/loader.json"
-    run 170 cotrain python3 -m experiments.cotrain --config=bowl.py --workdir=/tmp/bench_cotrain \
+    run 240 cotrain python3 -m experiments.cotrain --config=bowl.py --workdir=/tmp/bench_cotrain \
         --config.train.steps=3000 --config.train.checkpoint_every=1000
     cp /tmp/bench_cotrain/metrics.jsonl "$out/cotrain_metrics.jsonl" 2>/dev/null || true
     ;;
