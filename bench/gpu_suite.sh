@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # The GPU figures of docs/PERFORMANCE.md in two parts, each time-boxed step by step so that one
-# 10-minute run returns every figure it reached. Logs and JSON go to OUT_DIR.
+# 10-minute run returns every figure it reached. JSON goes to OUT_DIR, logs to LOG_DIR (default
+# OUT_DIR; a separate one keeps OUT_DIR to the few files a result folder may hold).
 #   bash bench/gpu_suite.sh OUT_DIR 1   physics, renderer, train step, batched evaluation vs one env at a
 #                                       time (MuJoCo C + OpenGL: needs MUJOCO_GL=egl), robot collection
 #   bash bench/gpu_suite.sh OUT_DIR 2   simulated human, the dataset loader on a fresh collection (needs
@@ -8,13 +9,14 @@
 set -uo pipefail
 out="${1:-bench_out}"
 part="${2:-1}"
-mkdir -p "$out"
+logs="${LOG_DIR:-$out}"
+mkdir -p "$out" "$logs"
 export PYTHONUNBUFFERED=1 MUJOCO_GL="${MUJOCO_GL:-egl}"
 run() {  # run SECONDS NAME CMD...
   local secs="$1" name="$2"
   shift 2
   echo "== $name (limit ${secs}s) $(date -u +%H:%M:%S)"
-  timeout "$secs" "$@" 2>&1 | grep -v -i "import warp" | tee "$out/$name.log"
+  timeout "$secs" "$@" 2>&1 | grep -v -i "import warp" | tee "$logs/$name.log"
 }
 nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv | tee "$out/gpu.txt"
 python3 -c "import jax, mujoco; print(jax.__version__, mujoco.__version__, jax.devices())" | tee -a "$out/gpu.txt"
