@@ -4,9 +4,11 @@ than the robot teleoperator.
 Hands: task-space minimum-jerk segments between waypoints (pinch-point position and hand
 orientation, slerped), each segment's duration scaled by a random factor and its path bent through a
 random via offset, so no two demonstrations move alike. One cycle: the hand nearer the toy picks it
-(pinch across its long axis), carries it over the bowl and drops it; the hand nearer the bowl
-pinches the rim, lifts the bowl, tips it about the rim's tangent until the toy falls out, tips it
-back, sets it down and lets go; then again. The hand that is not busy rests in front of the body,
+(pinch across its long axis), carries it in an arc over the rim and drops it into the bowl; the
+hand nearer the bowl pinches the rim, lifts the bowl, tips it about the rim's tangent until the toy
+falls out, tips it back, sets it down a hand's width clear of where the dumped toy is rolling (a toy
+left against the wall gets pinched together with the wall by the next pick) and lets go; then
+again. The hand that is not busy rests in front of the body,
 swaying a little.
 
 Head (the Aria glasses, `head_pose`): the eye sits above the table's near edge, drifts a few cm
@@ -64,12 +66,14 @@ BENDS = jnp.array([p[4] for p in PHASES])
 
 @dataclasses.dataclass(frozen=True)
 class HumanExpertConfig:
-  speed: float = 1.35  # >1 is faster; 1.35: about 4x the teleoperator's cycle
+  speed: float = 1.6  # >1 is faster; 1.6: a cycle in about 3.3 s, 3.9x faster than the teleoperator
   timing_jitter: tuple[float, float] = (0.75, 1.3)  # duration factor range per segment
   bend: float = 0.03  # m, typical via offset of transport segments
   pos_noise: float = 0.005  # m, per waypoint
   above: float = 0.06  # m above a grasp for the approach
   drop_height: float = 0.07  # m above the rim when dropping the toy
+  carry_arc: float = 0.05  # m, extra height of the carry's path over the rim
+  set_down_gap: float = 0.10  # m from the rim to the dumped toy where the bowl is set down
   lift_z: float = 0.24  # pinch-point height while pouring
   pour_angle: tuple[float, float] = (1.6, 1.9)  # rad
   rim_depth: float = 0.02  # pinch point below the rim's top
@@ -192,11 +196,14 @@ class HumanExpert:
     anchor_c = jnp.where(phase == PHASE["reach_rim"], bowl_p, x.anchor_c)
     # Set the bowl down clear of where the dumped toy lies (on it, the bowl sits tilted and the
     # next pick knocks it over): shift the spot away from the toy by what is missing.
-    need = env.rim_radius[es.bowl] + 0.05
-    off = (anchor_c - toy_p)[:2]
+    # The dumped toy may still be falling or rolling when the bowl starts down: aim clear of where
+    # it is about to be. A toy still in the lifted bowl (a failed dump) sits as high as the bowl.
+    need = env.rim_radius[es.bowl] + cfg.set_down_gap
+    toy_v = d.qvel[env.toy_vadr:env.toy_vadr + 3]
+    off = (anchor_c - toy_p - 0.3 * toy_v)[:2]
     dist = jnp.linalg.norm(off)
-    on_table = toy_p[2] < env.toy_rest_z[es.toy] + 0.02
-    push = jnp.where(on_table, jnp.maximum(need - dist, 0.0), 0.0) * off / jnp.maximum(dist, 1e-6)
+    dumped = toy_p[2] < bowl_p[2] - 0.03
+    push = jnp.where(dumped, jnp.maximum(need - dist, 0.0), 0.0) * off / jnp.maximum(dist, 1e-6)
     set_down = anchor_p.at[:2].add(push)
     anchor_R = jnp.where(phase == PHASE["reach_rim"], r_R, x.anchor_R)
     pour = jnp.where(phase == PHASE["pour"],
@@ -241,8 +248,10 @@ class HumanExpert:
     dur = jnp.maximum(1, jnp.round(DURATIONS[phase] * scale / cfg.speed / self.dt)).astype(jnp.int32)
     bend = jax.random.normal(k_b, (2, 3)) * cfg.bend * jnp.array([0.5, 0.5, 0.0])
     bend = bend.at[:, 2].set(jnp.abs(jax.random.normal(k_b, (2,))) * cfg.bend)
-    # Leaving the bowl, the hand goes up before it goes home (a pad must not drag the rim along).
+    # Leaving the bowl, the hand goes up before it goes home (a pad must not drag the rim along);
+    # carrying the toy, it arcs over the rim instead of sweeping the bowl along.
     bend = bend.at[:, 2].add(jnp.where(phase == PHASE["retreat"], 0.05, 0.0))
+    bend = bend.at[:, 2].add(jnp.where(phase == PHASE["carry_toy"], cfg.carry_arc, 0.0))
     bend = jnp.where(BENDS[phase], bend, 0.0) * (jnp.arange(2) == busy)[:, None]
     f1 = jnp.full((2,), RELAXED).at[busy].set(FINGERS[phase])
     lift_R = jnp.where(phase == PHASE["lift_bowl"], anchor_R, x.lift_R)
