@@ -79,6 +79,10 @@ class BowlEnv:
     m = self.mj_model
     self.tables = variants.bowl_variant_tables()
     self._init_world(m)
+    self._index_arms(m)
+
+  def _index_arms(self, m: mujoco.MjModel) -> None:
+    """qpos/qvel addresses of both arms and their mount and base bodies (any rig_xml scene)."""
     jid = lambda n: mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, n)
     bid = lambda n: mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, n)
     self.arm_qadr = {a: np.array([m.jnt_qposadr[jid(f"{a}/{j}")] for j in scene.ARM_JOINTS])
@@ -142,6 +146,15 @@ class BowlEnv:
     yaws = jax.random.uniform(k3, (2,), minval=-math.pi, maxval=math.pi)
     return cand_b[i], cand_t[i], yaws
 
+  @staticmethod
+  def _sample_light(ks, diffuse, ambient):
+    """Renderer lighting around a scene variant's (keys ks[0..2]): direction, diffuse, ambient."""
+    light_dir = jnp.array([0.2, -0.15, -1.0]) + jax.random.uniform(ks[0], (3,), minval=-0.3,
+                                                                      maxval=0.3) * jnp.array([1, 1, 0])
+    return dict(dir=light_dir / jnp.linalg.norm(light_dir),
+                diffuse=diffuse * jax.random.uniform(ks[1], (), minval=0.85, maxval=1.15),
+                ambient=ambient * jax.random.uniform(ks[2], (), minval=0.85, maxval=1.15))
+
   def _reset_scene(self, ks, layout=None):
     """Object templates, colors, light and layout of a new episode (keys ks[0..7]).
 
@@ -163,11 +176,7 @@ class BowlEnv:
     rgba = rgba.at[self.bowl_geoms, :3].add(jit_[1])
     rgba = rgba.at[self.table_geom, :3].add(jit_[2])
     fields["geom_rgba"] = jnp.clip(rgba, 0.0, 1.0)
-    light_dir = jnp.array([0.2, -0.15, -1.0]) + jax.random.uniform(ks[4], (3,), minval=-0.3,
-                                                                      maxval=0.3) * jnp.array([1, 1, 0])
-    light = dict(dir=light_dir / jnp.linalg.norm(light_dir),
-                 diffuse=diffuse * jax.random.uniform(ks[5], (), minval=0.85, maxval=1.15),
-                 ambient=ambient * jax.random.uniform(ks[6], (), minval=0.85, maxval=1.15))
+    light = self._sample_light(ks[4:7], diffuse, ambient)
     bowl_xy, toy_xy, yaws = self._sample_layout(ks[7], toy, bowl)
     if layout is not None:
       layout = jnp.asarray(layout, jnp.float32)
@@ -180,18 +189,19 @@ class BowlEnv:
     qpos = qpos.at[self.bowl_qadr:self.bowl_qadr + 7].set(jnp.r_[bowl_xy, 1e-3, yaw_q(yaws[0])])
     return fields, light, toy, bowl, qpos
 
-  def reset(self, rng, layout=None) -> EnvState:
-    """A new episode from `rng`; layout (2, 2): bowl and toy (x, y) as in `_reset_scene`."""
+  def _reset_arms(self, k_mount, k_home, fields, qpos):
+    """Both arms at home (with noise) on perturbed mounts, for any rig_xml scene.
+
+    fields: the episode's model fields (`body_pos` is set here); qpos (nq,) with the task's objects
+    placed. -> (fields, qpos, ctrl (16,), mjx.Data after forward)."""
     cfg = self.cfg
-    ks = jax.random.split(rng, 10)
-    fields, light, toy, bowl, qpos = self._reset_scene(ks, layout)
     # The paper perturbs the robot while collecting: shift each arm's mount a few mm.
     body_pos = jnp.asarray(self.mj_model.body_pos, jnp.float32)
-    dpos = jax.random.uniform(ks[3], (2, 3), minval=-cfg.base_perturb, maxval=cfg.base_perturb)
+    dpos = jax.random.uniform(k_mount, (2, 3), minval=-cfg.base_perturb, maxval=cfg.base_perturb)
     for i, a in enumerate(scene.ARMS):
       body_pos = body_pos.at[self.mount_body[a]].add(dpos[i])
     fields["body_pos"] = body_pos
-    q14 = self.home_q14 + jax.random.uniform(ks[8], (14,), minval=-cfg.home_noise,
+    q14 = self.home_q14 + jax.random.uniform(k_home, (14,), minval=-cfg.home_noise,
                                              maxval=cfg.home_noise) * jnp.r_[jnp.ones(6), 0, jnp.ones(6), 0]
     qpos = qpos.at[self.qadr14].set(q14)
     for a in scene.ARMS:
@@ -200,6 +210,13 @@ class BowlEnv:
     ctrl = self.action_to_ctrl(q14)
     data = mjx.make_data(model).replace(qpos=qpos, ctrl=ctrl)
     data = mjx.forward(model, data)
+    return fields, qpos, ctrl, data
+
+  def reset(self, rng, layout=None) -> EnvState:
+    """A new episode from `rng`; layout (2, 2): bowl and toy (x, y) as in `_reset_scene`."""
+    ks = jax.random.split(rng, 10)
+    fields, light, toy, bowl, qpos = self._reset_scene(ks, layout)
+    fields, qpos, ctrl, data = self._reset_arms(ks[3], ks[8], fields, qpos)
     return EnvState(data=data, fields=fields, light=light, toy=toy, bowl=bowl,
                     task=bowl_task.BowlTaskState.initial(), t=jnp.zeros((), jnp.int32),
                     blowup=jnp.zeros((), bool), ctrl=ctrl)

@@ -1,0 +1,296 @@
+"""The scripted bimanual teleoperator for Laundry, as a pure, batched policy.
+
+Three stages, each the same six phases: above the knob(s), descend, close, fold, release, retreat.
+Stage 1 folds the right sleeve with the right arm, stage 2 the left sleeve with the left arm,
+stage 3 the lower body half with both arms at once (each pinches its hem corner). While one arm
+folds a sleeve the other goes home.
+
+Grasp and fold. Each arm pinches its flap's knob (sim/garment.py) with the fingers closing along
+the flap's fold line and the approach leaning away from the shoulder about that line (the lean
+that IK reaches best, from a few candidates). The fold carries the knob along its arc about the
+hinge with the hand's orientation fixed: the pinched knob turns between the pads (pin-like contact)
+while the flap turns under it. The arc stops where the knob comes back down to the table beyond
+the fold line, the fingers open, and the hand backs out along its approach. Everything runs through
+contact physics: the flap follows only because the pads hold its knob.
+
+Between waypoints the TCP follows a minimum-jerk path (a straight line, or the fold's arc); each
+control step solves IK warm-started from the previous command and falls back to a joint-space
+blend toward the waypoint's own IK solution when a step's IK misses; joint rates are limited like
+a teleoperator's. A stage that did not score by the end of its retreat is tried again (up to
+`retries` times). Demos differ through timing jitter (each phase's duration scaled by
+U(1 - j, 1 + j)), approach noise on the grasp points, and the per-episode scene.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from flax import struct
+
+from egomimic_jax import geometry
+from egomimic_jax.robots import ik as ik_lib
+from egomimic_jax.robots import viperx
+from egomimic_jax.sim import garment, laundry_env, robot_expert, scene
+
+OPEN, CLOSED, RELEASE = 0.057, 0.021, 0.042
+SUBPHASES = (("above", 1.2, OPEN), ("descend", 0.6, OPEN), ("close", 0.4, CLOSED),
+             ("fold", 2.4, CLOSED), ("release", 0.3, RELEASE), ("retreat", 0.6, RELEASE))
+SUB = {n: i for i, (n, _, _) in enumerate(SUBPHASES)}
+NUM_SUB = len(SUBPHASES)
+NUM_STAGES = 3
+DONE = NUM_STAGES * NUM_SUB  # the phase after the last stage: hold still
+DURATIONS = jnp.array([d for _, d, _ in SUBPHASES])
+GRIPS = jnp.array([g for _, _, g in SUBPHASES])
+# Per stage: which arms work (scene.ARMS order: left, right) and each arm's flap (garment.FLAPS
+# index; -1 idle).
+STAGE_ARMS = np.array([[False, True], [True, False], [True, True]])
+STAGE_FLAP = np.array([[-1, 0], [1, -1], [3, 2]])
+# Approach lean about the fold line, rad from vertical (+ away from the shoulder), in preference
+# order.
+TILTS = jnp.array([0.3, 0.0, 0.6, -0.3, 0.9, -0.6])
+
+
+@dataclasses.dataclass(frozen=True)
+class LaundryExpertConfig:
+  timing_jitter: float = 0.2
+  pos_noise: float = 0.004  # m, per-grasp approach noise (horizontal)
+  above: float = 0.06  # m back along the approach for the approach waypoint
+  pad_clearance: float = 0.0015  # m, lowest point of the pads above the table at the grasp
+  land_margin: float = 0.03  # rad short of where the knob would touch the table again
+  retries: int = 2  # extra attempts per stage
+  track_iters: int = 8
+  goal_iters: int = 30
+  speed: float = 1.0  # >1 is faster
+  max_joint_speed: float = 3.0  # rad/s
+
+
+@struct.dataclass
+class LaundryExpertState:
+  phase: jax.Array  # () int32: stage * NUM_SUB + subphase, DONE at the end
+  t0: jax.Array  # () int32 control step the phase began
+  dur: jax.Array  # () int32 steps
+  p0: jax.Array  # (2, 3) TCP at the phase start per arm (world)
+  p1: jax.Array  # (2, 3) waypoint
+  R: jax.Array  # (2, 3, 3) grasp rotation (kept from the approach to the retreat)
+  R0: jax.Array  # (2, 3, 3) rotation at the phase start
+  q_start: jax.Array  # (2, 6) commanded joints at the phase start
+  q_goal: jax.Array  # (2, 6) IK of the waypoint
+  q_cmd: jax.Array  # (2, 6) last command
+  g0: jax.Array  # (2,) gripper at the phase start
+  arc_c: jax.Array  # (2, 3) a point on the fold's hinge line (world)
+  arc_axis: jax.Array  # (2, 3) the hinge axis (world)
+  arc_end: jax.Array  # (2,) rad the fold turns
+  arc_k: jax.Array  # (2, 3) the knob's offset from the hinge line (perpendicular to it), grasp time
+  tries: jax.Array  # (3,) int32 attempts per stage
+  rng: jax.Array
+  ik_fail: jax.Array  # () int32 waypoints whose IK missed
+
+
+def _arc_point(c, axis, r0, ang):
+  """c + Rot(axis, ang) r0: (3,) points on a circle about the line through c along axis."""
+  return c + geometry.axis_angle_to_mat(axis, ang) @ r0
+
+
+class LaundryExpert:
+  def __init__(self, env: laundry_env.LaundryEnv, cfg: LaundryExpertConfig = LaundryExpertConfig()):
+    self.env = env
+    self.cfg = cfg
+    self.dt = 1.0 / env.cfg.control_hz
+    self.local_axis = jnp.asarray([env.shirt.hinge(f)[1] for f in garment.FLAPS], jnp.float32)
+    self.home = jnp.stack([env.home_q14[:6], env.home_q14[7:13]])
+
+  # ---- helpers ---------------------------------------------------------------------------------
+  def _T_base(self, es):
+    d = es.data
+    return jnp.stack([geometry.make_T(d.xmat[self.env.base_body[a]], d.xpos[self.env.base_body[a]])
+                      for a in scene.ARMS])
+
+  def _q(self, es):
+    return jnp.stack([es.data.qpos[self.env.arm_qadr[a]] for a in scene.ARMS])
+
+  def _hinge(self, es, flap):
+    """World (point on the hinge line, unit axis) of flap index `flap` (traced int)."""
+    d = es.data
+    body = jnp.asarray(self.env.panel_body[1:])[flap]
+    return d.xpos[body], d.xmat[body] @ self.local_axis[flap]
+
+  def _grasp_plan(self, es, flap, q_cmd, T_base, rng):
+    """For one arm and one flap: the grasp TCP pose, the fold's arc and IK along it.
+
+    Candidates: TILTS x both closing directions, each seeded with the current joints turned so the
+    fingers' order matches, and that seed's other wrist solution. The first candidate (in TILTS
+    order) whose grasp, arc middle and arc end all solve wins, else the one with the smallest error.
+    Returns dict(p_grasp (3,), R (3, 3), q_grasp (6,), q_end (6,), c, axis, r0 (3,), end (), ok).
+    """
+    cfg, sh = self.cfg, self.env.shirt
+    knob = es.data.geom_xpos[jnp.asarray(self.env.knob_geom)[flap]]
+    c, axis = self._hinge(es, flap)
+    # Lean: sleeves are reached leaning outward (hinge to cuff), hems leaning toward the fold line;
+    # the other way often runs the wrist into its limits along the arc.
+    r_h = (knob - c).at[2].set(0.0)
+    r_h = r_h - jnp.dot(r_h, axis) * axis
+    away = r_h / jnp.maximum(jnp.linalg.norm(r_h), 1e-6) * jnp.where(flap < 2, 1.0, -1.0)
+    down = jnp.array([0.0, 0.0, -1.0])
+    noise = jax.random.uniform(rng, (3,), minval=-cfg.pos_noise, maxval=cfg.pos_noise).at[2].set(0)
+
+    def candidate(tilt, sign, wrist_flip):
+      approach = jnp.cos(tilt) * down + jnp.sin(tilt) * away
+      R = ik_lib.approach_rot(approach, sign * axis)
+      # The TCP sits between the pads 1 cm above their tips; keep the pads' lowest corner (tip +-
+      # 12 mm across) clear of the table, with the knob between the pads' lower halves.
+      lift = cfg.pad_clearance + 0.010 * jnp.cos(tilt) + 0.012 * jnp.abs(jnp.sin(tilt))
+      p = knob + noise
+      p = p.at[2].set(lift)
+      r0 = knob - c
+      r0 = r0 - jnp.dot(r0, axis) * axis
+      # Stop where the knob would be back at its resting height (it lands through the body panel
+      # onto the table), a little short of it.
+      h = knob[2] - c[2]
+      end = jnp.pi - 2 * jnp.arctan2(h, jnp.linalg.norm(r0.at[2].set(0.0))) - cfg.land_margin
+      off = p - knob
+      p_mid = _arc_point(c, axis, r0, end / 2) + off + (knob - c - r0)
+      p_end = _arc_point(c, axis, r0, end) + off + (knob - c - r0)
+      q5 = jnp.where(jnp.dot(sign * axis, _closing_axis(q_cmd, T_base)) < 0,
+                     q_cmd[5] - jnp.sign(q_cmd[5]) * jnp.pi, q_cmd[5])
+      seed = q_cmd.at[5].set(q5)
+      seed = jnp.where(wrist_flip, ik_lib.wrist_flip(seed), seed)
+      it = cfg.goal_iters
+      r_g = ik_lib.ik(p, R, seed, T_base, iters=it, wrap=False)
+      r_m = ik_lib.ik(p_mid, R, r_g.q, T_base, iters=it, wrap=False)
+      r_e = ik_lib.ik(p_end, R, r_m.q, T_base, iters=it, wrap=False)
+      err = r_g.pos_err + r_m.pos_err + r_e.pos_err + 0.1 * (r_g.rot_err + r_m.rot_err + r_e.rot_err)
+      return dict(p_grasp=p, R=R, q_grasp=r_g.q, q_end=r_e.q, c=c, axis=axis, r0=r0, end=end,
+                  ok=r_g.ok & r_m.ok & r_e.ok, err=err)
+
+    n = TILTS.shape[0]
+    tilt = jnp.tile(TILTS, 4)
+    sign = jnp.repeat(jnp.array([1.0, -1.0, 1.0, -1.0]), n)
+    flip = jnp.repeat(jnp.array([False, False, True, True]), n)
+    cands = jax.vmap(candidate)(tilt, sign, flip)
+    order = jnp.tile(jnp.arange(n), 4) * 4 + jnp.repeat(jnp.arange(4), n)
+    score = jnp.where(cands["ok"], order, 1000 + cands["err"] * 1e3)
+    i = jnp.argmin(score)
+    return jax.tree.map(lambda v: v[i], cands)
+
+  # ---- phases ----------------------------------------------------------------------------------
+  def _next_phase(self, x: LaundryExpertState, es, phase) -> LaundryExpertState:
+    """State at the start of `phase` (traced int32) from the simulator state."""
+    cfg = self.cfg
+    rng, k_plan, k_t = jax.random.split(x.rng, 3)
+    stage = jnp.minimum(phase // NUM_SUB, NUM_STAGES - 1)
+    sub = jnp.where(phase >= DONE, NUM_SUB - 1, phase % NUM_SUB)
+    active = jnp.asarray(STAGE_ARMS)[stage] & (phase < DONE)
+    flaps = jnp.asarray(STAGE_FLAP)[stage]
+    T_base = self._T_base(es)
+    plans = jax.vmap(self._grasp_plan, in_axes=(None, 0, 0, 0, 0))(
+        es, jnp.maximum(flaps, 0), x.q_cmd, T_base, jax.random.split(k_plan, 2))
+    tcp = viperx.fk(x.q_cmd, T_base)
+
+    is_above = sub == SUB["above"]
+    is_fold = sub == SUB["fold"]
+    # The grasp plan is made at "above" and kept until the retreat.
+    R = jnp.where(is_above, plans["R"], x.R)
+    approach = R[:, :, 0]
+    arc_c = jnp.where(is_above, plans["c"], x.arc_c)
+    arc_axis = jnp.where(is_above, plans["axis"], x.arc_axis)
+    arc_end = jnp.where(is_above, plans["end"], x.arc_end)
+    arc_k = jnp.where(is_above, plans["r0"], x.arc_k)
+    # The fold carries the TCP by the knob's displacement along its arc.
+    arc = jax.vmap(lambda c, a, r0, e, p: p + _arc_point(c, a, r0, e) - (c + r0))
+    p1 = jnp.select(
+        [is_above, sub == SUB["descend"], is_fold, sub == SUB["retreat"]],
+        [plans["p_grasp"] - cfg.above * plans["R"][:, :, 0], x.p1 + cfg.above * approach,
+         arc(arc_c, arc_axis, arc_k, arc_end, x.p1), x.p1 - cfg.above * approach],
+        x.p1)
+    # Joint goals (the fallback when a step's IK misses): IK of the waypoint, seeded with the
+    # plan's grasp solution at "above" (its wrist branch) and through the arc's middle for the fold.
+    ik = jax.vmap(lambda p, R_, q, T: ik_lib.ik(p, R_, q, T, iters=cfg.goal_iters, wrap=False))
+    p_mid = arc(arc_c, arc_axis, arc_k, arc_end / 2, x.p1)
+    seed = jnp.where(is_above, plans["q_grasp"],
+                     jnp.where(is_fold, ik(p_mid, R, x.q_cmd, T_base).q, x.q_cmd))
+    goal = ik(p1, R, seed, T_base)
+    # Idle arms go home at a stage's start and stay.
+    q_goal = jnp.where(active[:, None], goal.q, jnp.where(is_above, self.home, x.q_cmd))
+    ok = goal.ok & jnp.where(is_above, plans["ok"], True)
+    p1 = jnp.where(active[:, None], p1, tcp.tcp_pos)
+    R = jnp.where(active[:, None, None], R, tcp.tcp_rot)
+    scale = jax.random.uniform(k_t, (), minval=1 - cfg.timing_jitter, maxval=1 + cfg.timing_jitter)
+    dur = jnp.maximum(1, jnp.round(DURATIONS[sub] * scale / cfg.speed / self.dt)).astype(jnp.int32)
+    dur = jnp.where(phase >= DONE, jnp.int32(1 << 30), dur)
+    g_prev = jnp.where(x.phase >= 0, GRIPS[jnp.maximum(x.phase, 0) % NUM_SUB], x.g0)
+    g0 = jnp.where(active, g_prev, x.g0)
+    tries = x.tries.at[stage].add((is_above & (phase < DONE)).astype(jnp.int32))
+    n_fail = jnp.sum(active & ~ok).astype(jnp.int32)
+    return x.replace(phase=phase, t0=es.t, dur=dur, p0=tcp.tcp_pos, p1=p1, R0=tcp.tcp_rot, R=R,
+                     q_start=x.q_cmd, q_goal=q_goal, g0=g0, arc_c=arc_c, arc_axis=arc_axis,
+                     arc_end=arc_end, arc_k=arc_k, tries=tries, rng=rng, ik_fail=x.ik_fail + n_fail)
+
+  # ---- public API --------------------------------------------------------------------------------
+  def init(self, es, rng) -> LaundryExpertState:
+    T_base = self._T_base(es)
+    q = self._q(es)
+    out = viperx.fk(q, T_base)
+    z3 = jnp.zeros((2, 3))
+    x = LaundryExpertState(
+        phase=jnp.int32(-1), t0=es.t, dur=jnp.int32(0), p0=out.tcp_pos, p1=out.tcp_pos,
+        R=out.tcp_rot, R0=out.tcp_rot, q_start=q, q_goal=q, q_cmd=q,
+        g0=jnp.full((2,), scene.HOME_FINGER, jnp.float32), arc_c=z3, arc_axis=z3,
+        arc_end=jnp.zeros((2,)), arc_k=z3, tries=jnp.zeros((NUM_STAGES,), jnp.int32), rng=rng,
+        ik_fail=jnp.int32(0))
+    return self._next_phase(x, es, jnp.int32(0))
+
+  def act(self, x: LaundryExpertState, es):
+    """One control step: returns (new expert state, (14,) action)."""
+    cfg = self.cfg
+    stage = jnp.minimum(x.phase // NUM_SUB, NUM_STAGES - 1)
+    sub = jnp.where(x.phase >= DONE, NUM_SUB - 1, x.phase % NUM_SUB)
+    active = jnp.asarray(STAGE_ARMS)[stage] & (x.phase < DONE)
+    s = (es.t - x.t0 + 1).astype(jnp.float32) / x.dur.astype(jnp.float32)
+    a = robot_expert._min_jerk(s)
+    T_base = self._T_base(es)
+    is_fold = sub == SUB["fold"]
+    p_line = x.p0 + a * (x.p1 - x.p0)
+    p_arc = jax.vmap(lambda c, ax, r0, e, p0: p0 + _arc_point(c, ax, r0, a * e) - (c + r0))(
+        x.arc_c, x.arc_axis, x.arc_k, x.arc_end, x.p0)
+    p = jnp.where(is_fold, p_arc, p_line)
+    R = jax.vmap(robot_expert._slerp_R, in_axes=(0, 0, None))(x.R0, x.R, a)
+    res = ik_lib.ik(p, R, x.q_cmd, T_base, iters=cfg.track_iters, wrap=False)
+    q_blend = x.q_start + a * (x.q_goal - x.q_start)
+    q = jnp.where((res.ok & active)[:, None], res.q, q_blend)
+    step = cfg.max_joint_speed * self.dt
+    q = x.q_cmd + jnp.clip(q - x.q_cmd, -step, step)
+    g = jnp.where(active, x.g0 + a * (GRIPS[sub] - x.g0), x.g0)
+    action = jnp.concatenate([q[0], g[:1], q[1], g[1:]])
+    x = x.replace(q_cmd=q)
+    done = es.t + 1 - x.t0 >= x.dur
+    nxt = x.phase + 1
+    # A stage that has not scored by the end of its retreat starts over.
+    failed = (sub == SUB["retreat"]) & (es.task.points <= stage) & (x.tries[stage] <= cfg.retries)
+    nxt = jnp.where(failed & (x.phase < DONE), stage * NUM_SUB, jnp.minimum(nxt, DONE))
+    x_next = self._next_phase(x.replace(t0=es.t + 1), es.replace(t=es.t + 1), nxt)
+    x = jax.tree.map(lambda u, v: jnp.where(done, u, v), x_next, x)
+    return x, action
+
+
+def _closing_axis(q, T_base):
+  """(3,) world closing axis of the TCP at joints q (6,)."""
+  return viperx.fk(q, T_base).tcp_rot[:, 1]
+
+
+def episode(env: laundry_env.LaundryEnv, expert: LaundryExpert, rng, steps: int, layout=None):
+  """One seeded episode of `steps` control steps driven by the expert (jit/vmap over `rng`).
+  Returns the final (env state, expert state)."""
+  k_env, k_expert = jax.random.split(rng)
+  s = env.reset(k_env, layout)
+  x = expert.init(s, k_expert)
+
+  def body(c, _):
+    s, x = c
+    x, a = expert.act(x, s)
+    return (env.step(s, a), x), None
+
+  (s, x), _ = jax.lax.scan(body, (s, x), None, length=steps)
+  return s, x
