@@ -2,11 +2,15 @@
 
 --embodiment robot: the teleoperator (sim/robot_expert.py, 40 s episodes at 50 Hz);
 --embodiment hand: the simulated human (sim/human_expert.py, 20 s recordings at 120 Hz).
+--task laundry: the bimanual shirt-folding teleoperator (sim/laundry_expert.py, 30 s at 50 Hz);
+  adds per-stage times, the success rate with its Wilson interval, and the shirt layouts. With
+  --batch, the JSON is rewritten after every batch (a long CPU run leaves its partial result).
 Writes a JSON with per-seed points, blow-ups, IK misses and completed cycles, and prints the points
 histogram. On a CPU keep N small (each 40 s episode is 2000 control steps of 5 physics substeps);
 on a GPU, N=100 runs in one batch.
 
   python bench/expert_quality.py --n 100 --out expert_quality.json
+  python bench/expert_quality.py --task laundry --n 100 --batch 25 --out laundry_quality.json
 """
 
 from __future__ import annotations
@@ -20,8 +24,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from egomimic_jax.eval import intervals
 from egomimic_jax.sim import env as env_lib
-from egomimic_jax.sim import human_env, human_expert, robot_expert
+from egomimic_jax.sim import human_env, human_expert, laundry_env, laundry_expert, robot_expert
 
 
 def run(n: int, seed: int = 0, steps: int | None = None, batch: int | None = None,
@@ -60,6 +65,54 @@ def run(n: int, seed: int = 0, steps: int | None = None, batch: int | None = Non
               mean_ik_fail=float(np.mean(res["ik_fail"])), per_seed=res)
 
 
+def run_laundry(n: int, seed: int = 0, steps: int | None = None, batch: int | None = None,
+                out: str | None = None) -> dict:
+  """Laundry teleoperator quality over seeds 0..n-1 of `seed` (writes `out` after each batch)."""
+  env = laundry_env.make()
+  ex = laundry_expert.LaundryExpert(env)
+  steps = steps or env.cfg.episode_steps
+  batch = batch or n
+
+  def rollout(rng):
+    s, x = laundry_expert.episode(env, ex, rng, steps)
+    return dict(points=s.task.points, stage_t=s.task.stage_t, blowup=s.blowup,
+                ik_fail=x.ik_fail, tries=x.tries, color=s.color, layout=s.layout)
+
+  f = jax.jit(jax.vmap(rollout))
+  keys = jax.random.split(jax.random.key(seed), n)
+  t0 = time.time()
+  outs, r = [], None
+  for i in range(0, n, batch):
+    outs.append(jax.tree.map(np.asarray, f(keys[i:i + batch])))
+    res = {k: np.concatenate([o[k] for o in outs]).tolist() for k in outs[0]}
+    pts = np.asarray(res["points"])
+    done = len(pts)
+    rate, lo, hi = intervals.wilson(int(np.sum(pts == 3)), done)
+    st = np.asarray(res["stage_t"], np.float64)
+    r = dict(task="laundry", embodiment="robot", n=done, n_planned=n, seed=seed, steps=steps,
+             episode_s=steps / env.cfg.control_hz, wall_s=time.time() - t0,
+             device=str(jax.devices()[0]), success_rate=rate, success_wilson95=[lo, hi],
+             mean_points=float(pts.mean()),
+             histogram={int(k): int(v) for k, v in sorted(collections.Counter(pts.tolist()).items())},
+             stage_time_s={f"stage{j + 1}": _quantiles(st[:, j][st[:, j] >= 0] / env.cfg.control_hz)
+                           for j in range(st.shape[1])},
+             blowup_frac=float(np.mean(res["blowup"])), mean_ik_fail=float(np.mean(res["ik_fail"])),
+             per_seed=res)
+    if out:
+      with open(out, "w") as fh:
+        json.dump(r, fh, indent=1)
+    print(f"{done}/{n} episodes, {r['wall_s']:.0f} s: success {rate:.0%} [{lo:.0%}, {hi:.0%}]",
+          flush=True)
+  return r
+
+
+def _quantiles(v) -> dict:
+  if len(v) == 0:
+    return {}
+  q = np.quantile(v, [0.1, 0.5, 0.9])
+  return dict(n=int(len(v)), p10=float(q[0]), median=float(q[1]), p90=float(q[2]))
+
+
 def main():
   ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
   ap.add_argument("--embodiment", default="robot", choices=["robot", "hand"])
@@ -67,8 +120,16 @@ def main():
   ap.add_argument("--seed", type=int, default=0)
   ap.add_argument("--steps", type=int, default=None, help="control steps (default: a full episode)")
   ap.add_argument("--batch", type=int, default=None, help="episodes per compiled batch")
+  ap.add_argument("--task", default="bowl", choices=["bowl", "laundry"])
   ap.add_argument("--out", default="expert_quality.json")
   a = ap.parse_args()
+  if a.task == "laundry":
+    r = run_laundry(a.n, a.seed, a.steps, a.batch, a.out)
+    print(f"mean points {r['mean_points']:.2f}  blow-ups {r['blowup_frac']:.0%}  "
+          f"IK misses/episode {r['mean_ik_fail']:.1f}  stage times {r['stage_time_s']}")
+    for k, v in r["histogram"].items():
+      print(f"  {k} points: {'#' * v} {v}")
+    return
   r = run(a.n, a.seed, a.steps, a.batch, a.embodiment)
   with open(a.out, "w") as fh:
     json.dump(r, fh, indent=1)

@@ -132,20 +132,28 @@ class LaundryEnv(BowlEnv):
     hi = jnp.array([self.cfg.area_x[1], self.cfg.area_y[1]]) - corners.max(0)
     return lo, hi
 
+  def shirt_color(self, rng):
+    """(palette index () int32, rgb (3,)): the episode's shirt color from the configured palette,
+    jittered per channel by up to `shirt_color_jitter`."""
+    k_pick, k_jit = jax.random.split(rng)
+    color = jax.random.randint(k_pick, (), 0, self.palette.shape[0])
+    j = self.cfg.shirt_color_jitter
+    rgb = self.palette[color] + jax.random.uniform(k_jit, (3,), minval=-j, maxval=j)
+    return color, jnp.clip(rgb, 0.0, 1.0)
+
   def reset(self, rng, layout=None) -> LaundryState:
     """A new episode from `rng`; layout (3,) shirt (x, y, yaw) as in the module docstring."""
     cfg = self.cfg
     ks = jax.random.split(rng, 8)
-    color = jax.random.randint(ks[0], (), 0, self.palette.shape[0])
+    color, shirt_rgb = self.shirt_color(ks[0])
     table_rgb, wall_rgb, diffuse, ambient = SCENE_VARIANTS[cfg.scene_variant]
     rgba = jnp.asarray(self.mj_model.geom_rgba, jnp.float32)
     rgba = rgba.at[self.table_geom, :3].set(jnp.asarray(table_rgb))
     rgba = rgba.at[self.wall_geom, :3].set(jnp.asarray(wall_rgb))
-    jit_ = jax.random.uniform(ks[1], (2, 3), minval=-1.0, maxval=1.0)
-    shirt_rgb = self.palette[color] + cfg.shirt_color_jitter * jit_[0]
     rgba = rgba.at[self.shirt_geoms, :3].set(shirt_rgb)
     rgba = rgba.at[self.shirt_geoms, 3].set(1.0)
-    rgba = rgba.at[self.table_geom, :3].add(cfg.color_jitter * jit_[1])
+    rgba = rgba.at[self.table_geom, :3].add(
+        jax.random.uniform(ks[1], (3,), minval=-cfg.color_jitter, maxval=cfg.color_jitter))
     fields = dict(geom_rgba=jnp.clip(rgba, 0.0, 1.0))
     light = self._sample_light(ks[2:5], diffuse, ambient)
     pose = self.sample_layout(ks[5])

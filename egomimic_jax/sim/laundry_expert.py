@@ -37,7 +37,7 @@ from egomimic_jax.sim import garment, laundry_env, robot_expert, scene
 
 OPEN, CLOSED, RELEASE = 0.057, 0.021, 0.042
 SUBPHASES = (("above", 1.2, OPEN), ("descend", 0.6, OPEN), ("close", 0.4, CLOSED),
-             ("fold", 2.4, CLOSED), ("release", 0.3, RELEASE), ("retreat", 0.6, RELEASE))
+             ("fold", 2.8, CLOSED), ("release", 0.3, RELEASE), ("retreat", 0.6, RELEASE))
 SUB = {n: i for i, (n, _, _) in enumerate(SUBPHASES)}
 NUM_SUB = len(SUBPHASES)
 NUM_STAGES = 3
@@ -48,9 +48,12 @@ GRIPS = jnp.array([g for _, _, g in SUBPHASES])
 # index; -1 idle).
 STAGE_ARMS = np.array([[False, True], [True, False], [True, True]])
 STAGE_FLAP = np.array([[-1, 0], [1, -1], [3, 2]])
-# Approach lean about the fold line, rad from vertical (+ away from the shoulder), in preference
-# order.
-TILTS = jnp.array([0.3, 0.0, 0.6, -0.3, 0.9, -0.6])
+# Approach lean about the fold line, rad from vertical (+ toward the fold line), in preference
+# order. Sleeves at the area's edges and yaws need the steep ones.
+TILTS = jnp.array([0.3, 0.6, 0.0, 0.9, 1.2])
+# Turns of the hand about the fold line over the fold, rad (the pinched knob turns freely about
+# that line, so the hand may turn with the flap where a fixed orientation leaves the arm's reach).
+DTILTS = jnp.array([0.0, 0.5])
 
 
 @dataclasses.dataclass(frozen=True)
@@ -61,8 +64,9 @@ class LaundryExpertConfig:
   pad_clearance: float = 0.0015  # m, lowest point of the pads above the table at the grasp
   land_margin: float = 0.03  # rad short of where the knob would touch the table again
   retries: int = 2  # extra attempts per stage
-  track_iters: int = 8
-  goal_iters: int = 30
+  track_iters: int = 12
+  track_tol: float = 0.006  # m: a tracking IK this close is used even when it misses ik's tolerance
+  goal_iters: int = 20
   speed: float = 1.0  # >1 is faster
   max_joint_speed: float = 3.0  # rad/s
 
@@ -83,6 +87,7 @@ class LaundryExpertState:
   arc_c: jax.Array  # (2, 3) a point on the fold's hinge line (world)
   arc_axis: jax.Array  # (2, 3) the hinge axis (world)
   arc_end: jax.Array  # (2,) rad the fold turns
+  arc_turn: jax.Array  # (2,) rad the hand turns about the fold line over the fold
   arc_k: jax.Array  # (2, 3) the knob's offset from the hinge line (perpendicular to it), grasp time
   tries: jax.Array  # (3,) int32 attempts per stage
   rng: jax.Array
@@ -128,15 +133,15 @@ class LaundryExpert:
     cfg, sh = self.cfg, self.env.shirt
     knob = es.data.geom_xpos[jnp.asarray(self.env.knob_geom)[flap]]
     c, axis = self._hinge(es, flap)
-    # Lean: sleeves are reached leaning outward (hinge to cuff), hems leaning toward the fold line;
-    # the other way often runs the wrist into its limits along the arc.
-    r_h = (knob - c).at[2].set(0.0)
+    # Lean: the approach leans toward the fold line (hand coming in from beyond the flap's edge),
+    # the way the arm reaches both ends of the arc with one wrist branch.
+    r_h = (c - knob).at[2].set(0.0)
     r_h = r_h - jnp.dot(r_h, axis) * axis
-    away = r_h / jnp.maximum(jnp.linalg.norm(r_h), 1e-6) * jnp.where(flap < 2, 1.0, -1.0)
+    away = r_h / jnp.maximum(jnp.linalg.norm(r_h), 1e-6)
     down = jnp.array([0.0, 0.0, -1.0])
     noise = jax.random.uniform(rng, (3,), minval=-cfg.pos_noise, maxval=cfg.pos_noise).at[2].set(0)
 
-    def candidate(tilt, sign, wrist_flip):
+    def candidate(tilt, dtilt, sign, wrist_flip):
       approach = jnp.cos(tilt) * down + jnp.sin(tilt) * away
       R = ik_lib.approach_rot(approach, sign * axis)
       # The TCP sits between the pads 1 cm above their tips; keep the pads' lowest corner (tip +-
@@ -151,26 +156,32 @@ class LaundryExpert:
       h = knob[2] - c[2]
       end = jnp.pi - 2 * jnp.arctan2(h, jnp.linalg.norm(r0.at[2].set(0.0))) - cfg.land_margin
       off = p - knob
-      p_mid = _arc_point(c, axis, r0, end / 2) + off + (knob - c - r0)
-      p_end = _arc_point(c, axis, r0, end) + off + (knob - c - r0)
+      along = knob - c - r0
+      it = cfg.goal_iters
       q5 = jnp.where(jnp.dot(sign * axis, _closing_axis(q_cmd, T_base)) < 0,
                      q_cmd[5] - jnp.sign(q_cmd[5]) * jnp.pi, q_cmd[5])
       seed = q_cmd.at[5].set(q5)
       seed = jnp.where(wrist_flip, ik_lib.wrist_flip(seed), seed)
-      it = cfg.goal_iters
       r_g = ik_lib.ik(p, R, seed, T_base, iters=it, wrap=False)
-      r_m = ik_lib.ik(p_mid, R, r_g.q, T_base, iters=it, wrap=False)
-      r_e = ik_lib.ik(p_end, R, r_m.q, T_base, iters=it, wrap=False)
-      err = r_g.pos_err + r_m.pos_err + r_e.pos_err + 0.1 * (r_g.rot_err + r_m.rot_err + r_e.rot_err)
-      return dict(p_grasp=p, R=R, q_grasp=r_g.q, q_end=r_e.q, c=c, axis=axis, r0=r0, end=end,
-                  ok=r_g.ok & r_m.ok & r_e.ok, err=err)
+      # Along the arc, each point seeded with the one before (as the tracking IK will be); a point
+      # within the tracking tolerance counts as reached, as it will when tracking.
+      def arc_step(q, frac):
+        R_f = geometry.axis_angle_to_mat(axis, frac * dtilt) @ R
+        r = ik_lib.ik(_arc_point(c, axis, r0, frac * end) + off + along, R_f, q, T_base,
+                      iters=it, wrap=False)
+        return r.q, (r.ok | ((r.pos_err < cfg.track_tol) & (r.rot_err < 10 * cfg.track_tol)),
+                     r.pos_err + 0.1 * r.rot_err)
+      q_end, (oks, errs) = jax.lax.scan(arc_step, r_g.q, jnp.array([1 / 3, 2 / 3, 1.0]))
+      return dict(p_grasp=p, R=R, q_grasp=r_g.q, q_end=q_end, c=c, axis=axis, r0=r0, end=end,
+                  dtilt=dtilt,
+                  ok=r_g.ok & jnp.all(oks), err=r_g.pos_err + 0.1 * r_g.rot_err + jnp.sum(errs))
 
-    n = TILTS.shape[0]
-    tilt = jnp.tile(TILTS, 4)
-    sign = jnp.repeat(jnp.array([1.0, -1.0, 1.0, -1.0]), n)
-    flip = jnp.repeat(jnp.array([False, False, True, True]), n)
-    cands = jax.vmap(candidate)(tilt, sign, flip)
-    order = jnp.tile(jnp.arange(n), 4) * 4 + jnp.repeat(jnp.arange(4), n)
+    n, m = TILTS.shape[0], DTILTS.shape[0]
+    tilt, dtilt, sign, flip = (v.reshape(-1) for v in jnp.meshgrid(
+        TILTS, DTILTS, jnp.array([1.0, -1.0]), jnp.array([False, True]), indexing="ij"))
+    cands = jax.vmap(candidate)(tilt, dtilt, sign, flip)
+    # Preference: the tilt order first, then no turn, then the closing sign and wrist branch.
+    order = jnp.arange(n * m * 4)
     score = jnp.where(cands["ok"], order, 1000 + cands["err"] * 1e3)
     i = jnp.argmin(score)
     return jax.tree.map(lambda v: v[i], cands)
@@ -193,11 +204,14 @@ class LaundryExpert:
     is_fold = sub == SUB["fold"]
     # The grasp plan is made at "above" and kept until the retreat.
     R = jnp.where(is_above, plans["R"], x.R)
-    approach = R[:, :, 0]
     arc_c = jnp.where(is_above, plans["c"], x.arc_c)
     arc_axis = jnp.where(is_above, plans["axis"], x.arc_axis)
     arc_end = jnp.where(is_above, plans["end"], x.arc_end)
     arc_k = jnp.where(is_above, plans["r0"], x.arc_k)
+    arc_turn = jnp.where(is_above, plans["dtilt"], x.arc_turn)
+    R_end = jax.vmap(lambda ax, t, R_: geometry.axis_angle_to_mat(ax, t) @ R_)(arc_axis, arc_turn, R)
+    R = jnp.where(is_fold, R_end, R)
+    approach = R[:, :, 0]
     # The fold carries the TCP by the knob's displacement along its arc.
     arc = jax.vmap(lambda c, a, r0, e, p: p + _arc_point(c, a, r0, e) - (c + r0))
     p1 = jnp.select(
@@ -226,7 +240,7 @@ class LaundryExpert:
     n_fail = jnp.sum(active & ~ok).astype(jnp.int32)
     return x.replace(phase=phase, t0=es.t, dur=dur, p0=tcp.tcp_pos, p1=p1, R0=tcp.tcp_rot, R=R,
                      q_start=x.q_cmd, q_goal=q_goal, g0=g0, arc_c=arc_c, arc_axis=arc_axis,
-                     arc_end=arc_end, arc_k=arc_k, tries=tries, rng=rng, ik_fail=x.ik_fail + n_fail)
+                     arc_end=arc_end, arc_k=arc_k, arc_turn=arc_turn, tries=tries, rng=rng, ik_fail=x.ik_fail + n_fail)
 
   # ---- public API --------------------------------------------------------------------------------
   def init(self, es, rng) -> LaundryExpertState:
@@ -238,7 +252,7 @@ class LaundryExpert:
         phase=jnp.int32(-1), t0=es.t, dur=jnp.int32(0), p0=out.tcp_pos, p1=out.tcp_pos,
         R=out.tcp_rot, R0=out.tcp_rot, q_start=q, q_goal=q, q_cmd=q,
         g0=jnp.full((2,), scene.HOME_FINGER, jnp.float32), arc_c=z3, arc_axis=z3,
-        arc_end=jnp.zeros((2,)), arc_k=z3, tries=jnp.zeros((NUM_STAGES,), jnp.int32), rng=rng,
+        arc_end=jnp.zeros((2,)), arc_k=z3, arc_turn=jnp.zeros((2,)), tries=jnp.zeros((NUM_STAGES,), jnp.int32), rng=rng,
         ik_fail=jnp.int32(0))
     return self._next_phase(x, es, jnp.int32(0))
 
@@ -257,9 +271,15 @@ class LaundryExpert:
         x.arc_c, x.arc_axis, x.arc_k, x.arc_end, x.p0)
     p = jnp.where(is_fold, p_arc, p_line)
     R = jax.vmap(robot_expert._slerp_R, in_axes=(0, 0, None))(x.R0, x.R, a)
+    R_arc = jax.vmap(lambda ax, t, R0: geometry.axis_angle_to_mat(ax, a * t) @ R0)(
+        x.arc_axis, x.arc_turn, x.R0)
+    R = jnp.where(is_fold, R_arc, R)
     res = ik_lib.ik(p, R, x.q_cmd, T_base, iters=cfg.track_iters, wrap=False)
     q_blend = x.q_start + a * (x.q_goal - x.q_start)
-    q = jnp.where((res.ok & active)[:, None], res.q, q_blend)
+    # A step whose IK is close (a few mm) still beats the joint-space blend, which leaves the
+    # fold's arc and drags the shirt.
+    near = (res.pos_err < cfg.track_tol) & (res.rot_err < 10 * cfg.track_tol)
+    q = jnp.where(((res.ok | near) & active)[:, None], res.q, q_blend)
     step = cfg.max_joint_speed * self.dt
     q = x.q_cmd + jnp.clip(q - x.q_cmd, -step, step)
     g = jnp.where(active, x.g0 + a * (GRIPS[sub] - x.g0), x.g0)

@@ -79,7 +79,12 @@ def update(cfg: LaundryTaskConfig, s: LaundryTaskState, *, panel_pos, panel_rot,
            t) -> LaundryTaskState:
   """One control step. panel_pos (5, 3), panel_rot (5, 3, 3) as in `folded_over`; t () the
   control step. Unbatched; vmap for a batch."""
-  cond = stage_conditions(cfg, panel_pos, panel_rot)
+  return update_from_conditions(cfg, s, stage_conditions(cfg, panel_pos, panel_rot), t)
+
+
+def update_from_conditions(cfg: LaundryTaskConfig, s: LaundryTaskState, cond,
+                           t) -> LaundryTaskState:
+  """One control step from the stage conditions (3,) bool (`stage_conditions`)."""
   count = jnp.where(cond, s.count + 1, 0)
   # Only the next stage in order can be scored; earlier ones stay scored.
   nxt = s.points
