@@ -25,10 +25,11 @@ from tqdm import tqdm
 from data_pipelines.aloha import hdf5_writer
 from egomimic_jax.sim import cameras as cam_lib
 from egomimic_jax.sim import env as env_lib
-from egomimic_jax.sim import objects, robot_expert, scene
+from egomimic_jax.sim import garment, laundry_env, laundry_expert, objects, robot_expert, scene
 from experiments import config_loading
 
-_CONFIG = config_flags.DEFINE_config_file("config", None, "Task config (bowl.py[:smoke]).")
+_CONFIG = config_flags.DEFINE_config_file("config", None,
+                                          "Task config (bowl.py[:smoke], laundry.py[:smoke]).")
 _EMBODIMENT = flags.DEFINE_enum("embodiment", "robot", ["robot", "hand"], "Who demonstrates.")
 _EPISODES = flags.DEFINE_integer("episodes", 10, "Number of episodes (ids 0..N-1).")
 _OUT = flags.DEFINE_string("out", None, "Output folder.")
@@ -45,9 +46,17 @@ def rig_calibration(env: env_lib.BowlEnv, head_hw) -> dict:
 class RobotCollector:
   def __init__(self, cfg):
     self.cfg = cfg
-    ecfg = env_lib.EnvConfig(episode_s=cfg.env.episode_s, scene_variant=cfg.env.scene_variant)
-    self.env = env_lib.make(ecfg)
-    self.expert = robot_expert.BowlExpert(self.env)
+    if cfg.task == "laundry":
+      self.env = laundry_env.make(laundry_env.LaundryEnvConfig(
+          episode_s=cfg.env.episode_s, scene_variant=cfg.env.scene_variant,
+          shirt_colors=cfg.env.get("shirt_colors", "train")))
+      self.expert = laundry_expert.LaundryExpert(self.env)
+    elif cfg.task == "bowl":
+      ecfg = env_lib.EnvConfig(episode_s=cfg.env.episode_s, scene_variant=cfg.env.scene_variant)
+      self.env = env_lib.make(ecfg)
+      self.expert = robot_expert.BowlExpert(self.env)
+    else:
+      raise ValueError(f"config task {cfg.task!r}: expected 'bowl' or 'laundry'")
     self.rig = cam_lib.CameraRig.build(self.env.mj_model, tuple(cfg.collect.head_hw),
                                        tuple(cfg.collect.wrist_hw))
     self.chunk = int(cfg.collect.chunk_steps)
@@ -95,11 +104,7 @@ class RobotCollector:
     pad_dir = out / ".pad"
     keys = jnp.stack([jax.random.fold_in(jax.random.key(seed), i) for i in ids])
     carry = self._init(keys)
-    scene_info = jax.device_get(dict(toy=carry[0].toy, bowl=carry[0].bowl,
-                                     bowl_pose=carry[0].data.qpos[:, env.bowl_qadr:env.bowl_qadr + 7],
-                                     toy_pose=carry[0].data.qpos[:, env.toy_qadr:env.toy_qadr + 7],
-                                     mount=carry[0].fields["body_pos"][:, [env.mount_body[a]
-                                                                          for a in scene.ARMS]]))
+    scene_info = jax.device_get(_scene_info(env, carry[0]))
     if n_real < len(ids):
       pad_dir.mkdir(exist_ok=True)
     writers = [hdf5_writer.EpisodeWriter((out if b < n_real else pad_dir) / f"episode_{i:06d}.hdf5",
@@ -134,17 +139,38 @@ class RobotCollector:
           sim=True, embodiment="robot", task=cfg.task, episode=int(i), seed=int(seed),
           control_hz=float(env.cfg.control_hz), head_fps=30.0, episode_s=float(env.cfg.episode_s),
           collection_time_s=float(env.cfg.episode_s + cfg.collect.reset_overhead_s),
-          points=pts, n_filled=int(s.task.n_filled[b]), n_emptied=int(s.task.n_emptied[b]),
-          blowup=bool(s.blowup[b]), expert_cycles=int(x.cycles[b]),
-          scene=dict(variant=env.cfg.scene_variant,
-                     toy=objects.TOYS[int(scene_info["toy"][b])].name,
-                     bowl=objects.BOWLS[int(scene_info["bowl"][b])].name,
-                     toy_pose=scene_info["toy_pose"][b].tolist(),
-                     bowl_pose=scene_info["bowl_pose"][b].tolist(),
-                     mount_pos=scene_info["mount"][b].tolist())))
+          points=pts, blowup=bool(s.blowup[b]), **_episode_meta(env, s, x, b, scene_info)))
     if n_real < len(ids):
       shutil.rmtree(pad_dir)
     return points[:n_real]
+
+
+def _scene_info(env, s) -> dict:
+  """Per-episode scene facts of a batch of reset states (device arrays)."""
+  mount = s.fields["body_pos"][:, [env.mount_body[a] for a in scene.ARMS]]
+  if isinstance(env, laundry_env.LaundryEnv):
+    return dict(color=s.color, layout=s.layout, rgb=s.fields["geom_rgba"][:, env.panel_geom[0], :3],
+                mount=mount)
+  return dict(toy=s.toy, bowl=s.bowl, bowl_pose=s.data.qpos[:, env.bowl_qadr:env.bowl_qadr + 7],
+              toy_pose=s.data.qpos[:, env.toy_qadr:env.toy_qadr + 7], mount=mount)
+
+
+def _episode_meta(env, s, x, b, info) -> dict:
+  """The task's part of episode b's metadata (host arrays of the final batch state)."""
+  if isinstance(env, laundry_env.LaundryEnv):
+    return dict(stage_steps=s.task.stage_t[b].tolist(), expert_tries=x.tries[b].tolist(),
+                scene=dict(variant=env.cfg.scene_variant, shirt_colors=env.cfg.shirt_colors,
+                           shirt_color=int(info["color"][b]), shirt_rgb=info["rgb"][b].tolist(),
+                           shirt_layout=info["layout"][b].tolist(), panels=list(garment.PANELS),
+                           mount_pos=info["mount"][b].tolist()))
+  return dict(n_filled=int(s.task.n_filled[b]), n_emptied=int(s.task.n_emptied[b]),
+              expert_cycles=int(x.cycles[b]),
+              scene=dict(variant=env.cfg.scene_variant,
+                         toy=objects.TOYS[int(info["toy"][b])].name,
+                         bowl=objects.BOWLS[int(info["bowl"][b])].name,
+                         toy_pose=info["toy_pose"][b].tolist(),
+                         bowl_pose=info["bowl_pose"][b].tolist(),
+                         mount_pos=info["mount"][b].tolist()))
 
 
 def main(argv):

@@ -203,3 +203,14 @@ def test_expert_folds_the_shirt(env):
   assert not bool(blowup)
   assert int(points) == 3
   assert np.all(np.diff(np.asarray(stage_t)) > 0)
+
+
+def test_evaluation_grid_inside_the_placement_area(env):
+  from egomimic_jax.eval import conditions
+  c = conditions.make_laundry(16)
+  assert len(set(c.labels)) == 8 and c.layouts.shape == (16, 3)
+  for x, y, yaw in conditions.LAUNDRY_LAYOUTS:
+    lo, hi = (np.asarray(v) for v in env.center_range(jnp.float32(yaw)))
+    assert np.all(np.array([x, y]) >= lo) and np.all(np.array([x, y]) <= hi), (x, y, yaw)
+  r = conditions.make_laundry(4, layout="random")
+  assert np.all(np.isnan(r.layouts))

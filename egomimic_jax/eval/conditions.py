@@ -104,3 +104,32 @@ def make(episodes: int, seed: int = 0, layout: str = "grid", grid: Grid = BOWL_G
   check_grid(grid)
   cells = np.arange(episodes) % len(grid.cells)
   return Conditions(keys, grid.cells[cells], tuple(grid.label(c) for c in cells), seed, layout)
+
+
+# Laundry: the paper evaluates on 8 combinations of shirt positions. Here 4 shirt centers (2 depths
+# x 2 sides) x 2 rotations (+-20 degrees), all inside LaundryEnv's center range at that yaw; a
+# layout is (x, y, yaw) of the shirt (laundry_env.reset's `layout`).
+LAUNDRY_LAYOUTS = np.array([(x, y, yaw) for x in (0.33, 0.40) for y in (-0.05, 0.05)
+                            for yaw in (-0.35, 0.35)], np.float32)
+
+
+def laundry_label(c: int) -> str:
+  x, y, yaw = LAUNDRY_LAYOUTS[c]
+  return f"shirt{c}-{'near' if x < 0.36 else 'far'}-{'right' if y < 0 else 'left'}-yaw{yaw:+.2f}"
+
+
+def make_laundry(episodes: int, seed: int = 0, layout: str = "grid") -> Conditions:
+  """Laundry conditions of episodes 0..episodes-1: "grid" puts episode i on LAUNDRY_LAYOUTS[i mod
+  8] (N = 40 is 8 x 5), "random" draws the shirt's pose from the key. Layouts (N, 3)."""
+  if layout not in LAYOUTS:
+    raise ValueError(f"layout {layout!r}: expected one of {LAYOUTS}")
+  if episodes < 1:
+    raise ValueError(f"episodes={episodes}: expected at least 1")
+  base = jax.random.key(seed)
+  keys = jax.vmap(lambda i: jax.random.fold_in(base, i))(np.arange(episodes))
+  if layout == "random":
+    return Conditions(keys, np.full((episodes, 3), np.nan, np.float32), ("random",) * episodes,
+                      seed, layout)
+  cells = np.arange(episodes) % len(LAUNDRY_LAYOUTS)
+  return Conditions(keys, LAUNDRY_LAYOUTS[cells], tuple(laundry_label(c) for c in cells), seed,
+                    layout)

@@ -63,7 +63,7 @@ class LaundryEnvConfig(EnvConfig):
 @struct.dataclass
 class LaundryState:
   data: mjx.Data
-  fields: dict  # per-environment model fields (geom_rgba, body_pos)
+  fields: dict  # per-environment model fields (geom_rgba, geom_size, body_pos)
   light: dict  # renderer lighting: dir (3,), diffuse (), ambient ()
   color: jax.Array  # () int32 index into the configured palette
   layout: jax.Array  # (3,) shirt center x, y (m) and yaw (rad) at reset, world
@@ -154,7 +154,9 @@ class LaundryEnv(BowlEnv):
     rgba = rgba.at[self.shirt_geoms, 3].set(1.0)
     rgba = rgba.at[self.table_geom, :3].add(
         jax.random.uniform(ks[1], (3,), minval=-cfg.color_jitter, maxval=cfg.color_jitter))
-    fields = dict(geom_rgba=jnp.clip(rgba, 0.0, 1.0))
+    # geom_size is fixed here; it travels in the fields because the renderer reads it from them.
+    fields = dict(geom_rgba=jnp.clip(rgba, 0.0, 1.0),
+                  geom_size=jnp.asarray(self.mj_model.geom_size, jnp.float32))
     light = self._sample_light(ks[2:5], diffuse, ambient)
     pose = self.sample_layout(ks[5])
     if layout is not None:

@@ -1,0 +1,41 @@
+"""Laundry: fold a t-shirt (right sleeve, left sleeve, then in half), the simulated lab's second task.
+
+The same fields as bowl.py (training, model and data are bowl.py's, unchanged); what differs is the
+task, its episode length and the collection-time defaults, which follow the paper's Laundry rates:
+430 robot demonstrations in 300 minutes (41.9 s each: a 30 s episode plus 11.9 s of reset) and 590
+human demonstrations in 100 minutes (10.2 s each: the person folds about 4x faster, a 7.5 s
+recording plus 2.7 s to lay the shirt out again).
+
+Collect robot demonstrations (the bimanual scripted teleoperator, ALOHA HDF5):
+  python -m experiments.collect --config=laundry.py --embodiment=robot --episodes=100 --out=data/laundry/robot
+A CPU-sized run (2 short episodes at small images):
+  python -m experiments.collect --config=laundry.py:smoke --embodiment=robot --episodes=2 --out=data/smoke_laundry
+Unseen shirt colors (the paper's held-out test): --config.env.shirt_colors=heldout.
+
+Expected: the teleoperator folds the shirt (all 3 stages) in most 30 s episodes; the measured rate
+and its interval are in docs/results/laundry_quality_mjx_cpu_n*.json (bench/expert_quality.py
+--task laundry). Evaluation conditions: egomimic_jax/eval/conditions.make_laundry (the paper's 8
+shirt positions, 5 episodes each, or random layouts).
+
+Not yet wired for laundry: the human demonstrator (--embodiment=hand is the bowl task's simulated
+human), dataset building and policy evaluation, which read the bowl scene's object poses.
+"""
+
+from __future__ import annotations
+
+import ml_collections
+
+from experiments.configs import bowl
+
+
+def get_config(arg: str | None = None) -> ml_collections.ConfigDict:
+  if arg not in (None, "", "smoke"):
+    raise ValueError(f"laundry.py: unknown variant {arg!r}; expected '' or 'smoke'")
+  c = bowl.get_config(arg)
+  c.task = "laundry"
+  c.env.episode_s = 6.0 if arg == "smoke" else 30.0
+  c.env.shirt_colors = "train"  # "heldout": the unseen-color test
+  c.collect.reset_overhead_s = 300 * 60 / 430 - 30.0  # 11.9 s: the paper's 430 demos in 300 min
+  c.collect.hand.episode_s = 4.0 if arg == "smoke" else 7.5
+  c.collect.hand.reset_overhead_s = 100 * 60 / 590 - 7.5  # 2.7 s: 590 demos in 100 min
+  return c
