@@ -1,10 +1,14 @@
-"""Physics throughput of the bowl scene: MJX batched env steps vs MuJoCo's C engine on one core.
+"""Physics throughput of the task scenes: MJX batched env steps vs MuJoCo's C engine on one core.
 
   python bench/bench_physics.py --batches=1,64,1024,4096 --steps=50 --out=physics.json
+  python bench/bench_physics.py --scenes=bowl,laundry --batches=1,16 --out=physics.json
+
+--scenes: bowl (toy and bowl, sim/env.py) and/or laundry (the articulated shirt, sim/laundry_env.py),
+side by side in one table.
 
 A control step is `BowlEnv.step` (5 physics substeps of 4 ms at 50 Hz); physics steps/s counts
 substeps x environments. Actions hold the arms near their home pose with a small random walk, so
-the contact set is that of a resting scene (toy and bowl on the table).
+the contact set is that of a resting scene (toy and bowl, or the flat shirt, on the table).
 """
 
 from __future__ import annotations
@@ -20,6 +24,9 @@ import mujoco
 import numpy as np
 
 from egomimic_jax.sim import env as env_lib
+from egomimic_jax.sim import laundry_env
+
+SCENES = {"bowl": env_lib.make, "laundry": laundry_env.make}
 
 
 def _device_name():
@@ -76,19 +83,25 @@ def main():
   p = argparse.ArgumentParser()
   p.add_argument("--batches", default="1,64,1024,4096")
   p.add_argument("--steps", type=int, default=50, help="control steps per timed call")
+  p.add_argument("--scenes", default="bowl", help="comma-separated: bowl, laundry")
   p.add_argument("--out", default="")
   args = p.parse_args()
-  env = env_lib.make()
-  rows = [bench_c(env)]
-  for b in [int(x) for x in args.batches.split(",")]:
-    rows.append(bench_mjx(env, b, args.steps))
-    print(rows[-1], flush=True)
+  rows, ncon = [], {}
+  for name in args.scenes.split(","):
+    if name not in SCENES:
+      raise SystemExit(f"--scenes: unknown scene {name!r}; expected some of {sorted(SCENES)}")
+    env = SCENES[name]()
+    ncon[name] = int(env_lib.mjx.make_data(env.model)._impl.contact.dist.shape[0])
+    rows.append(dict(scene=name, **bench_c(env)))
+    for b in [int(x) for x in args.batches.split(",")]:
+      rows.append(dict(scene=name, **bench_mjx(env, b, args.steps)))
+      print(rows[-1], flush=True)
   meta = dict(device=_device_name(), host=platform.node(), jax=jax.__version__,
-              mujoco=mujoco.__version__, date=time.strftime("%Y-%m-%d"), ncon=int(
-                  env_lib.mjx.make_data(env.model)._impl.contact.dist.shape[0]))
-  print(f"\n{meta}\n{'engine':22s} {'batch':>6s} {'physics steps/s':>16s} {'control steps/s':>16s}")
+              mujoco=mujoco.__version__, date=time.strftime("%Y-%m-%d"), ncon=ncon)
+  print(f"\n{meta}\n{'scene':8s} {'engine':22s} {'batch':>6s} {'physics steps/s':>16s} "
+        f"{'control steps/s':>16s}")
   for r in rows:
-    print(f"{r['engine']:22s} {r['batch']:6d} {r['physics_steps_per_s']:16,.0f} "
+    print(f"{r['scene']:8s} {r['engine']:22s} {r['batch']:6d} {r['physics_steps_per_s']:16,.0f} "
           f"{r['control_steps_per_s']:16,.0f}")
   if args.out:
     with open(args.out, "w") as f:

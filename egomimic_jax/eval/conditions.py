@@ -109,13 +109,13 @@ def make(episodes: int, seed: int = 0, layout: str = "grid", grid: Grid = BOWL_G
 # Laundry: the paper evaluates on 8 combinations of shirt positions. Here 4 shirt centers (2 depths
 # x 2 sides) x 2 rotations (+-20 degrees), all inside LaundryEnv's center range at that yaw; a
 # layout is (x, y, yaw) of the shirt (laundry_env.reset's `layout`).
-LAUNDRY_LAYOUTS = np.array([(x, y, yaw) for x in (0.33, 0.40) for y in (-0.05, 0.05)
+LAUNDRY_LAYOUTS = np.array([(x, y, yaw) for x in (0.375, 0.415) for y in (-0.05, 0.05)
                             for yaw in (-0.35, 0.35)], np.float32)
 
 
 def laundry_label(c: int) -> str:
   x, y, yaw = LAUNDRY_LAYOUTS[c]
-  return f"shirt{c}-{'near' if x < 0.36 else 'far'}-{'right' if y < 0 else 'left'}-yaw{yaw:+.2f}"
+  return f"shirt{c}-{'near' if x < 0.395 else 'far'}-{'right' if y < 0 else 'left'}-yaw{yaw:+.2f}"
 
 
 def make_laundry(episodes: int, seed: int = 0, layout: str = "grid") -> Conditions:

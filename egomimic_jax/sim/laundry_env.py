@@ -7,12 +7,15 @@ shirt (sim/garment.py) and the task logic is sim/laundry_task.py.
 Placement. The paper places the shirt anywhere in a 90 cm x 60 cm area, rotated by up to 30
 degrees, for an adult shirt on a full-size table. Our rig's arms reach about 0.55 m from their
 shoulders and the shirt is child size (43 cm across the sleeves), so the area keeps the paper's
-60 cm width and is 46 cm deep: `area_x`/`area_y` bound the whole flat shirt (knobs included) at
-every yaw drawn. The bounds are the largest ones (in 1 cm steps) at which every knob, the middle
-of its fold arc and its landing spot are within IK reach of the arm that folds it, for the shirt
-at each corner of its center range at yaws -30, 0 and 30 degrees; at 48 cm x 62 cm four of those
-192 grasp poses are out of reach. The shirt's center then ranges over the area minus the rotated
-footprint (about 21 cm x 20 cm at yaw 0, 4 cm x 13 cm at 30 degrees).
+60 cm width and is 42 cm deep: `area_x`/`area_y` bound the whole flat shirt (knobs included) at
+every yaw drawn. How it was fitted: first the largest bounds (in 1 cm steps) at which every knob,
+the middle of its fold arc and its landing spot are within IK reach of the arm that folds it, for
+the shirt at each corner of its center range at yaws -30, 0 and 30 degrees (x from 0.13 m; at
+48 cm x 62 cm four of those 192 grasp poses are out of reach); then, in closed-loop
+demonstrations, 3 of 3 shirts centered nearer than x = 0.31 m failed a sleeve fold (grasp plans
+along the fold's arc miss IK there more often; the cause is not pinned down), so the near edge
+moved to 0.18 m. The shirt's center then ranges over the area minus the rotated footprint (about
+17 cm x 20 cm at yaw 0, 1 cm x 13 cm at 30 degrees).
 
 Colors: each episode's shirt takes one color from a palette, with a small jitter. The "train"
 palette is what demonstrations see; the "heldout" palette (disjoint, farther than any jitter) is
@@ -52,7 +55,7 @@ SHIRT_PALETTES = {
 class LaundryEnvConfig(EnvConfig):
   episode_s: float = 30.0
   # Where the flat shirt lies (all of it), world frame; see the module docstring.
-  area_x: tuple[float, float] = (0.13, 0.59)
+  area_x: tuple[float, float] = (0.18, 0.60)
   area_y: tuple[float, float] = (-0.30, 0.30)
   max_yaw: float = math.radians(30.0)
   shirt_colors: str = "train"  # "train" | "heldout"
