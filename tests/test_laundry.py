@@ -15,7 +15,7 @@ from mujoco import mjx
 
 from egomimic_jax.sim import garment, laundry_env, laundry_expert, laundry_task
 
-STEPS = 50  # 1 s at 50 Hz
+STEPS = 30  # 0.6 s at 50 Hz: past the stage latch (10 steps) and any settling
 FOLDED = 3.05  # rad, a flap lying folded over (the knob resting on the table stops it short of pi)
 
 
@@ -60,7 +60,7 @@ def reset(env):
   return jax.jit(env.reset)
 
 
-NO_LAYOUT = jnp.full((3,), jnp.nan)
+NO_LAYOUT = jnp.asarray(np.full((3,), np.nan, np.float32))
 
 
 @pytest.fixture(scope="module")
@@ -137,14 +137,14 @@ def test_rest_stays_flat_in_area_and_folds_stay(env, reset, rollout):
 
 
 def test_layout_and_area(env, reset):
-  layout = jnp.array([0.40, 0.05, 0.3])
+  layout = jnp.asarray(np.array([0.40, 0.05, 0.3], np.float32))
   s = reset(jax.random.key(2), layout)
   pose = np.asarray(env.observe(s)["shirt_pose"])
   np.testing.assert_allclose(pose[:2], [0.40, 0.05], atol=1e-6)
   np.testing.assert_allclose(2 * math.atan2(pose[6], pose[3]), 0.3, atol=1e-5)
   np.testing.assert_allclose(np.asarray(s.layout), layout, atol=1e-6)
   # NaN entries are drawn: the yaw given, the position sampled (and then in the area).
-  part = reset(jax.random.key(3), jnp.array([jnp.nan, jnp.nan, -0.2]))
+  part = reset(jax.random.key(3), jnp.asarray(np.array([np.nan, np.nan, -0.2], np.float32)))
   assert abs(float(part.layout[2]) + 0.2) < 1e-6
   # Sampled layouts: yaw within +-30 degrees, every corner of the footprint in the area.
   lay = np.asarray(jax.vmap(env.sample_layout)(jax.random.split(jax.random.key(4), 512)))

@@ -6,12 +6,14 @@ stage 3 the lower body half with both arms at once (each pinches its hem corner)
 folds a sleeve the other goes home.
 
 Grasp and fold. Each arm pinches its flap's knob (sim/garment.py) with the fingers closing along
-the flap's fold line and the approach leaning away from the shoulder about that line (the lean
-that IK reaches best, from a few candidates). The fold carries the knob along its arc about the
-hinge with the hand's orientation fixed: the pinched knob turns between the pads (pin-like contact)
-while the flap turns under it. The arc stops where the knob comes back down to the table beyond
-the fold line, the fingers open, and the hand backs out along its approach. Everything runs through
-contact physics: the flap follows only because the pads hold its knob.
+the flap's fold line and the approach leaning toward that line (the hand comes in from beyond the
+flap's edge). The fold carries the knob along its arc about the hinge while the hand keeps its
+orientation or turns a little about the fold line: the pinched knob turns freely between the pads
+(pin-like contact) while the flap turns under it. The lean, the turn, the closing direction and
+the wrist branch are chosen, when the stage starts, as the first candidate whose IK reaches the
+grasp and three points along the arc. The arc stops where the knob comes back down to the table
+beyond the fold line, the fingers open, and the hand backs out along its approach. Everything runs
+through contact physics: the flap follows only because the pads hold its knob.
 
 Between waypoints the TCP follows a minimum-jerk path (a straight line, or the fold's arc); each
 control step solves IK warm-started from the previous command and falls back to a joint-space
@@ -125,12 +127,15 @@ class LaundryExpert:
   def _grasp_plan(self, es, flap, q_cmd, T_base, rng):
     """For one arm and one flap: the grasp TCP pose, the fold's arc and IK along it.
 
-    Candidates: TILTS x both closing directions, each seeded with the current joints turned so the
-    fingers' order matches, and that seed's other wrist solution. The first candidate (in TILTS
-    order) whose grasp, arc middle and arc end all solve wins, else the one with the smallest error.
-    Returns dict(p_grasp (3,), R (3, 3), q_grasp (6,), q_end (6,), c, axis, r0 (3,), end (), ok).
+    Candidates: TILTS x DTILTS x both closing directions x two wrist branches (the current joints
+    turned so the fingers' order matches, and that seed's other wrist solution). The first
+    candidate in that order whose grasp and the arc's points at 1/3, 2/3 and its end all solve
+    (within the tracking tolerance) wins, else the one with the smallest summed error.
+    Returns dict(p_grasp (3,), R (3, 3) at the grasp, q_grasp (6,), q_end (6,), c (3,) and axis
+    (3,) of the hinge, r0 (3,) the knob's offset from the hinge line, end () the arc's angle,
+    dtilt () the hand's turn over the fold, ok (), err ()), world frame.
     """
-    cfg, sh = self.cfg, self.env.shirt
+    cfg = self.cfg
     knob = es.data.geom_xpos[jnp.asarray(self.env.knob_geom)[flap]]
     c, axis = self._hinge(es, flap)
     # Lean: the approach leans toward the fold line (hand coming in from beyond the flap's edge),
