@@ -12,8 +12,8 @@ A CPU-sized run (2 short episodes at small images):
   python -m experiments.collect --config=laundry.py:smoke --embodiment=robot --episodes=2 --out=data/smoke_laundry
 Unseen shirt colors (the paper's held-out test): --config.env.shirt_colors=heldout.
 
-Expected: the teleoperator folds the shirt (all 3 stages) in most 30 s episodes; the measured rate
-and its interval are in docs/results/laundry_quality_mjx_cpu_n*.json (bench/expert_quality.py
+Expected: the teleoperator folds the shirt (all 3 stages) in 34 of 40 MJX episodes of 30 s (85%,
+Wilson 95% 71-93%; docs/results/laundry_quality_mjx_cpu_n40.json, bench/expert_quality.py
 --task laundry). Evaluation conditions: egomimic_jax/eval/conditions.make_laundry (the paper's 8
 shirt positions, 5 episodes each, or random layouts).
 
