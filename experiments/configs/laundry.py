@@ -8,7 +8,8 @@ recording plus 2.7 s to lay the shirt out again).
 
 Collect robot demonstrations (the bimanual scripted teleoperator, ALOHA HDF5):
   python -m experiments.collect --config=laundry.py --embodiment=robot --episodes=100 --out=data/laundry/robot
-A CPU-sized run (2 short episodes at small images):
+A CPU-sized run (2 episodes of 6 s at small images: 561 s on the loaded 2-core CPU, mostly
+compilation; 6 s leaves time for the first stage only, so 0-1 points):
   python -m experiments.collect --config=laundry.py:smoke --embodiment=robot --episodes=2 --out=data/smoke_laundry
 Unseen shirt colors (the paper's held-out test): --config.env.shirt_colors=heldout.
 
