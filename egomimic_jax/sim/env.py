@@ -79,6 +79,10 @@ class BowlEnv:
     m = self.mj_model
     self.tables = variants.bowl_variant_tables()
     self._init_world(m)
+    self._init_arms(m)
+
+  def _init_arms(self, m: mujoco.MjModel) -> None:
+    """Indices of both arms in a rig model (scene.rig_xml), shared by every robot task's world."""
     jid = lambda n: mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, n)
     bid = lambda n: mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, n)
     self.arm_qadr = {a: np.array([m.jnt_qposadr[jid(f"{a}/{j}")] for j in scene.ARM_JOINTS])
@@ -185,17 +189,8 @@ class BowlEnv:
     cfg = self.cfg
     ks = jax.random.split(rng, 10)
     fields, light, toy, bowl, qpos = self._reset_scene(ks, layout)
-    # The paper perturbs the robot while collecting: shift each arm's mount a few mm.
-    body_pos = jnp.asarray(self.mj_model.body_pos, jnp.float32)
-    dpos = jax.random.uniform(ks[3], (2, 3), minval=-cfg.base_perturb, maxval=cfg.base_perturb)
-    for i, a in enumerate(scene.ARMS):
-      body_pos = body_pos.at[self.mount_body[a]].add(dpos[i])
-    fields["body_pos"] = body_pos
-    q14 = self.home_q14 + jax.random.uniform(ks[8], (14,), minval=-cfg.home_noise,
-                                             maxval=cfg.home_noise) * jnp.r_[jnp.ones(6), 0, jnp.ones(6), 0]
-    qpos = qpos.at[self.qadr14].set(q14)
-    for a in scene.ARMS:
-      qpos = qpos.at[self.finger_qadr[a]].set(scene.HOME_FINGER)
+    fields["body_pos"], qpos, q14 = self._reset_arms(
+        ks[3], ks[8], jnp.asarray(self.mj_model.body_pos, jnp.float32), qpos)
     model = variants.apply(self.model, fields)
     ctrl = self.action_to_ctrl(q14)
     data = mjx.make_data(model).replace(qpos=qpos, ctrl=ctrl)
@@ -203,6 +198,21 @@ class BowlEnv:
     return EnvState(data=data, fields=fields, light=light, toy=toy, bowl=bowl,
                     task=bowl_task.BowlTaskState.initial(), t=jnp.zeros((), jnp.int32),
                     blowup=jnp.zeros((), bool), ctrl=ctrl)
+
+  def _reset_arms(self, k_mount, k_home, body_pos, qpos):
+    """Both arms at home with noise, their mounts perturbed. body_pos (nbody, 3), qpos (nq,)
+    -> (body_pos, qpos, (14,) home action)."""
+    cfg = self.cfg
+    # The paper perturbs the robot while collecting: shift each arm's mount a few mm.
+    dpos = jax.random.uniform(k_mount, (2, 3), minval=-cfg.base_perturb, maxval=cfg.base_perturb)
+    for i, a in enumerate(scene.ARMS):
+      body_pos = body_pos.at[self.mount_body[a]].add(dpos[i])
+    q14 = self.home_q14 + jax.random.uniform(k_home, (14,), minval=-cfg.home_noise,
+                                             maxval=cfg.home_noise) * jnp.r_[jnp.ones(6), 0, jnp.ones(6), 0]
+    qpos = qpos.at[self.qadr14].set(q14)
+    for a in scene.ARMS:
+      qpos = qpos.at[self.finger_qadr[a]].set(scene.HOME_FINGER)
+    return body_pos, qpos, q14
 
   # ---- step ------------------------------------------------------------------------------------
   def step(self, state: EnvState, action) -> EnvState:
