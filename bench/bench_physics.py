@@ -1,6 +1,11 @@
-"""Physics throughput of the bowl scene: MJX batched env steps vs MuJoCo's C engine on one core.
+"""Physics throughput of a task's scene: MJX batched env steps vs MuJoCo's C engine on one core.
 
   python bench/bench_physics.py --batches=1,64,1024,4096 --steps=50 --out=physics.json
+  python bench/bench_physics.py --scene=groceries --batches=1,64 --out=physics_groceries.json
+  python bench/bench_physics.py --scene=both ...   (bowl, then groceries, in one run)
+
+--scene groceries: the Groceries scene (sim/groceries_env.py: bag, flap, three packs), resting the
+same way, so its figures sit beside the bowl scene's.
 
 A control step is `BowlEnv.step` (5 physics substeps of 4 ms at 50 Hz); physics steps/s counts
 substeps x environments. Actions hold the arms near their home pose with a small random walk, so
@@ -10,6 +15,7 @@ the contact set is that of a resting scene (toy and bowl on the table).
 from __future__ import annotations
 
 import argparse
+import copy
 import json
 import platform
 import time
@@ -20,6 +26,7 @@ import mujoco
 import numpy as np
 
 from egomimic_jax.sim import env as env_lib
+from egomimic_jax.sim import groceries_env
 
 
 def _device_name():
@@ -58,8 +65,15 @@ def bench_mjx(env, batch: int, steps: int) -> dict:
 
 def bench_c(env, seconds: float = 3.0) -> dict:
   m = env.mj_model
+  if isinstance(env, groceries_env.GroceriesEnv):
+    # The packs' default poses coincide: start from a reset episode instead (bag placed too).
+    s = jax.jit(env.reset)(jax.random.key(0))
+    m = copy.deepcopy(m)
+    m.body_pos[:] = np.asarray(s.fields["body_pos"])
   d = mujoco.MjData(m)
   mujoco.mj_resetData(m, d)
+  if isinstance(env, groceries_env.GroceriesEnv):
+    d.qpos[:] = np.asarray(s.data.qpos)
   d.qpos[env.qadr14] = np.asarray(env.home_q14)
   d.ctrl[:] = np.asarray(env.action_to_ctrl(env.home_q14))
   n, t0 = 0, time.perf_counter()
@@ -77,18 +91,24 @@ def main():
   p.add_argument("--batches", default="1,64,1024,4096")
   p.add_argument("--steps", type=int, default=50, help="control steps per timed call")
   p.add_argument("--out", default="")
+  p.add_argument("--scene", default="bowl", choices=["bowl", "groceries", "both"])
   args = p.parse_args()
-  env = env_lib.make()
-  rows = [bench_c(env)]
-  for b in [int(x) for x in args.batches.split(",")]:
-    rows.append(bench_mjx(env, b, args.steps))
-    print(rows[-1], flush=True)
+  scenes = ["bowl", "groceries"] if args.scene == "both" else [args.scene]
+  makers = {"bowl": env_lib.make, "groceries": groceries_env.make}
+  rows, ncon = [], {}
+  for name in scenes:
+    env = makers[name]()
+    ncon[name] = int(env_lib.mjx.make_data(env.model)._impl.contact.dist.shape[0])
+    rows.append(dict(bench_c(env), scene=name))
+    for b in [int(x) for x in args.batches.split(",")]:
+      rows.append(dict(bench_mjx(env, b, args.steps), scene=name))
+      print(rows[-1], flush=True)
   meta = dict(device=_device_name(), host=platform.node(), jax=jax.__version__,
-              mujoco=mujoco.__version__, date=time.strftime("%Y-%m-%d"), ncon=int(
-                  env_lib.mjx.make_data(env.model)._impl.contact.dist.shape[0]))
-  print(f"\n{meta}\n{'engine':22s} {'batch':>6s} {'physics steps/s':>16s} {'control steps/s':>16s}")
+              mujoco=mujoco.__version__, date=time.strftime("%Y-%m-%d"), ncon=ncon)
+  print(f"\n{meta}\n{'scene':10s} {'engine':22s} {'batch':>6s} {'physics steps/s':>16s} "
+        f"{'control steps/s':>16s}")
   for r in rows:
-    print(f"{r['engine']:22s} {r['batch']:6d} {r['physics_steps_per_s']:16,.0f} "
+    print(f"{r['scene']:10s} {r['engine']:22s} {r['batch']:6d} {r['physics_steps_per_s']:16,.0f} "
           f"{r['control_steps_per_s']:16,.0f}")
   if args.out:
     with open(args.out, "w") as f:

@@ -2,11 +2,15 @@
 
 --embodiment robot: the teleoperator (sim/robot_expert.py, 40 s episodes at 50 Hz);
 --embodiment hand: the simulated human (sim/human_expert.py, 20 s recordings at 120 Hz).
+--task groceries: the bimanual Groceries teleoperator (sim/groceries_expert.py, 30 s episodes at
+50 Hz, the bag at one of its 10 positions in turn); reports SR (all three packs in) with a Wilson
+interval, the Open Bag rate and the points histogram (0..4).
 Writes a JSON with per-seed points, blow-ups, IK misses and completed cycles, and prints the points
 histogram. On a CPU keep N small (each 40 s episode is 2000 control steps of 5 physics substeps);
 on a GPU, N=100 runs in one batch.
 
   python bench/expert_quality.py --n 100 --out expert_quality.json
+  python bench/expert_quality.py --task groceries --n 100 --batch 25 --out groceries_quality.json
 """
 
 from __future__ import annotations
@@ -20,8 +24,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from egomimic_jax.eval import intervals
 from egomimic_jax.sim import env as env_lib
-from egomimic_jax.sim import human_env, human_expert, robot_expert
+from egomimic_jax.sim import groceries_env, groceries_expert, human_env, human_expert, robot_expert
 
 
 def run(n: int, seed: int = 0, steps: int | None = None, batch: int | None = None,
@@ -60,8 +65,52 @@ def run(n: int, seed: int = 0, steps: int | None = None, batch: int | None = Non
               mean_ik_fail=float(np.mean(res["ik_fail"])), per_seed=res)
 
 
+def run_groceries(n: int, seed: int = 0, steps: int | None = None, batch: int | None = None) -> dict:
+  """N seeded robot Groceries episodes; episode i stands the bag at position i mod 10."""
+  env = groceries_env.make()
+  ex = groceries_expert.GroceriesExpert(env)
+  steps = steps or env.cfg.episode_steps
+  batch = batch or n
+
+  def rollout(rng, pos):
+    s, x = groceries_expert.episode(env, ex, rng, steps, layout=pos)
+    return dict(points=s.task.points, opened=s.task.opened, packed=s.task.n_packed,
+                success=s.task.success, blowup=s.blowup, ik_fail=jnp.sum(x.ik_fail),
+                regrasps=x.regrasps, repicks=x.repicks, bag_position=pos)
+
+  f = jax.jit(jax.vmap(rollout))
+  keys = jax.random.split(jax.random.key(seed), n)
+  pos = jnp.arange(n, dtype=jnp.int32) % len(groceries_env.BAG_POSITIONS)
+  t0 = time.time()
+  outs = []
+  for i in range(0, n, batch):
+    outs.append(jax.tree.map(np.asarray, f(keys[i:i + batch], pos[i:i + batch])))
+    print(f"  {i + len(outs[-1]['points'])}/{n} episodes, {time.time() - t0:.0f} s", flush=True)
+  wall = time.time() - t0
+  res = {k: np.concatenate([o[k] for o in outs]).tolist() for k in outs[0]}
+  pts = np.asarray(res["points"])
+  succ = int(np.sum(res["success"]))
+  sr, lo, hi = intervals.wilson(succ, n)
+  opened = int(np.sum(res["opened"]))
+  ob, ob_lo, ob_hi = intervals.wilson(opened, n)
+  mean, m_lo, m_hi = intervals.bootstrap_mean(pts)
+  by_pos = {int(p): float(np.mean(np.asarray(res["success"])[np.asarray(res["bag_position"]) == p]))
+            for p in sorted(set(res["bag_position"]))}
+  return dict(task="groceries", embodiment="robot", n=n, seed=seed, steps=steps,
+              episode_s=steps / env.cfg.control_hz, wall_s=wall, device=str(jax.devices()[0]),
+              success_rate=sr, success_ci95=[lo, hi], successes=succ,
+              open_bag_rate=ob, open_bag_ci95=[ob_lo, ob_hi],
+              mean_points=mean, mean_points_ci95=[m_lo, m_hi],
+              histogram={int(k): int(v) for k, v in sorted(collections.Counter(pts.tolist()).items())},
+              packs_histogram={int(k): int(v) for k, v in
+                               sorted(collections.Counter(res["packed"]).items())},
+              success_by_bag_position=by_pos, blowup_frac=float(np.mean(res["blowup"])),
+              mean_ik_fail=float(np.mean(res["ik_fail"])), per_seed=res)
+
+
 def main():
   ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+  ap.add_argument("--task", default="bowl", choices=["bowl", "groceries"])
   ap.add_argument("--embodiment", default="robot", choices=["robot", "hand"])
   ap.add_argument("--n", type=int, default=20)
   ap.add_argument("--seed", type=int, default=0)
@@ -69,6 +118,19 @@ def main():
   ap.add_argument("--batch", type=int, default=None, help="episodes per compiled batch")
   ap.add_argument("--out", default="expert_quality.json")
   a = ap.parse_args()
+  if a.task == "groceries":
+    if a.embodiment != "robot":
+      raise ValueError("--task groceries: only --embodiment robot has an expert")
+    r = run_groceries(a.n, a.seed, a.steps, a.batch)
+    with open(a.out, "w") as fh:
+      json.dump(r, fh, indent=1)
+    print(f"groceries: {r['n']} episodes of {r['episode_s']:.0f} s on {r['device']} ({r['wall_s']:.0f} s wall)")
+    print(f"SR {r['success_rate']:.0%} [{r['success_ci95'][0]:.0%}, {r['success_ci95'][1]:.0%}]  "
+          f"Open Bag {r['open_bag_rate']:.0%}  mean points {r['mean_points']:.2f}  "
+          f"blow-ups {r['blowup_frac']:.0%}")
+    for k, v in r["histogram"].items():
+      print(f"  {k} points: {'#' * v} {v}")
+    return
   r = run(a.n, a.seed, a.steps, a.batch, a.embodiment)
   with open(a.out, "w") as fh:
     json.dump(r, fh, indent=1)

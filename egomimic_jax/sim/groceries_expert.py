@@ -62,7 +62,8 @@ RIGHT_PHASES = (
 )
 LEFT = {n: i for i, (n, _, _) in enumerate(LEFT_PHASES)}
 RIGHT = {n: i for i, (n, _, _) in enumerate(RIGHT_PHASES)}
-PITCHES = jnp.array([0.3, 0.5, 0.75])  # approach tilt candidates, rad from vertical
+# Approach tilt candidates, rad from vertical (negative: leaning back toward the shoulder).
+PITCHES = jnp.array([0.25, 0.45, -0.2])
 X_AXIS = jnp.array([1.0, 0.0, 0.0])
 Y_AXIS = jnp.array([0.0, 1.0, 0.0])
 
@@ -151,34 +152,47 @@ class GroceriesExpert:
   def _hinge(self, es):
     return es.data.xpos[self.env.bag_body] + jnp.asarray(go.BAG.hinge)
 
-  def _solve(self, p, Rs, q_init, T_base, flip_first=False):
+  def _solve(self, p, Rs, q_init, q_home, T_base, flip_first=False):
     """IK over rotation candidates Rs (K, 3, 3), each also with its closing axis reversed (seeded
     with wrist_rotate turned by pi: parallel jaws grasp the same either way, and one of the two is
-    often the easy one). Returns (q, ok, R) of the first candidate that solves, else the best."""
+    often the easy one), then Rs again from the home pose q_home (6,). Returns (q, ok, R) of the
+    first candidate that solves, else the best."""
     K = Rs.shape[0]
     Rs_all = jnp.concatenate([Rs, Rs @ jnp.diag(jnp.array([1.0, -1.0, -1.0]))])
     q5 = q_init[5] - jnp.sign(q_init[5]) * jnp.pi
     q_turned = q_init.at[5].set(q5)
     # flip_first: Rs are already reversed (HANDLE_RS), so they are seeded with the turned wrist.
     q_a, q_b = jnp.where(flip_first, q_turned, q_init), jnp.where(flip_first, q_init, q_turned)
-    q_all = jnp.concatenate([jnp.broadcast_to(q_a, (K, 6)), jnp.broadcast_to(q_b, (K, 6))])
+    # Last resort, the arm's home pose as the seed: after a long carry the warm start can sit on
+    # a branch from which the local solver does not reach the waypoint.
+    home = q_home.at[5].add(-jnp.sign(q_home[5]) * jnp.pi)
+    q_h = jnp.where(flip_first, home, q_home)
+    Rs_all = jnp.concatenate([Rs_all, Rs])
+    q_all = jnp.concatenate([jnp.broadcast_to(q_a, (K, 6)), jnp.broadcast_to(q_b, (K, 6)),
+                             jnp.broadcast_to(q_h, (K, 6))])
     res = jax.vmap(lambda R, q0: ik_lib.ik(p, R, q0, T_base, iters=self.cfg.goal_iters,
                                            wrap=False))(Rs_all, q_all)
-    score = jnp.where(res.ok, jnp.arange(2 * K), 100 + res.pos_err * 1e3 + res.rot_err)
+    score = jnp.where(res.ok, jnp.arange(3 * K), 100 + res.pos_err * 1e3 + res.rot_err)
     i = jnp.argmin(score)
     return res.q[i], res.ok[i], Rs_all[i]
 
   def _down(self, p, hint, shoulder, cur_R):
-    """(P, 3, 3) downward approaches at p tilted away from the shoulder by PITCHES, fingers
-    closing along +-hint (the sign nearer the current closing axis)."""
-    az = jnp.arctan2(p[1] - shoulder[1], p[0] - shoulder[0])
+    """(P, 3, 3) downward approaches at p, fingers closing along the horizontal +-hint (the sign
+    nearer the current closing axis), tilted by PITCHES about the closing axis, away from the
+    shoulder. Tilting about the closing axis keeps both fingers at one height: tilted across it,
+    the open lower finger would reach 3 cm lower than the TCP and stand on the table."""
+    hint = _horizontal(hint)
     hint = jnp.where(jnp.dot(hint, cur_R[:, 1]) < 0, -hint, hint)
+    lean = jnp.array([-hint[1], hint[0]])
+    lean = jnp.where(jnp.dot(lean, p[:2] - shoulder[:2]) < 0, -lean, lean)
+    az = jnp.arctan2(lean[1], lean[0])
     return jax.vmap(lambda t: ik_lib.approach_rot(ik_lib.tilted_down(t, az), hint))(PITCHES)
 
   def _begin(self, tr: Track, arm, t, phase, p1, Rs, T_base, rng):
     """Start `phase` at control step t toward p1 with rotation candidates Rs. -> (Track, ik ok)."""
     cfg = self.cfg
-    q_goal, ok, R1 = self._solve(p1, Rs, tr.q_cmd, T_base, flip_first=(arm == "left") & (phase == LEFT["handle_above"]))
+    q_home = jnp.asarray(scene.HOME_ARM_QPOS[arm], jnp.float32)
+    q_goal, ok, R1 = self._solve(p1, Rs, tr.q_cmd, q_home, T_base, flip_first=(arm == "left") & (phase == LEFT["handle_above"]))
     scale = jax.random.uniform(rng, (), minval=1 - cfg.timing_jitter, maxval=1 + cfg.timing_jitter)
     dur = jnp.maximum(1, jnp.round(self.durations[arm][phase] * scale / cfg.speed / self.dt))
     g_now = jnp.where(tr.phase >= 0, self.grips[arm][jnp.maximum(tr.phase, 0)], tr.g0)
@@ -345,8 +359,12 @@ class GroceriesExpert:
     right = x.right
     done_r = t + 1 - right.t0 >= right.dur
     body = jnp.asarray(env.pack_body)[x.pack]
+    tcp = d.site_xpos[env.tcp_site["right"]]
     missed = (right.phase == RIGHT["pack_lift"]) & (d.xpos[body][2] < go.PACK.rest_z + 0.03)
-    wait = (right.phase == RIGHT["bag_above"]) & (flap < cfg.gate_angle)
+    # A pack that slipped out on the way is picked again from where it fell.
+    lost = (right.phase == RIGHT["bag_above"]) & (jnp.linalg.norm(d.xpos[body] - tcp) > 0.05)
+    missed = missed | lost
+    wait = (right.phase == RIGHT["bag_above"]) & (flap < cfg.gate_angle) & ~lost
     nxt_r = right.phase + 1
     nxt_r = jnp.where(missed, RIGHT["pack_above"], nxt_r)
     nxt_r = jnp.where(wait, right.phase, nxt_r)

@@ -113,7 +113,7 @@ def bag_element(bag: Bag = BAG, pos=(0.3, 0.0, 0.0)) -> ET.Element:
   # Axis -x: a positive angle lifts the free edge (at -y) up and over toward +y. Damping keeps a
   # released flap from bouncing on its stop; armature keeps the light flap's dof well conditioned.
   ET.SubElement(flap, "joint", name="bag_flap", type="hinge", axis="-1 0 0",
-                range=f"0 {bag.flap_max:.6g}", damping="0.02", armature="0.002",
+                range=f"0 {bag.flap_max:.6g}", damping="0.002", armature="0.0005",
                 solreflimit="0.02 1")
   w = bag.flap_width
   ET.SubElement(flap, "geom", name="bag_flap", type="box", contype="128", conaffinity="18",
