@@ -52,11 +52,13 @@ class GroceriesTaskState:
 
   @property
   def success(self):
-    return jnp.all(self.packed)
+    """(...) bool: all packs in (SR)."""
+    return jnp.all(self.packed, axis=-1)
 
   @property
   def n_packed(self):
-    return jnp.sum(self.packed.astype(jnp.int32))
+    """(...) int32."""
+    return jnp.sum(self.packed.astype(jnp.int32), axis=-1)
 
 
 def pack_in_bag(pack_pos, bag_pos, bag: go.Bag = go.BAG):
