@@ -65,37 +65,70 @@ def run(n: int, seed: int = 0, steps: int | None = None, batch: int | None = Non
               mean_ik_fail=float(np.mean(res["ik_fail"])), per_seed=res)
 
 
-def run_groceries(n: int, seed: int = 0, steps: int | None = None, batch: int | None = None) -> dict:
-  """N seeded robot Groceries episodes; episode i stands the bag at position i mod 10."""
+def run_groceries(n: int, seed: int = 0, steps: int | None = None, batch: int | None = None,
+                  chunk: int = 50, partial_out: str | None = None) -> dict:
+  """N seeded robot Groceries episodes; episode i stands the bag at position i mod 10.
+
+  Each batch is stepped in compiled chunks of `chunk` control steps (the host loops over chunks),
+  which keeps the compiled program small; with `partial_out` the summary of the batches done so
+  far is written after each batch."""
   env = groceries_env.make()
   ex = groceries_expert.GroceriesExpert(env)
   steps = steps or env.cfg.episode_steps
   batch = batch or n
+  if steps % chunk:
+    raise ValueError(f"--steps {steps}: expected a multiple of the chunk ({chunk})")
 
-  def rollout(rng, pos):
-    s, x = groceries_expert.episode(env, ex, rng, steps, layout=pos)
+  def init(rng, pos):
+    k_env, k_expert = jax.random.split(rng)
+    s = env.reset(k_env, pos)
+    return s, ex.init(s, k_expert)
+
+  def advance(c):
+    def body(c, _):
+      s, x = c
+      x, a = ex.act(x, s)
+      return (env.step(s, a), x), None
+    return jax.lax.scan(body, c, None, length=chunk)[0]
+
+  def summary(c, pos):
+    s, x = c
     return dict(points=s.task.points, opened=s.task.opened, packed=s.task.n_packed,
-                success=s.task.success, blowup=s.blowup, ik_fail=jnp.sum(x.ik_fail),
+                success=s.task.success, blowup=s.blowup, ik_fail=jnp.sum(x.ik_fail, -1),
                 regrasps=x.regrasps, repicks=x.repicks, bag_position=pos)
 
-  f = jax.jit(jax.vmap(rollout))
+  f_init, f_advance = jax.jit(jax.vmap(init)), jax.jit(jax.vmap(advance))
   keys = jax.random.split(jax.random.key(seed), n)
   pos = jnp.arange(n, dtype=jnp.int32) % len(groceries_env.BAG_POSITIONS)
   t0 = time.time()
   outs = []
+  r = None
   for i in range(0, n, batch):
-    outs.append(jax.tree.map(np.asarray, f(keys[i:i + batch], pos[i:i + batch])))
-    print(f"  {i + len(outs[-1]['points'])}/{n} episodes, {time.time() - t0:.0f} s", flush=True)
-  wall = time.time() - t0
+    c = f_init(keys[i:i + batch], pos[i:i + batch])
+    for _ in range(steps // chunk):
+      c = f_advance(c)
+    outs.append(jax.tree.map(np.asarray, summary(c, pos[i:i + batch])))
+    done = i + len(outs[-1]["points"])
+    print(f"  {done}/{n} episodes, {time.time() - t0:.0f} s", flush=True)
+    r = _groceries_report(outs, seed, steps, env, time.time() - t0)
+    if partial_out:
+      with open(partial_out, "w") as fh:
+        json.dump(r, fh, indent=1)
+  return r
+
+
+def _groceries_report(outs, seed, steps, env, wall) -> dict:
   res = {k: np.concatenate([o[k] for o in outs]).tolist() for k in outs[0]}
   pts = np.asarray(res["points"])
+  n = len(pts)
   succ = int(np.sum(res["success"]))
   sr, lo, hi = intervals.wilson(succ, n)
   opened = int(np.sum(res["opened"]))
   ob, ob_lo, ob_hi = intervals.wilson(opened, n)
   mean, m_lo, m_hi = intervals.bootstrap_mean(pts)
-  by_pos = {int(p): float(np.mean(np.asarray(res["success"])[np.asarray(res["bag_position"]) == p]))
-            for p in sorted(set(res["bag_position"]))}
+  where = np.asarray(res["bag_position"])
+  by_pos = {int(p): [int(np.sum(np.asarray(res["success"])[where == p])), int(np.sum(where == p))]
+            for p in sorted(set(where.tolist()))}
   return dict(task="groceries", embodiment="robot", n=n, seed=seed, steps=steps,
               episode_s=steps / env.cfg.control_hz, wall_s=wall, device=str(jax.devices()[0]),
               success_rate=sr, success_ci95=[lo, hi], successes=succ,
@@ -104,7 +137,7 @@ def run_groceries(n: int, seed: int = 0, steps: int | None = None, batch: int | 
               histogram={int(k): int(v) for k, v in sorted(collections.Counter(pts.tolist()).items())},
               packs_histogram={int(k): int(v) for k, v in
                                sorted(collections.Counter(res["packed"]).items())},
-              success_by_bag_position=by_pos, blowup_frac=float(np.mean(res["blowup"])),
+              successes_by_bag_position=by_pos, blowup_frac=float(np.mean(res["blowup"])),
               mean_ik_fail=float(np.mean(res["ik_fail"])), per_seed=res)
 
 
@@ -121,7 +154,7 @@ def main():
   if a.task == "groceries":
     if a.embodiment != "robot":
       raise ValueError("--task groceries: only --embodiment robot has an expert")
-    r = run_groceries(a.n, a.seed, a.steps, a.batch)
+    r = run_groceries(a.n, a.seed, a.steps, a.batch, partial_out=a.out)
     with open(a.out, "w") as fh:
       json.dump(r, fh, indent=1)
     print(f"groceries: {r['n']} episodes of {r['episode_s']:.0f} s on {r['device']} ({r['wall_s']:.0f} s wall)")
