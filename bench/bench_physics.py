@@ -1,10 +1,10 @@
 """Physics throughput of the task scenes: MJX batched env steps vs MuJoCo's C engine on one core.
 
   python bench/bench_physics.py --batches=1,64,1024,4096 --steps=50 --out=physics.json
-  python bench/bench_physics.py --scenes=bowl,laundry --batches=1,16 --out=physics.json
+  python bench/bench_physics.py --scenes=bowl,laundry,groceries --batches=1,16 --out=physics.json
 
---scenes: bowl (toy and bowl, sim/env.py) and/or laundry (the articulated shirt, sim/laundry_env.py),
-side by side in one table.
+--scenes: bowl (toy and bowl, sim/env.py), laundry (the articulated shirt, sim/laundry_env.py) and/or
+groceries (bag, flap and three packs, sim/groceries_env.py), side by side in one table.
 
 A control step is `BowlEnv.step` (5 physics substeps of 4 ms at 50 Hz); physics steps/s counts
 substeps x environments. Actions hold the arms near their home pose with a small random walk, so
@@ -24,9 +24,9 @@ import mujoco
 import numpy as np
 
 from egomimic_jax.sim import env as env_lib
-from egomimic_jax.sim import laundry_env
+from egomimic_jax.sim import groceries_env, laundry_env
 
-SCENES = {"bowl": env_lib.make, "laundry": laundry_env.make}
+SCENES = {"bowl": env_lib.make, "laundry": laundry_env.make, "groceries": groceries_env.make}
 
 
 def _device_name():
@@ -83,7 +83,7 @@ def main():
   p = argparse.ArgumentParser()
   p.add_argument("--batches", default="1,64,1024,4096")
   p.add_argument("--steps", type=int, default=50, help="control steps per timed call")
-  p.add_argument("--scenes", default="bowl", help="comma-separated: bowl, laundry")
+  p.add_argument("--scenes", default="bowl", help="comma-separated: bowl, laundry, groceries")
   p.add_argument("--out", default="")
   args = p.parse_args()
   rows, ncon = [], {}

@@ -5,12 +5,16 @@
 --task laundry: the bimanual shirt-folding teleoperator (sim/laundry_expert.py, 30 s at 50 Hz);
   adds per-stage times, the success rate with its Wilson interval, and the shirt layouts. With
   --batch, the JSON is rewritten after every batch (a long CPU run leaves its partial result).
+--task groceries: the bimanual Groceries teleoperator (sim/groceries_expert.py, 30 s episodes at
+  50 Hz, the bag at one of its 10 positions in turn); reports SR (all three packs in) with a Wilson
+  interval, the Open Bag rate and the points histogram (0..4); also rewritten after every batch.
 Writes a JSON with per-seed points, blow-ups, IK misses and completed cycles, and prints the points
 histogram. On a CPU keep N small (each 40 s episode is 2000 control steps of 5 physics substeps);
 on a GPU, N=100 runs in one batch.
 
   python bench/expert_quality.py --n 100 --out expert_quality.json
   python bench/expert_quality.py --task laundry --n 100 --batch 25 --out laundry_quality.json
+  python bench/expert_quality.py --task groceries --n 100 --batch 25 --out groceries_quality.json
 """
 
 from __future__ import annotations
@@ -26,7 +30,8 @@ import numpy as np
 
 from egomimic_jax.eval import intervals
 from egomimic_jax.sim import env as env_lib
-from egomimic_jax.sim import human_env, human_expert, laundry_env, laundry_expert, robot_expert
+from egomimic_jax.sim import (groceries_env, groceries_expert, human_env, human_expert, laundry_env,
+                              laundry_expert, robot_expert)
 
 
 def run(n: int, seed: int = 0, steps: int | None = None, batch: int | None = None,
@@ -113,6 +118,82 @@ def _quantiles(v) -> dict:
   return dict(n=int(len(v)), p10=float(q[0]), median=float(q[1]), p90=float(q[2]))
 
 
+def run_groceries(n: int, seed: int = 0, steps: int | None = None, batch: int | None = None,
+                  chunk: int = 50, partial_out: str | None = None) -> dict:
+  """N seeded robot Groceries episodes; episode i stands the bag at position i mod 10.
+
+  Each batch is stepped in compiled chunks of `chunk` control steps (the host loops over chunks),
+  which keeps the compiled program small; with `partial_out` the summary of the batches done so
+  far is written after each batch."""
+  env = groceries_env.make()
+  ex = groceries_expert.GroceriesExpert(env)
+  steps = steps or env.cfg.episode_steps
+  batch = batch or n
+  if steps % chunk:
+    raise ValueError(f"--steps {steps}: expected a multiple of the chunk ({chunk})")
+
+  def init(rng, pos):
+    k_env, k_expert = jax.random.split(rng)
+    s = env.reset(k_env, pos)
+    return s, ex.init(s, k_expert)
+
+  def advance(c):
+    def body(c, _):
+      s, x = c
+      x, a = ex.act(x, s)
+      return (env.step(s, a), x), None
+    return jax.lax.scan(body, c, None, length=chunk)[0]
+
+  def summary(c, pos):
+    s, x = c
+    return dict(points=s.task.points, opened=s.task.opened, packed=s.task.n_packed,
+                success=s.task.success, blowup=s.blowup, ik_fail=jnp.sum(x.ik_fail, -1),
+                regrasps=x.regrasps, repicks=x.repicks, bag_position=pos)
+
+  f_init, f_advance = jax.jit(jax.vmap(init)), jax.jit(jax.vmap(advance))
+  keys = jax.random.split(jax.random.key(seed), n)
+  pos = jnp.arange(n, dtype=jnp.int32) % len(groceries_env.BAG_POSITIONS)
+  t0 = time.time()
+  outs = []
+  r = None
+  for i in range(0, n, batch):
+    c = f_init(keys[i:i + batch], pos[i:i + batch])
+    for _ in range(steps // chunk):
+      c = f_advance(c)
+    outs.append(jax.tree.map(np.asarray, summary(c, pos[i:i + batch])))
+    done = i + len(outs[-1]["points"])
+    print(f"  {done}/{n} episodes, {time.time() - t0:.0f} s", flush=True)
+    r = _groceries_report(outs, seed, steps, env, time.time() - t0)
+    if partial_out:
+      with open(partial_out, "w") as fh:
+        json.dump(r, fh, indent=1)
+  return r
+
+
+def _groceries_report(outs, seed, steps, env, wall) -> dict:
+  res = {k: np.concatenate([o[k] for o in outs]).tolist() for k in outs[0]}
+  pts = np.asarray(res["points"])
+  n = len(pts)
+  succ = int(np.sum(res["success"]))
+  sr, lo, hi = intervals.wilson(succ, n)
+  opened = int(np.sum(res["opened"]))
+  ob, ob_lo, ob_hi = intervals.wilson(opened, n)
+  mean, m_lo, m_hi = intervals.bootstrap_mean(pts)
+  where = np.asarray(res["bag_position"])
+  by_pos = {int(p): [int(np.sum(np.asarray(res["success"])[where == p])), int(np.sum(where == p))]
+            for p in sorted(set(where.tolist()))}
+  return dict(task="groceries", embodiment="robot", n=n, seed=seed, steps=steps,
+              episode_s=steps / env.cfg.control_hz, wall_s=wall, device=str(jax.devices()[0]),
+              success_rate=sr, success_ci95=[lo, hi], successes=succ,
+              open_bag_rate=ob, open_bag_ci95=[ob_lo, ob_hi],
+              mean_points=mean, mean_points_ci95=[m_lo, m_hi],
+              histogram={int(k): int(v) for k, v in sorted(collections.Counter(pts.tolist()).items())},
+              packs_histogram={int(k): int(v) for k, v in
+                               sorted(collections.Counter(res["packed"]).items())},
+              successes_by_bag_position=by_pos, blowup_frac=float(np.mean(res["blowup"])),
+              mean_ik_fail=float(np.mean(res["ik_fail"])), per_seed=res)
+
+
 def main():
   ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
   ap.add_argument("--embodiment", default="robot", choices=["robot", "hand"])
@@ -120,9 +201,22 @@ def main():
   ap.add_argument("--seed", type=int, default=0)
   ap.add_argument("--steps", type=int, default=None, help="control steps (default: a full episode)")
   ap.add_argument("--batch", type=int, default=None, help="episodes per compiled batch")
-  ap.add_argument("--task", default="bowl", choices=["bowl", "laundry"])
+  ap.add_argument("--task", default="bowl", choices=["bowl", "laundry", "groceries"])
   ap.add_argument("--out", default="expert_quality.json")
   a = ap.parse_args()
+  if a.task == "groceries":
+    if a.embodiment != "robot":
+      raise ValueError("--task groceries: only --embodiment robot has an expert")
+    r = run_groceries(a.n, a.seed, a.steps, a.batch, partial_out=a.out)
+    with open(a.out, "w") as fh:
+      json.dump(r, fh, indent=1)
+    print(f"groceries: {r['n']} episodes of {r['episode_s']:.0f} s on {r['device']} ({r['wall_s']:.0f} s wall)")
+    print(f"SR {r['success_rate']:.0%} [{r['success_ci95'][0]:.0%}, {r['success_ci95'][1]:.0%}]  "
+          f"Open Bag {r['open_bag_rate']:.0%}  mean points {r['mean_points']:.2f}  "
+          f"blow-ups {r['blowup_frac']:.0%}")
+    for k, v in r["histogram"].items():
+      print(f"  {k} points: {'#' * v} {v}")
+    return
   if a.task == "laundry":
     r = run_laundry(a.n, a.seed, a.steps, a.batch, a.out)
     print(f"mean points {r['mean_points']:.2f}  blow-ups {r['blowup_frac']:.0%}  "

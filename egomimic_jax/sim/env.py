@@ -189,14 +189,16 @@ class BowlEnv:
     qpos = qpos.at[self.bowl_qadr:self.bowl_qadr + 7].set(jnp.r_[bowl_xy, 1e-3, yaw_q(yaws[0])])
     return fields, light, toy, bowl, qpos
 
-  def _reset_arms(self, k_mount, k_home, fields, qpos):
+  def _reset_arms(self, k_mount, k_home, fields, qpos, body_pos=None):
     """Both arms at home (with noise) on perturbed mounts, for any rig_xml scene.
 
     fields: the episode's model fields (`body_pos` is set here); qpos (nq,) with the task's objects
-    placed. -> (fields, qpos, ctrl (16,), mjx.Data after forward)."""
+    placed; body_pos (nbody, 3): the episode's body offsets before the mounts move (default the
+    model's). -> (fields, qpos, ctrl (16,), mjx.Data after forward)."""
     cfg = self.cfg
     # The paper perturbs the robot while collecting: shift each arm's mount a few mm.
-    body_pos = jnp.asarray(self.mj_model.body_pos, jnp.float32)
+    if body_pos is None:
+      body_pos = jnp.asarray(self.mj_model.body_pos, jnp.float32)
     dpos = jax.random.uniform(k_mount, (2, 3), minval=-cfg.base_perturb, maxval=cfg.base_perturb)
     for i, a in enumerate(scene.ARMS):
       body_pos = body_pos.at[self.mount_body[a]].add(dpos[i])
