@@ -36,7 +36,7 @@ from egomimic_jax.robots import ik as ik_lib
 from egomimic_jax.robots import viperx
 from egomimic_jax.sim import grocery_objects as go
 from egomimic_jax.sim import groceries_env as genv
-from egomimic_jax.sim import groceries_task, scene
+from egomimic_jax.sim import groceries_task, robot_expert, scene
 from egomimic_jax.sim.robot_expert import CLOSED, OPEN, _horizontal, _min_jerk, _slerp_R
 
 HOLD_S = 1e3  # duration of a phase that lasts until the episode ends, s
@@ -378,17 +378,4 @@ class GroceriesExpert:
     return x, action
 
 
-def episode(env: genv.GroceriesEnv, expert: GroceriesExpert, rng, steps: int, layout=None):
-  """One seeded episode of `steps` control steps driven by the expert (jit/vmap over `rng`).
-  Returns the final (env state, expert state)."""
-  k_env, k_expert = jax.random.split(rng)
-  s = env.reset(k_env, layout)
-  x = expert.init(s, k_expert)
-
-  def body(c, _):
-    s, x = c
-    x, a = expert.act(x, s)
-    return (env.step(s, a), x), None
-
-  (s, x), _ = jax.lax.scan(body, (s, x), None, length=steps)
-  return s, x
+episode = robot_expert.episode  # (env, expert, rng, steps, layout=None) -> (env, expert) states

@@ -305,17 +305,4 @@ def _closing_axis(q, T_base):
   return viperx.fk(q, T_base).tcp_rot[:, 1]
 
 
-def episode(env: laundry_env.LaundryEnv, expert: LaundryExpert, rng, steps: int, layout=None):
-  """One seeded episode of `steps` control steps driven by the expert (jit/vmap over `rng`).
-  Returns the final (env state, expert state)."""
-  k_env, k_expert = jax.random.split(rng)
-  s = env.reset(k_env, layout)
-  x = expert.init(s, k_expert)
-
-  def body(c, _):
-    s, x = c
-    x, a = expert.act(x, s)
-    return (env.step(s, a), x), None
-
-  (s, x), _ = jax.lax.scan(body, (s, x), None, length=steps)
-  return s, x
+episode = robot_expert.episode  # (env, expert, rng, steps, layout=None) -> (env, expert) states

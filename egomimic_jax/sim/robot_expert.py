@@ -425,11 +425,12 @@ class BowlExpert:
     return x, action
 
 
-def episode(env: env_lib.BowlEnv, expert: BowlExpert, rng, steps: int):
-  """One seeded episode of `steps` control steps driven by the expert (jit/vmap over `rng`).
-  Returns the final (env state, expert state)."""
+def episode(env, expert, rng, steps: int, layout=None):
+  """One seeded episode of `steps` control steps driven by a robot expert (jit/vmap over `rng`),
+  for any task world whose `reset(rng, layout)` and expert's `init`/`act` follow BowlEnv's and
+  BowlExpert's. Returns the final (env state, expert state)."""
   k_env, k_expert = jax.random.split(rng)
-  s = env.reset(k_env)
+  s = env.reset(k_env, layout)
   x = expert.init(s, k_expert)
 
   def body(c, _):
