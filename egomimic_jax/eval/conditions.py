@@ -90,14 +90,19 @@ class Conditions:
                       tuple(self.labels[i] for i in index), self.seed, self.layout)
 
 
-def make(episodes: int, seed: int = 0, layout: str = "grid", grid: Grid = BOWL_GRID) -> Conditions:
-  """Conditions of episodes 0..episodes-1 (module docstring)."""
+def _episode_keys(episodes: int, seed: int, layout: str):
+  """(episodes,) keys of episodes 0..episodes-1 (fold_in of the seed), after checking the request."""
   if layout not in LAYOUTS:
     raise ValueError(f"layout {layout!r}: expected one of {LAYOUTS}")
   if episodes < 1:
     raise ValueError(f"episodes={episodes}: expected at least 1")
   base = jax.random.key(seed)
-  keys = jax.vmap(lambda i: jax.random.fold_in(base, i))(np.arange(episodes))
+  return jax.vmap(lambda i: jax.random.fold_in(base, i))(np.arange(episodes))
+
+
+def make(episodes: int, seed: int = 0, layout: str = "grid", grid: Grid = BOWL_GRID) -> Conditions:
+  """Conditions of episodes 0..episodes-1 (module docstring)."""
+  keys = _episode_keys(episodes, seed, layout)
   if layout == "random":
     return Conditions(keys, np.full((episodes, 2, 2), np.nan, np.float32),
                       ("random",) * episodes, seed, layout)
@@ -121,12 +126,7 @@ def laundry_label(c: int) -> str:
 def make_laundry(episodes: int, seed: int = 0, layout: str = "grid") -> Conditions:
   """Laundry conditions of episodes 0..episodes-1: "grid" puts episode i on LAUNDRY_LAYOUTS[i mod
   8] (N = 40 is 8 x 5), "random" draws the shirt's pose from the key. Layouts (N, 3)."""
-  if layout not in LAYOUTS:
-    raise ValueError(f"layout {layout!r}: expected one of {LAYOUTS}")
-  if episodes < 1:
-    raise ValueError(f"episodes={episodes}: expected at least 1")
-  base = jax.random.key(seed)
-  keys = jax.vmap(lambda i: jax.random.fold_in(base, i))(np.arange(episodes))
+  keys = _episode_keys(episodes, seed, layout)
   if layout == "random":
     return Conditions(keys, np.full((episodes, 3), np.nan, np.float32), ("random",) * episodes,
                       seed, layout)

@@ -28,7 +28,7 @@ from mujoco import mjx
 from egomimic_jax import geometry
 from egomimic_jax.sim import grocery_objects as go
 from egomimic_jax.sim import groceries_task, scene, variants
-from egomimic_jax.sim.env import SCENE_VARIANTS, BowlEnv
+from egomimic_jax.sim.env import SCENE_VARIANTS, BowlEnv, EnvConfig
 
 # Bag centers (world x, y), m: two rows of five between the arms. Every one keeps the handle within
 # the left arm's reach along its whole opening arc (from the bag's right edge to above its left
@@ -39,23 +39,15 @@ BAG_POSITIONS = np.array([(x, y) for x in (0.27, 0.35) for y in (-0.03, 0.0, 0.0
 
 
 @dataclasses.dataclass(frozen=True)
-class GroceriesConfig:
-  control_hz: float = 50.0
+class GroceriesConfig(EnvConfig):
+  """The bowl world's settings (rates, perturbations, colors, blow-up guard), with the packs'
+  area and the Groceries task in place of the bowl task's."""
   episode_s: float = 30.0
   # Packs' area (world frame) in front of the right arm, for the packs' centers.
   area_x: tuple[float, float] = (0.20, 0.42)
   area_y: tuple[float, float] = (-0.40, -0.19)
   min_separation: float = 0.11  # m between pack centers (a pack is 9 cm long)
-  base_perturb: float = 0.005
-  color_jitter: float = 0.08
-  home_noise: float = 0.03
-  max_qvel: float = 200.0
-  scene_variant: str = "default"
   task: groceries_task.GroceriesTaskConfig = groceries_task.GroceriesTaskConfig()
-
-  @property
-  def episode_steps(self) -> int:
-    return int(round(self.episode_s * self.control_hz))
 
 
 @struct.dataclass
