@@ -4,8 +4,9 @@
 # OUT_DIR; a separate one keeps OUT_DIR to the few files a result folder may hold).
 #   bash bench/gpu_suite.sh OUT_DIR 1   physics, renderer, train step, batched evaluation vs one env at a
 #                                       time (MuJoCo C + OpenGL: needs MUJOCO_GL=egl), robot collection
-#   bash bench/gpu_suite.sh OUT_DIR 2   simulated human, the dataset loader on a fresh collection (needs
-#                                       tensorflow-datasets), a sim-default co-training run
+#   bash bench/gpu_suite.sh OUT_DIR 2   physics of the Laundry and Groceries scenes, the dataset loader on
+#                                       a fresh collection (needs tensorflow-datasets and OpenCV), a
+#                                       sim-default co-training run
 set -uo pipefail
 out="${1:-bench_out}"
 part="${2:-1}"
@@ -31,13 +32,14 @@ case "$part" in
     run 60 collect_robot python3 -m experiments.collect --config=bowl.py --embodiment=robot --episodes=32 \
         --out=/tmp/bench_robot
     ;;
-  2)
-    run 90 human_quality python3 bench/expert_quality.py --embodiment hand --n 64 --out "$out/human_quality.json"
-    run 120 collect_small python3 -m experiments.collect --config=bowl.py --embodiment=robot \
+  2)  # the two bimanual scenes' physics, the loader on a fresh collection, a co-training run
+    run 110 physics_tasks python3 bench/bench_physics.py --scenes laundry,groceries --batches 1,1024,4096 \
+        --steps 20 --out "$out/physics_tasks.json"
+    run 100 collect_small python3 -m experiments.collect --config=bowl.py --embodiment=robot \
         --episodes=16 --config.collect.batch=16 --config.env.episode_s=10 --out=/tmp/bench_loader_raw
-    run 90 loader python3 bench/bench_loader.py --robot /tmp/bench_loader_raw --batch 64 --steps 30 \
+    run 80 loader python3 bench/bench_loader.py --robot /tmp/bench_loader_raw --batch 64 --steps 30 \
         --out "$out/loader.json"
-    run 240 cotrain python3 -m experiments.cotrain --config=bowl.py --workdir=/tmp/bench_cotrain \
+    run 250 cotrain python3 -m experiments.cotrain --config=bowl.py --workdir=/tmp/bench_cotrain \
         --config.train.steps=3000 --config.train.checkpoint_every=1000
     cp /tmp/bench_cotrain/metrics.jsonl "$out/cotrain_metrics.jsonl" 2>/dev/null || true
     ;;

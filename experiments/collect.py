@@ -25,11 +25,12 @@ from tqdm import tqdm
 from data_pipelines.aloha import hdf5_writer
 from egomimic_jax.sim import cameras as cam_lib
 from egomimic_jax.sim import env as env_lib
-from egomimic_jax.sim import garment, laundry_env, laundry_expert, objects, robot_expert, scene
+from egomimic_jax.sim import (garment, groceries_env, groceries_expert, laundry_env, laundry_expert,
+                              objects, robot_expert, scene)
 from experiments import config_loading
 
 _CONFIG = config_flags.DEFINE_config_file("config", None,
-                                          "Task config (bowl.py[:smoke], laundry.py[:smoke]).")
+                                          "Task config (bowl.py, laundry.py, groceries.py; [:smoke]).")
 _EMBODIMENT = flags.DEFINE_enum("embodiment", "robot", ["robot", "hand"], "Who demonstrates.")
 _EPISODES = flags.DEFINE_integer("episodes", 10, "Number of episodes (ids 0..N-1).")
 _OUT = flags.DEFINE_string("out", None, "Output folder.")
@@ -51,12 +52,16 @@ class RobotCollector:
           episode_s=cfg.env.episode_s, scene_variant=cfg.env.scene_variant,
           shirt_colors=cfg.env.get("shirt_colors", "train")))
       self.expert = laundry_expert.LaundryExpert(self.env)
+    elif cfg.task == "groceries":
+      self.env = groceries_env.make(groceries_env.GroceriesConfig(
+          episode_s=cfg.env.episode_s, scene_variant=cfg.env.scene_variant))
+      self.expert = groceries_expert.GroceriesExpert(self.env)
     elif cfg.task == "bowl":
       ecfg = env_lib.EnvConfig(episode_s=cfg.env.episode_s, scene_variant=cfg.env.scene_variant)
       self.env = env_lib.make(ecfg)
       self.expert = robot_expert.BowlExpert(self.env)
     else:
-      raise ValueError(f"config task {cfg.task!r}: expected 'bowl' or 'laundry'")
+      raise ValueError(f"config task {cfg.task!r}: expected 'bowl', 'laundry' or 'groceries'")
     self.rig = cam_lib.CameraRig.build(self.env.mj_model, tuple(cfg.collect.head_hw),
                                        tuple(cfg.collect.wrist_hw))
     self.chunk = int(cfg.collect.chunk_steps)
@@ -151,6 +156,9 @@ def _scene_info(env, s) -> dict:
   if isinstance(env, laundry_env.LaundryEnv):
     return dict(color=s.color, layout=s.layout, rgb=s.fields["geom_rgba"][:, env.panel_geom[0], :3],
                 mount=mount)
+  if isinstance(env, groceries_env.GroceriesEnv):
+    packs = jnp.stack([s.data.qpos[:, q:q + 7] for q in env.pack_qadr], axis=1)
+    return dict(bag_xy=s.bag_xy, packs=packs, mount=mount)
   return dict(toy=s.toy, bowl=s.bowl, bowl_pose=s.data.qpos[:, env.bowl_qadr:env.bowl_qadr + 7],
               toy_pose=s.data.qpos[:, env.toy_qadr:env.toy_qadr + 7], mount=mount)
 
@@ -163,6 +171,14 @@ def _episode_meta(env, s, x, b, info) -> dict:
                            shirt_color=int(info["color"][b]), shirt_rgb=info["rgb"][b].tolist(),
                            shirt_layout=info["layout"][b].tolist(), panels=list(garment.PANELS),
                            mount_pos=info["mount"][b].tolist()))
+  if isinstance(env, groceries_env.GroceriesEnv):
+    bag_xy = info["bag_xy"][b]
+    at = np.flatnonzero(np.all(np.abs(groceries_env.BAG_POSITIONS - bag_xy) < 1e-6, axis=1))
+    return dict(opened=bool(s.task.opened[b]), packed=s.task.packed[b].tolist(),
+                expert_repicks=int(x.repicks[b]), expert_regrasps=int(x.regrasps[b]),
+                scene=dict(variant=env.cfg.scene_variant, bag_xy=bag_xy.tolist(),
+                           bag_position=int(at[0]) if at.size else -1,
+                           pack_poses=info["packs"][b].tolist(), mount_pos=info["mount"][b].tolist()))
   return dict(n_filled=int(s.task.n_filled[b]), n_emptied=int(s.task.n_emptied[b]),
               expert_cycles=int(x.cycles[b]),
               scene=dict(variant=env.cfg.scene_variant,

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from experiments import collect, config_loading
-from experiments.configs import bowl
+from experiments.configs import bowl, groceries, laundry
 
 
 @pytest.fixture(scope="module")
@@ -75,3 +75,26 @@ def test_config_names_resolve():
   assert path.endswith("experiments/configs/bowl.py:smoke")
   with pytest.raises(SystemExit, match="no such file"):
     config_loading.resolve("nope.py")
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("task", ["laundry", "groceries"])
+def test_bimanual_task_episodes_carry_their_scene(task, tmp_path):
+  """Laundry and Groceries collections write the same ALOHA layout, with the task's own scene
+  facts (shirt color and layout; bag position and pack poses) and collection time."""
+  cfg = {"laundry": laundry, "groceries": groceries}[task].get_config("smoke")
+  cfg.env.episode_s = 0.2
+  cfg.collect.update(chunk_steps=10, batch=1, head_hw=(12, 16), wrist_hw=(8, 10))
+  collect.RobotCollector(cfg).collect([4], tmp_path, seed=0)
+  with h5py.File(tmp_path / "episode_000004.hdf5") as f:
+    assert f["/action"].shape == (10, 14)
+    assert f["/observations/images/cam_high"][:].std() > 0
+    assert f.attrs["task"] == task
+    assert f.attrs["collection_time_s"] == pytest.approx(
+        cfg.env.episode_s + cfg.collect.reset_overhead_s)
+    scene = json.loads(f.attrs["scene"])
+  if task == "laundry":
+    assert {"shirt_color", "shirt_rgb", "shirt_layout", "panels"} <= set(scene)
+  else:
+    assert 0 <= scene["bag_position"] < 10
+    assert np.array(scene["pack_poses"]).shape == (3, 7)
