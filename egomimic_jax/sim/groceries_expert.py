@@ -14,10 +14,14 @@ inside the pinch), and hold it open for the rest of the episode. A flap that sli
 hand (lift below `regrasp_angle` after the swing) is grasped again.
 
 Right arm, for each pack not yet in the bag (lowest index first): above the pack, down, close
-across the pack's short side, lift (a pack that did not come up is approached again), carry above
-the bag with the pack turned long side along the hinge (so it clears the open flap above the
-opening), wait there until the flap is open, lower to just above the walls, release, back up.
-When every pack is in, the arm rests where it is.
+across the pack's short side, lift (a pack that did not come up is approached again), carry it,
+turned long side along the hinge (so it clears the open flap above the opening), to a waiting spot
+beside the bag's right wall, outside the arc the flap and the left hand sweep while the bag opens
+(held above the opening, the pack was knocked out of the hand by the rising flap), wait there
+until the flap is open, move over the opening, lower to just above the walls, release, back up.
+With the flap already open, the carry goes straight over the opening.
+When every pack is in (or lies over the opening, propped up: the arm does not reach into the bag
+for it), the arm rests where it is.
 
 Demos differ through timing jitter (each phase's duration scaled by U(1 - j, 1 + j)), approach
 noise on waypoints (the drop spot, the grasps) and the per-episode scene.
@@ -54,7 +58,8 @@ RIGHT_PHASES = (
     ("pack_descend", 0.5, OPEN),
     ("pack_close", 0.4, CLOSED),
     ("pack_lift", 0.5, CLOSED),
-    ("bag_above", 1.1, CLOSED),
+    ("bag_wait", 1.0, CLOSED),
+    ("bag_above", 0.6, CLOSED),
     ("bag_lower", 0.4, CLOSED),
     ("pack_release", 0.3, OPEN),
     ("bag_retreat", 0.4, OPEN),
@@ -95,6 +100,8 @@ class GroceriesExpertConfig:
   carry_z: float = 0.20  # TCP height carrying a pack
   drop_z: float = 0.035  # TCP above the walls' top when releasing
   drop_dy: float = -0.012  # drop spot from the bag's center along y (away from the open flap)
+  wait_dy: float = -0.14  # waiting spot from the bag's center along y: past the right wall, where
+  # the flap's free edge and the handle start (they swing toward +y)
   pack_grasp_dz: float = 0.007  # TCP above the pack's center when closing
   handle_depth: float = 0.008  # m the TCP goes past the bar's axis along the approach (the bar
   # then sits 18 mm from the fingertips, not at their edge)
@@ -280,17 +287,26 @@ class GroceriesExpert:
       # Closing along y puts the pack's long side along x, parallel to the flap's hinge.
       return p, self._down(p, Y_AXIS, shoulder, tr.R1)
 
+    def bag_wait():
+      p = jnp.r_[bag[:2] + jnp.array([0.0, cfg.wait_dy]), cfg.carry_z]
+      return p, self._down(p, Y_AXIS, shoulder, tr.R1)
+
     def bag_lower():
       return tr.p1.at[2].set(bag[2] + go.BAG.height + cfg.drop_z), keep
 
     table = dict(pack_above=pack_above, pack_descend=pack_descend, pack_close=hold,
-                 pack_lift=lift, bag_above=bag_above, bag_lower=bag_lower, pack_release=hold,
+                 pack_lift=lift, bag_wait=bag_wait, bag_above=bag_above, bag_lower=bag_lower, pack_release=hold,
                  bag_retreat=lift, rest=hold)
     return jax.lax.switch(phase, [table[n] for n, _, _ in RIGHT_PHASES])
 
-  def _packs_in(self, es):
+  def _packs_done(self, es):
+    """(N_PACKS,) bool: packs the right arm leaves alone: inside the bag, or above its opening
+    (one propped up on another pack or on the open flap; reaching in for it drives the fingers
+    into the bag's walls and flap)."""
     d = es.data
-    return groceries_task.pack_in_bag(d.xpos[self.env.pack_body], d.xpos[self.env.bag_body])
+    p = d.xpos[self.env.pack_body] - d.xpos[self.env.bag_body]
+    over = (jnp.abs(p[:, 0]) < go.BAG.outer_x) & (jnp.abs(p[:, 1]) < go.BAG.outer_y)
+    return groceries_task.pack_in_bag(d.xpos[self.env.pack_body], d.xpos[self.env.bag_body]) | over
 
   # ---- public API ------------------------------------------------------------------------------
   def init(self, es: genv.GroceriesState, rng) -> GroceriesExpertState:
@@ -314,9 +330,9 @@ class GroceriesExpert:
                                     x.flap0))
       p, Rs = self._left_wp(x, es, phase, k_wp)
     else:
-      # The right arm's next pack: the first one not in the bag.
-      packs_in = self._packs_in(es)
-      first_out = jnp.argmin(jnp.where(packs_in, 99, jnp.arange(go.N_PACKS))).astype(jnp.int32)
+      # The right arm's next pack: the first one not in (or over) the bag.
+      done = self._packs_done(es)
+      first_out = jnp.argmin(jnp.where(done, 99, jnp.arange(go.N_PACKS))).astype(jnp.int32)
       x = x.replace(pack=jnp.where(phase == RIGHT["pack_above"], first_out, x.pack))
       p, Rs = self._right_wp(x, es, phase, k_wp)
     tr, ok = self._begin(getattr(x, arm), arm, es.t, phase, p, Rs, self._T_base(es, arm), k_t)
@@ -362,14 +378,21 @@ class GroceriesExpert:
     tcp = d.site_xpos[env.tcp_site["right"]]
     missed = (right.phase == RIGHT["pack_lift"]) & (d.xpos[body][2] < go.PACK.rest_z + 0.03)
     # A pack that slipped out on the way is picked again from where it fell.
-    lost = (right.phase == RIGHT["bag_above"]) & (jnp.linalg.norm(d.xpos[body] - tcp) > 0.05)
+    carrying = (right.phase == RIGHT["bag_wait"]) | (right.phase == RIGHT["bag_above"])
+    lost = carrying & (jnp.linalg.norm(d.xpos[body] - tcp) > 0.05)
     missed = missed | lost
-    wait = (right.phase == RIGHT["bag_above"]) & (flap < cfg.gate_angle) & ~lost
+    wait = (right.phase == RIGHT["bag_wait"]) & (flap < cfg.gate_angle) & ~lost
     nxt_r = right.phase + 1
+    # Into an already open bag, straight over the opening.
+    nxt_r = jnp.where((right.phase == RIGHT["pack_lift"]) & (flap >= cfg.gate_angle),
+                      RIGHT["bag_above"], nxt_r)
+    # A flap that fell shut again (the handle slipped): back to the waiting spot.
+    nxt_r = jnp.where((right.phase == RIGHT["bag_above"]) & (flap < cfg.gate_angle) & ~lost,
+                      RIGHT["bag_wait"], nxt_r)
     nxt_r = jnp.where(missed, RIGHT["pack_above"], nxt_r)
     nxt_r = jnp.where(wait, right.phase, nxt_r)
     after_drop = right.phase == RIGHT["bag_retreat"]
-    all_in = jnp.all(self._packs_in(es))
+    all_in = jnp.all(self._packs_done(es))
     nxt_r = jnp.where(after_drop, jnp.where(all_in, RIGHT["rest"], RIGHT["pack_above"]), nxt_r)
     nxt_r = jnp.where(right.phase == RIGHT["rest"], RIGHT["rest"], nxt_r)
     x_r = self._next(x, es1, "right", nxt_r)
