@@ -89,14 +89,16 @@ def test_timing_checks_name_the_field():
 # ---- reports ------------------------------------------------------------------------------------
 
 def _results(name, method, points, blowup=None, labels=None):
+  """Bowl episodes: the toy was put in on every odd point, the bowl emptied on every even one."""
   n = len(points)
   points = np.asarray(points)
+  metrics = dict(success=points >= 2, filled=points >= 1, emptied=points >= 2,
+                 n_filled=(points + 1) // 2, n_emptied=points // 2)
   return rollout.PolicyResults(
       name=name, meta=dict(method=method), spec=policies.PolicySpec(kind="replay"),
-      points=points, n_filled=(points + 1) // 2, n_emptied=points // 2,
-      blowup=np.zeros(n, bool) if blowup is None else np.asarray(blowup),
-      toy_pos=np.zeros((n, 3)), bowl_pos=np.zeros((n, 3)), qpos=np.zeros((n, 14)),
-      labels=tuple(labels or ["a", "b", "c"] * (n // 3)), videos=[])
+      points=points, blowup=np.zeros(n, bool) if blowup is None else np.asarray(blowup),
+      qpos=np.zeros((n, 14)), labels=tuple(labels or ["a", "b", "c"] * (n // 3)), videos=[],
+      task="bowl", metrics=metrics)
 
 
 def test_summary_counts_blowups_as_failures():

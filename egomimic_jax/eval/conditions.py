@@ -1,11 +1,17 @@
 """Evaluation conditions: which scene each evaluated episode starts from.
 
-The paper evaluates the bowl task on 9 combinations of bowl and toy positions, 5 rollouts each (45).
-Here a condition is one episode's reset: an rng key (templates, colors, yaws, light, mount, arm
-noise) and a layout, the bowl's and the toy's table positions (env.reset's `layout`):
+The paper evaluates each task on a few fixed object placements, 5 rollouts each. Here a condition
+is one episode's reset: an rng key (templates, colors, yaws, light, mount, arm noise) and a layout,
+the placement the task's `reset(rng, layout)` takes:
 
-  grid    episode i stands on cell i mod 9 of BOWL_GRID (3 bowl spots x 3 toy spots), so N = 45
-          episodes are the paper's 9 x 5; its rng key still varies everything else
+  bowl       `make`: the bowl's and the toy's table positions (2, 2), a 3 x 3 grid (45 = 9 x 5)
+  laundry    `make_laundry`: the shirt's (x, y, yaw) (3,), 8 poses (40 = 8 x 5)
+  groceries  `make_groceries`: the bag's (x, y) (2,), its 10 positions (50 = 10 x 5)
+
+For every task the layout argument is one of
+
+  grid    episode i stands on placement i mod C of the task's C placements (the bowl: BOWL_GRID's
+          3 bowl spots x 3 toy spots); its rng key still varies everything else
   random  the layout is drawn from the key, as in data collection
 
 Every policy of one evaluation sees the same conditions (a paired comparison: differences between
@@ -22,7 +28,7 @@ import jax
 import numpy as np
 
 from egomimic_jax.sim import env as env_lib
-from egomimic_jax.sim import objects
+from egomimic_jax.sim import groceries_env, objects
 
 # World (x, y) m of the table spots. Bowls stand in front of the right arm's shoulder
 # (-0.02, -0.22), toys toward the middle of the table; every bowl spot is far enough from every
@@ -72,9 +78,11 @@ def check_grid(grid: Grid, cfg: env_lib.EnvConfig = env_lib.EnvConfig()) -> None
 
 @dataclasses.dataclass(frozen=True)
 class Conditions:
-  """N episodes' starts. keys (N,) rng keys; layouts (N, 2, 2) float32 bowl, toy (x, y) world m
-  (NaN: drawn from the key); labels (N,) the condition each episode belongs to ("bowl0-toy2", or
-  "random"), the unit of the per-condition breakdown; seed, layout: how they were made."""
+  """N episodes' starts. keys (N,) rng keys; layouts (N, ...) float32 the task's placement (bowl
+  (N, 2, 2) bowl, toy (x, y); laundry (N, 3) shirt x, y, yaw; groceries (N, 2) bag x, y; world m,
+  rad; NaN: drawn from the key); labels (N,) the condition each episode belongs to ("bowl0-toy2",
+  "bag3-x0.27-y+0.06", or "random"), the unit of the per-condition breakdown; seed, layout: how
+  they were made."""
   keys: jax.Array
   layouts: np.ndarray
   labels: tuple
@@ -133,3 +141,51 @@ def make_laundry(episodes: int, seed: int = 0, layout: str = "grid") -> Conditio
   cells = np.arange(episodes) % len(LAUNDRY_LAYOUTS)
   return Conditions(keys, LAUNDRY_LAYOUTS[cells], tuple(laundry_label(c) for c in cells), seed,
                     layout)
+
+
+# Groceries: the paper evaluates with the bag at 10 positions. A layout is the bag's world (x, y)
+# (groceries_env.reset's `layout`; NaN: drawn among the positions from the key).
+GROCERIES_LAYOUTS = groceries_env.BAG_POSITIONS
+
+
+def groceries_label(c: int) -> str:
+  x, y = GROCERIES_LAYOUTS[c]
+  return f"bag{c}-x{x:.2f}-y{y:+.2f}"
+
+
+def make_groceries(episodes: int, seed: int = 0, layout: str = "grid") -> Conditions:
+  """Groceries conditions of episodes 0..episodes-1: "grid" puts episode i's bag on
+  BAG_POSITIONS[i mod 10] (N = 50 is 10 x 5), "random" draws the position from the key (the
+  packs' placement always comes from the key). Layouts (N, 2)."""
+  keys = _episode_keys(episodes, seed, layout)
+  if layout == "random":
+    return Conditions(keys, np.full((episodes, 2), np.nan, np.float32), ("random",) * episodes,
+                      seed, layout)
+  cells = np.arange(episodes) % len(GROCERIES_LAYOUTS)
+  return Conditions(keys, GROCERIES_LAYOUTS[cells], tuple(groceries_label(c) for c in cells), seed,
+                    layout)
+
+
+MAKERS = {"bowl": make, "laundry": make_laundry, "groceries": make_groceries}
+PLACEMENTS = {"bowl": len(BOWL_GRID.cells), "laundry": len(LAUNDRY_LAYOUTS),
+              "groceries": len(GROCERIES_LAYOUTS)}
+ROLLOUTS_PER_PLACEMENT = 5  # the paper's
+
+
+def default_episodes(task: str) -> int:
+  """The paper's protocol: 5 rollouts on each placement (bowl 45, laundry 40, groceries 50)."""
+  return ROLLOUTS_PER_PLACEMENT * PLACEMENTS[_task(task)]
+
+
+def for_task(task: str, episodes: int | None = None, seed: int = 0,
+             layout: str = "grid") -> Conditions:
+  """The task's conditions (`make`, `make_laundry` or `make_groceries`); episodes None: the
+  paper's protocol (`default_episodes`)."""
+  episodes = default_episodes(task) if episodes is None else episodes
+  return MAKERS[_task(task)](episodes, seed, layout)
+
+
+def _task(task: str) -> str:
+  if task not in MAKERS:
+    raise ValueError(f"task {task!r}: expected one of {tuple(MAKERS)}")
+  return task

@@ -1,5 +1,6 @@
 """The scripted teleoperator as a policy, closed loop and replayed: a check of the rollout, and an
-upper bound for the results tables.
+upper bound for the results tables. Any task: the env config picks the world and its teleoperator
+(sim/worlds.py: BowlExpert, LaundryExpert, GroceriesExpert).
 
   expert = expert_policy(len(conds), env_cfg.episode_steps)   # acts every control step
   (r,), _ = rollout.evaluate(env_cfg, [expert], conds)        # r.actions: what it executed
@@ -38,8 +39,9 @@ def replay_policy(actions, name: str = "replay", chunk: int = schema.CHUNK,
 
 
 def expert_policy(episodes: int, steps: int, name: str = "expert") -> policies.Policy:
-  """The scripted teleoperator (sim/robot_expert.py) acting every control step; `episodes` and
-  `steps` size its (unused) stream so it stacks with replays of the same evaluation."""
+  """The scripted teleoperator of the evaluated task (sim/worlds.make_expert) acting every control
+  step; `episodes` and `steps` size its (unused) stream so it stacks with replays of the same
+  evaluation."""
   return replay_policy(np.zeros((episodes, steps, schema.JOINT_DIM), np.float32), name,
                        closed_loop=True)
 

@@ -1,5 +1,9 @@
 """Policy-in-the-loop rollouts: E environments for each of P policies of one spec, one program.
 
+Any of the three task worlds (sim/worlds.py: the env config's type picks bowl, laundry or
+groceries); the task's per-episode metrics are read from its state inside the program at the end
+(eval/tasks.py).
+
 Receding horizon, as the paper deploys the policy: every `infer_every_s` (1 s) the cameras are
 rendered at the policy's image sizes, its visual mode is drawn, proprio is normalized with the
 policy's own statistics, and the policy predicts a joint chunk (4 s at 25 Hz for chunk 100);
@@ -33,7 +37,7 @@ import dataclasses
 import functools
 import math
 import time
-from typing import Callable
+from typing import Any, Callable
 
 import jax
 import jax.numpy as jnp
@@ -42,10 +46,10 @@ from flax import struct
 from jax.sharding import NamedSharding, PartitionSpec as P
 
 from egomimic_jax.eval import conditions as cond_lib
-from egomimic_jax.eval import observation, policies
+from egomimic_jax.eval import observation, policies, tasks
 from egomimic_jax.sim import cameras
 from egomimic_jax.sim import env as env_lib
-from egomimic_jax.sim import robot_expert
+from egomimic_jax.sim import worlds
 from egomimic_jax.train import sharding
 
 
@@ -143,16 +147,16 @@ def buffered_action(chunks, t0, valid, t, offsets, execute_steps: int, ensemble:
 
 @struct.dataclass
 class Carry:
-  """state (P, E) EnvState; chunks (P, E, K, C, 14) the last K predictions, oldest first;
-  t0 (P, E, K) int32 control step each was predicted at; valid (P, E, K) bool; episode (E,) int32
-  the index of each environment's condition; expert (P, E) ExpertState of the scripted
-  teleoperator (replay programs only, else None)."""
-  state: env_lib.EnvState
+  """state (P, E) the task's env state; chunks (P, E, K, C, 14) the last K predictions, oldest
+  first; t0 (P, E, K) int32 control step each was predicted at; valid (P, E, K) bool; episode (E,)
+  int32 the index of each environment's condition; expert (P, E) the scripted teleoperator's state
+  (replay programs only, else None)."""
+  state: Any
   chunks: jax.Array
   t0: jax.Array
   valid: jax.Array
   episode: jax.Array
-  expert: robot_expert.ExpertState | None = None
+  expert: Any = None
 
 
 class Program:
@@ -172,7 +176,7 @@ class Program:
     self.timing = timing(rcfg, env.cfg, spec.chunk)
     self.offsets = policies.chunk_offsets(spec.chunk)
     self.sensors = observation.Sensors(env, spec)
-    self.expert = robot_expert.BowlExpert(env) if spec.kind == "replay" else None
+    self.expert = worlds.make_expert(env) if spec.kind == "replay" else None
     self.video_rig = (cameras.CameraRig.build(env.mj_model, rcfg.video_hw, (8, 8))
                       if rcfg.video_episodes else None)
     self.reset = reset_fn(env.cfg, self.mesh)
@@ -262,18 +266,16 @@ class Program:
     return jax.lax.scan(period, carry, None, length=tm.segment_infers)
 
   def _metrics(self, carry: Carry) -> dict:
-    s, e = carry.state, self.env
-    return dict(points=s.task.points, n_filled=s.task.n_filled, n_emptied=s.task.n_emptied,
-                blowup=s.blowup, t=s.t, toy_pos=s.data.xpos[..., e.toy_body, :],
-                bowl_pos=s.data.xpos[..., e.bowl_body, :], qpos=s.data.qpos[..., e.qadr14])
+    """(P, E) per-episode metrics of the task (tasks.final_metrics)."""
+    return tasks.final_metrics(self.env, carry.state)
 
 
 @functools.lru_cache(maxsize=16)
 def reset_fn(env_cfg: env_lib.EnvConfig, mesh):
-  """jit(vmap(env.reset)) over (keys (E,), layouts (E, 2, 2)), E on the mesh's data axis. Keyed on
-  the env config without its episode length, which resets do not read, so programs of different
-  episode lengths (and the expert's rollouts, eval/replay.py) share one compilation."""
-  env = env_lib.make(dataclasses.replace(env_cfg, episode_s=env_lib.EnvConfig.episode_s))
+  """jit(vmap(env.reset)) over (keys (E,), layouts (E, ...) the task's), E on the mesh's data
+  axis. Keyed on the env config without its episode length, which resets do not read, so programs
+  of different episode lengths (and the expert's rollouts, eval/replay.py) share one compilation."""
+  env = worlds.make(dataclasses.replace(env_cfg, episode_s=type(env_cfg).episode_s))
   data = NamedSharding(mesh, P(sharding.DATA_AXIS))
   return jax.jit(jax.vmap(env.reset), in_shardings=(data, data))
 
@@ -286,25 +288,24 @@ def program(env: env_lib.BowlEnv, spec: policies.PolicySpec, rcfg: RolloutConfig
 
 @dataclasses.dataclass
 class PolicyResults:
-  """One policy's episodes, in condition order. points, n_filled, n_emptied (N,) int; blowup (N,)
-  bool; toy_pos, bowl_pos (N, 3) final world positions; qpos (N, 14) final joints; actions
-  (N, T, 14) every executed target (replay programs only, else None); labels (N,) conditions;
-  videos: per
-  recorded episode dict(episode, frames (F, h, w, 3) uint8, frame_points (F,), frame_t (F,),
-  chunks (I, C, 14), infer_t (I,), inputs (I, H, W, 3) uint8 or None)."""
+  """One policy's episodes of one task, in condition order. points (N,) int; blowup (N,) bool;
+  qpos (N, 14) final joints; labels (N,) conditions; videos: per recorded episode dict(episode,
+  frames (F, h, w, 3) uint8, frame_points (F,), frame_t (F,), chunks (I, C, 14), infer_t (I,),
+  inputs (I, H, W, 3) uint8 or None); actions (N, T, 14) every executed target (replay programs
+  only, else None); task: "bowl", "laundry" or "groceries"; metrics: the task's other per-episode
+  arrays (N, ...) of tasks.final_metrics (success, its flags and counts, and extras such as the
+  bowl's final toy_pos, laundry's stage_t). Raw: reports apply the blow-up rule."""
   name: str
   meta: dict
   spec: policies.PolicySpec
   points: np.ndarray
-  n_filled: np.ndarray
-  n_emptied: np.ndarray
   blowup: np.ndarray
-  toy_pos: np.ndarray
-  bowl_pos: np.ndarray
   qpos: np.ndarray
   labels: tuple
   videos: list
   actions: np.ndarray | None = None
+  task: str = "bowl"
+  metrics: dict = dataclasses.field(default_factory=dict)
 
 
 def _pad(n: int, multiple: int) -> int:
@@ -333,7 +334,8 @@ def evaluate(env_cfg: env_lib.EnvConfig, pols: list, conds: cond_lib.Conditions,
   multiple of the device count). progress(k) is called with episodes finished (fractional).
   Timing: wall_s, per group compile-inclusive seconds, robot_s (simulated policy-seconds).
   """
-  env = env_lib.make(env_cfg)
+  env = worlds.make(env_cfg)
+  task = worlds.task_of(env_cfg)
   N = len(conds)
   if rcfg.video_episodes > N:
     rcfg = dataclasses.replace(rcfg, video_episodes=N)
@@ -345,8 +347,7 @@ def evaluate(env_cfg: env_lib.EnvConfig, pols: list, conds: cond_lib.Conditions,
     params = policies.stack([pols[i].params for i in idx])
     B = _pad(min(batch_envs or N, N), prog.devices)
     V = rcfg.video_episodes
-    acc = {k: [] for k in ("points", "n_filled", "n_emptied", "blowup", "toy_pos", "bowl_pos",
-                           "qpos")}
+    acc: dict = {}
     videos = [[] for _ in idx]
     actions = []  # per dispatch: (P, B_real, T, 14), replay programs only
     t_group = time.perf_counter()
@@ -368,8 +369,9 @@ def evaluate(env_cfg: env_lib.EnvConfig, pols: list, conds: cond_lib.Conditions,
         if progress is not None:
           progress(len(idx) * int(real.sum()) / prog.timing.segments)
       m = jax.device_get(prog.metrics(carry))
-      for k in acc:
-        acc[k].append(np.asarray(m[k])[:, real])
+      for k, v in m.items():
+        if k != "t":
+          acc.setdefault(k, []).append(np.asarray(v)[:, real])
       if acts:
         actions.append(np.concatenate(acts).transpose(1, 2, 0, 3)[:, real])
       if recs:
@@ -381,10 +383,11 @@ def evaluate(env_cfg: env_lib.EnvConfig, pols: list, conds: cond_lib.Conditions,
                                envs_per_dispatch=B, devices=prog.devices, wall_s=seconds))
     for j, i in enumerate(idx):
       cat = {k: np.concatenate([a[j] for a in v]) for k, v in acc.items()}
+      top = {k: cat.pop(k) for k in ("points", "blowup", "qpos")}
       out[i] = PolicyResults(name=pols[i].name, meta=pols[i].meta, spec=spec, labels=conds.labels,
                              videos=videos[j],
                              actions=np.concatenate([a[j] for a in actions]) if actions else None,
-                             **cat)
+                             task=task, metrics=cat, **top)
   info["wall_s"] = time.perf_counter() - t_all
   info["robot_s"] = len(pols) * N * env_cfg.episode_s
   return out, info

@@ -53,7 +53,7 @@ class GroceriesConfig(EnvConfig):
 @struct.dataclass
 class GroceriesState:
   data: mjx.Data
-  fields: dict  # per-environment model fields: body_pos (bag, mounts), geom_rgba
+  fields: dict  # per-environment model fields: body_pos (bag, mounts), geom_rgba, geom_size
   light: dict
   bag_xy: jax.Array  # (2,) world
   task: groceries_task.GroceriesTaskState
@@ -158,7 +158,9 @@ class GroceriesEnv(BowlEnv):
       qpos = qpos.at[self.pack_qadr[i]:self.pack_qadr[i] + 7].set(
           jnp.r_[pack_xy[i], go.PACK.rest_z + 1e-3, jnp.cos(y / 2), 0.0, 0.0, jnp.sin(y / 2)])
     qpos = qpos.at[self.flap_qadr].set(0.0)
-    fields = dict(geom_rgba=jnp.clip(rgba, 0.0, 1.0))
+    # geom_size is fixed; it travels in the fields because the renderer reads it from them.
+    fields = dict(geom_rgba=jnp.clip(rgba, 0.0, 1.0),
+                  geom_size=jnp.asarray(m.geom_size, jnp.float32))
     fields, qpos, ctrl, data = self._reset_arms(ks[3], ks[8], fields, qpos, body_pos=body_pos)
     return GroceriesState(data=data, fields=fields, light=light, bag_xy=bag_xy,
                           task=groceries_task.GroceriesTaskState.initial(),
