@@ -36,6 +36,12 @@ from egomimic_jax.data.normalization import StatsAccumulator
 
 DEFAULT_VAL_FRACTION = 0.1
 SPLITS = ("train", "validation")
+# The tasks, one builder config each in both datasets: name -> description.
+TASKS = {
+    "bowl": "Continuous Object-in-Bowl: put the toy in the bowl, pour it out, repeat.",
+    "laundry": "Laundry: fold a t-shirt (right sleeve, left sleeve, then in half).",
+    "groceries": "Groceries: open the bag by its handle and pack three chip packs into it.",
+}
 
 
 def episode_id(path) -> int:

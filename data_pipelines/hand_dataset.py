@@ -1,7 +1,8 @@
 """TFDS builder of the human (hand) embodiment's episodes (DESIGN.md 3.2): `hand_dataset/<task>`.
 
-One builder config per task (bowl now). Input, given as TFDS's manual_dir: a folder of Aria
-recordings in the layout data_pipelines/aria/recording.py reads (what `write_mps_recording` writes):
+One builder config per task (bowl, laundry, groceries: episode_dataset.TASKS). Input, given as
+TFDS's manual_dir: a folder of Aria recordings in the layout data_pipelines/aria/recording.py reads
+(what `write_mps_recording` writes):
 
   <root>/<name>.mp4, <name>_rgb_timestamps.csv   RGB video and per-frame device times (or <name>.vrs)
   <root>/<name>_device_calibration.json          camera-rgb calibration (or slam/online_calibration)
@@ -69,7 +70,7 @@ from data_pipelines import hand_frames
 from data_pipelines.aria import rotations, time_alignment, undistort
 from data_pipelines.aria.atomic_file import write_text_atomic
 from data_pipelines.aria.recording import load_mps_recording
-from data_pipelines.episode_dataset import (EpisodeBuilder, EpisodeRecords, episode_id,
+from data_pipelines.episode_dataset import (TASKS, EpisodeBuilder, EpisodeRecords, episode_id,
                                             overlay_features, stored_bytes, zlib_image)
 from data_pipelines.errors import RecordingError
 from egomimic_jax.data import chunking, schema
@@ -203,8 +204,7 @@ class HandDataset(EpisodeBuilder):
   VERSION = tfds.core.Version("1.0.0")
   RELEASE_NOTES = {"1.0.0": "Per-frame records: undistorted zlib images, hand masks and lines, "
                             "camera-frame 1 s chunks."}
-  BUILDER_CONFIGS = [HandConfig(name="bowl", task="bowl",
-                                description="Bowl task: put the toy in the bowl and pour it out.")]
+  BUILDER_CONFIGS = [HandConfig(name=t, task=t, description=d) for t, d in TASKS.items()]
   MANUAL_DOWNLOAD_INSTRUCTIONS = (
       "manual_dir: a folder of Aria recordings in the MPS layout (<name>.mp4, "
       "<name>_rgb_timestamps.csv, <name>_device_calibration.json, mps_<name>_vrs/), e.g. what "

@@ -1,9 +1,11 @@
 """TFDS builder of the robot embodiment's episodes (DESIGN.md 3.2): `robot_dataset/<task>`.
 
-One builder config per task (bowl now; laundry and groceries add a config each). Input: a
-collection folder of ALOHA HDF5 episodes (data_pipelines/aloha) and its `calibration.json`,
-given as TFDS's manual_dir. Output: array_record files, readable with `tfds.data_source` or
-`tfds.builder_from_directory(...).as_data_source(split)` without TensorFlow.
+One builder config per task (bowl, laundry, groceries: episode_dataset.TASKS); an episode whose
+`task` attribute names another task is skipped with the error in the build report. The records are
+the same for every task: what a task changes is the scene the images show and what the arms do.
+Input: a collection folder of ALOHA HDF5 episodes (data_pipelines/aloha) and its
+`calibration.json`, given as TFDS's manual_dir. Output: array_record files, readable with
+`tfds.data_source` or `tfds.builder_from_directory(...).as_data_source(split)` without TensorFlow.
 
 Layout: one record per observation step, every feature a flat `Tensor`:
 
@@ -61,6 +63,7 @@ from data_pipelines.aloha.rig_calibration import RigCalibration, read_rig_calibr
 # split_of stays importable from here: the split of a robot episode file is asked for by name.
 from data_pipelines.episode_dataset import (EpisodeBuilder, EpisodeRecords, episode_id, split_of,  # noqa: F401
                                             overlay_features, stored_bytes, zlib_image)
+from data_pipelines.episode_dataset import TASKS
 from data_pipelines.errors import RecordingError
 from egomimic_jax.data import chunking, schema
 
@@ -176,8 +179,7 @@ class RobotDataset(EpisodeBuilder):
       "1.1.0": "masks/head (zlib uint8 0/1 kinematic arm mask), line/head and line/valid (the "
                "overlay line per arm) for the visual modes; the loader draws them.",
   }
-  BUILDER_CONFIGS = [RobotConfig(name="bowl", task="bowl",
-                                 description="Bowl task: put the toy in the bowl and pour it out.")]
+  BUILDER_CONFIGS = [RobotConfig(name=t, task=t, description=d) for t, d in TASKS.items()]
   MANUAL_DOWNLOAD_INSTRUCTIONS = (
       "manual_dir: a robot collection folder (ALOHA *.hdf5 episodes and calibration.json), e.g. "
       "what experiments.collect writes.")

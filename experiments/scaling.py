@@ -11,7 +11,9 @@ are taken in name order until the hours are reached. Runs:
   EgoMimic on robot_hours of robot data + h of human data, each h in human_hours
                                                                          (h = 0: EgoMimic w/o human)
 so "EgoMimic 2 h robot + 1 h human vs ACT 3 h robot" is the paper's comparison and the EgoMimic
-runs give points as a function of human hours at fixed robot hours.
+runs give points as a function of human hours at fixed robot hours. The config's task (bowl,
+laundry, groceries) names the datasets built and the evaluation run (its env settings, the paper's
+5 episodes per placement unless --episodes, the config's episode length unless --episode_s).
 
 Layout under --out, each step skipped on a rerun when its output is complete:
   raw/robot_<h>h, raw/human_<h>h   symlinked subsets of the raw folders
@@ -36,7 +38,8 @@ from experiments import config_loading
 
 def define_flags() -> None:
   """The command line's flags (only when run as a script)."""
-  config_flags.DEFINE_config_file("config", None, "Task config (bowl.py[:smoke]).")
+  config_flags.DEFINE_config_file("config", None,
+                                  "Task config (bowl.py, laundry.py, groceries.py[:smoke]).")
   flags.DEFINE_string("robot_raw", None, "Robot collection folder (experiments.collect).")
   flags.DEFINE_string("hand_raw", None, "Human recordings folder (collect --embodiment=hand).")
   flags.DEFINE_float("robot_hours", 2.0, "Robot hours of every EgoMimic run.")
@@ -44,8 +47,9 @@ def define_flags() -> None:
   flags.DEFINE_list("human_hours", ["0", "0.5", "1"], "Human hours of the curve.")
   flags.DEFINE_list("seeds", ["0"], "Training seeds.")
   flags.DEFINE_enum("scene", "default", ["default", "new"], "Evaluation scene.")
-  flags.DEFINE_integer("episodes", 45, "Evaluation episodes per policy.")
-  flags.DEFINE_float("episode_s", 40.0, "Evaluation episode length (s).")
+  flags.DEFINE_integer("episodes", None, "Evaluation episodes per policy (default: 5 per "
+                       "placement of the task).")
+  flags.DEFINE_float("episode_s", None, "Evaluation episode length (s; default: the config's).")
   flags.DEFINE_integer("videos", 1, "Episodes per policy recorded as MP4.")
   flags.DEFINE_string("out", None, "Experiment folder.")
 
@@ -133,7 +137,7 @@ def write_outputs(out: pathlib.Path, runs: list[dict], eval_dir) -> dict:
 def main(argv):
   del argv
   from egomimic_jax.eval import rollout  # noqa: PLC0415
-  from experiments import sweep  # noqa: PLC0415
+  from experiments import evaluate, sweep  # noqa: PLC0415
 
   F = flags.FLAGS
   out = pathlib.Path(F.out)
@@ -141,8 +145,11 @@ def main(argv):
   runs = plan(F.config, out, F.robot_raw, F.hand_raw, F.robot_hours, F.extra_hours, human_hs,
               [int(s) for s in F.seeds])
   sweep.train_all({r["workdir"]: r["config"] for r in runs})
-  eval_dir = sweep.evaluate_all([r["workdir"] for r in runs], out / f"eval_{F.scene}", F.scene,
-                                episodes=F.episodes, episode_s=F.episode_s,
+  settings = evaluate.task_settings(F.config, episode_s=F.episode_s)
+  del settings["scene"]  # --scene
+  eval_dir = sweep.evaluate_all([r["workdir"] for r in runs],
+                                out / sweep.eval_dir_name(F.scene, settings["options"]), F.scene,
+                                **settings, episodes=F.episodes,
                                 rollout_config=rollout.RolloutConfig(video_episodes=F.videos),
                                 command="python -m experiments.scaling " + shlex.join(sys.argv[1:]))
   write_outputs(out, runs, eval_dir)

@@ -5,6 +5,12 @@
     --scenes=default,new --episodes=45 --out=sweeps/table1
   python -m experiments.sweep --config=bowl.py:smoke --methods=act,egomimic --seeds=0 \
     --episodes=3 --episode_s=2 --out=/tmp/sweep_smoke          # CPU-sized, synthetic data
+  python -m experiments.sweep --config=laundry.py --data=all:ROBOT_DATASET:HAND_DATASET \
+    --out=sweeps/laundry          # add --config.env.shirt_colors=heldout for the unseen colors
+
+The config's task is what is trained and evaluated (bowl, laundry, groceries), with its env
+settings (episode length, laundry's shirt colors); --episodes defaults to the paper's 5 per
+placement of the task (eval/conditions.py), --episode_s to the config's.
 
 --data=LABEL:ROBOT_DATASET[:HAND_DATASET] (repeatable) names the data amounts: built dataset
 folders (data_pipelines.build; experiments/scaling.py makes them by collection hours). Without it
@@ -14,9 +20,10 @@ apply to every run.
 Layout under --out, and what a rerun skips:
   runs/<method>_<data>_s<seed>/   a cotrain workdir; skipped when its last stage's final
                                   checkpoint exists (a partial run resumes from its checkpoint)
-  eval_<scene>/                   experiments.evaluate's reports of every run; skipped when its
-                                  summary.json lists exactly the sweep's runs
-  table_i.*, table_ii.*           methods x scenes over all seeds (Markdown, CSV, JSON)
+  eval_<scene>[_<colors>_colors]/ experiments.evaluate's reports of every run; skipped when its
+                                  summary.json is of the task and lists exactly the sweep's runs
+  table_i.*, table_ii.*           methods x scenes over all seeds (Markdown, CSV, JSON), with the
+                                  task's cells (laundry: points, SR; groceries: + Open Bag)
 """
 
 from __future__ import annotations
@@ -35,13 +42,15 @@ from experiments import config_loading
 
 def define_flags() -> None:
   """The command line's flags (only when run as a script: scaling.py imports this module)."""
-  config_flags.DEFINE_config_file("config", None, "Task config (bowl.py[:smoke]).")
+  config_flags.DEFINE_config_file("config", None,
+                                  "Task config (bowl.py, laundry.py, groceries.py[:smoke]).")
   flags.DEFINE_list("methods", ["act", "egomimic_no_human", "egomimic"], "Methods.")
   flags.DEFINE_list("seeds", ["0"], "Training seeds.")
   flags.DEFINE_multi_string("data", [], "LABEL:ROBOT_DATASET[:HAND_DATASET] (repeatable).")
   flags.DEFINE_list("scenes", ["default"], "Scenes to evaluate in (default, new).")
-  flags.DEFINE_integer("episodes", 45, "Evaluation episodes per policy and scene.")
-  flags.DEFINE_float("episode_s", 40.0, "Evaluation episode length (s).")
+  flags.DEFINE_integer("episodes", None, "Evaluation episodes per policy and scene (default: 5 "
+                       "per placement of the task).")
+  flags.DEFINE_float("episode_s", None, "Evaluation episode length (s; default: the config's).")
   flags.DEFINE_integer("videos", 1, "Episodes per policy recorded as MP4.")
   flags.DEFINE_string("out", None, "Sweep folder.")
 
@@ -100,20 +109,28 @@ def train_all(runs: dict) -> None:
     loop.train(config, workdir)
 
 
-def evaluate_all(workdirs, out_dir, scene: str, **kwargs) -> pathlib.Path:
-  """experiments.evaluate of every run into out_dir, unless its summary already lists them all."""
+def evaluate_all(workdirs, out_dir, scene: str, task: str = "bowl", **kwargs) -> pathlib.Path:
+  """experiments.evaluate of every run on `task` into out_dir, unless its summary (of that task)
+  already lists them all."""
   from experiments import evaluate  # noqa: PLC0415
 
   out_dir = pathlib.Path(out_dir)
   names = [pathlib.Path(w).name for w in workdirs]
   summary = out_dir / "summary.json"
   if summary.is_file():
-    done = [p["name"] for p in json.loads(summary.read_text())["policies"]]
-    if sorted(done) == sorted(names):
+    prev = json.loads(summary.read_text())
+    done = [p["name"] for p in prev["policies"]]
+    if sorted(done) == sorted(names) and prev.get("task", "bowl") == task:
       print(f"{out_dir}: evaluated, skipped", flush=True)
       return out_dir
-  evaluate.run([str(w) for w in workdirs], out_dir, names=names, scene=scene, **kwargs)
+  evaluate.run([str(w) for w in workdirs], out_dir, task=task, names=names, scene=scene, **kwargs)
   return out_dir
+
+
+def eval_dir_name(scene: str, options: dict) -> str:
+  """eval_<scene>, with laundry's non-training shirt colors appended: eval_default_heldout_colors."""
+  colors = options.get("shirt_colors", "train")
+  return f"eval_{scene}" if colors == "train" else f"eval_{scene}_{colors}_colors"
 
 
 def write_tables(out, eval_dirs: dict) -> dict:
@@ -138,6 +155,7 @@ def write_tables(out, eval_dirs: dict) -> dict:
 def main(argv):
   del argv
   from egomimic_jax.eval import rollout  # noqa: PLC0415
+  from experiments import evaluate  # noqa: PLC0415
 
   F = flags.FLAGS
   out = pathlib.Path(F.out)
@@ -151,9 +169,14 @@ def main(argv):
   train_all(runs)
   rcfg = rollout.RolloutConfig(video_episodes=F.videos)
   command = "python -m experiments.sweep " + shlex.join(sys.argv[1:])
-  evals = {f"bowl ({s})": evaluate_all(list(runs), out / f"eval_{s}", s, episodes=F.episodes,
-                                       episode_s=F.episode_s, rollout_config=rcfg, command=command)
-           for s in F.scenes}
+  settings = evaluate.task_settings(F.config, episode_s=F.episode_s)
+  del settings["scene"]  # the sweep's --scenes
+  evals = {}
+  for s in F.scenes:
+    label = evaluate.column_label(settings["task"], s, settings["options"])
+    evals[label] = evaluate_all(list(runs), out / eval_dir_name(s, settings["options"]), s,
+                                **settings, episodes=F.episodes, rollout_config=rcfg,
+                                command=command)
   write_tables(out, evals)
 
 

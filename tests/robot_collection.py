@@ -34,7 +34,8 @@ def names(n_train: int = 2, n_val: int = 1) -> tuple[list[str], list[str]]:
 def write_episode(path, seed: int = 0, offset: float = 0.0, n: int = T, head_offsets=(0, 2, 3),
                   **attrs):
   """Joints ramp from `offset`; head frames at `head_offsets` of each 5-step block (default 30 fps
-  on the 50 Hz clock, as collect.py); `attrs` are added to the file's attributes."""
+  on the 50 Hz clock, as collect.py); `attrs` are added to the file's attributes (task="bowl"
+  unless given)."""
   rng = np.random.default_rng(seed)
   t_ns = np.arange(n, dtype=np.int64) * STEP_NS
   q = (offset + np.linspace(0, 0.5, n, dtype=np.float32))[:, None] * np.ones(14, np.float32)
@@ -45,7 +46,7 @@ def write_episode(path, seed: int = 0, offset: float = 0.0, n: int = T, head_off
                  right_wrist=rng.integers(0, 255, (n, *WRIST_HW, 3), np.uint8))
   w.append_head(rng.integers(0, 255, (len(head_steps), *HEAD_HW, 3), np.uint8),
                 head_steps.astype(np.int64) * STEP_NS)
-  w.close(dict(sim=True, task="bowl", control_hz=50.0, head_fps=30.0, **attrs))
+  w.close({**dict(sim=True, task="bowl", control_hz=50.0, head_fps=30.0), **attrs})
   return path
 
 

@@ -138,8 +138,8 @@ def _cell(s: dict, key: str) -> str:
 
 def method_table(columns: dict, rows=TABLE_I) -> tuple[list[dict], list[dict]]:
   """columns: {column label: [PolicyResults] of one task} (e.g. {"bowl (default)": ...,
-  "laundry (default)": ..., "groceries (default)": ...}); rows: ((method, label), ...). -> (Markdown-
-  ready rows of cells, numeric records for CSV/JSON). Each column has its task's cells
+  "laundry (default)": ..., "groceries (default)": ...}); rows: ((method, label), ...).
+  -> (Markdown-ready rows of cells, numeric records for CSV/JSON). Each column has its task's cells
   (tasks.TaskMetrics.table: "<column> points", "<column> SR", "<column> Open Bag", ...). A method no
   column has is left out; a cell without episodes is '-'."""
   kinds = {col: tasks.get(_task_of(results) if results else "bowl").table
