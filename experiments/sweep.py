@@ -128,7 +128,7 @@ def evaluate_all(workdirs, out_dir, scene: str, task: str = "bowl", **kwargs) ->
 
 
 def eval_dir_name(scene: str, options: dict) -> str:
-  """eval_<scene>, with laundry's non-training shirt colors appended: eval_default_heldout_colors."""
+  """eval_<scene>, and laundry's non-training shirt colors: eval_default_heldout_colors."""
   colors = options.get("shirt_colors", "train")
   return f"eval_{scene}" if colors == "train" else f"eval_{scene}_{colors}_colors"
 

@@ -1,5 +1,5 @@
-"""Evaluation of the three tasks without simulation: conditions, the per-episode metrics of hand-made
-task states, reports and Table I/II columns per task, and the commands' task settings."""
+"""Evaluation of the three tasks without simulation: conditions, the per-episode metrics of
+hand-made task states, reports and Table I/II columns per task, and the commands' task settings."""
 
 import csv
 import json
@@ -84,8 +84,9 @@ class _State:
 
 
 def _state(env_cfg, task_state, n):
-  """A stand-in batch of n final env states: the task state, blow-up flags (the last one), joints."""
-  data = _Data(qpos=jnp.arange(n * 40, dtype=jnp.float32).reshape(n, 40), xpos=jnp.zeros((n, 30, 3)))
+  """A stand-in batch of n final env states: the task state, blow-up (the last), joints."""
+  data = _Data(qpos=jnp.arange(n * 40, dtype=jnp.float32).reshape(n, 40),
+               xpos=jnp.zeros((n, 30, 3)))
   return _State(task=task_state, blowup=jnp.zeros(n, bool).at[-1].set(True),
                 t=jnp.full(n, 7, jnp.int32), data=data, bag_xy=jnp.ones((n, 2)))
 

@@ -25,10 +25,11 @@ Equal specs share the compiled program across calls of a process (`program` is c
 
 Time: `reset_fn` resets the conditions (one compilation for every program of an env config),
 `init` copies them for every policy, then `segment` advances `segment_s` of simulated time per
-call (carry donated), so a caller can show progress and a long episode never is one huge dispatch. With video_episodes V,
-the first V environments of every policy also record the video camera every `video_every` control
-steps, the policy's input image and its predicted chunk at every inference (eval/video.py draws
-them). A physical blow-up freezes its environment (sim/env.py) and is reported with the results.
+call (carry donated), so a caller can show progress and a long episode never is one huge
+dispatch. With video_episodes V, the first V environments of every policy also record the video
+camera every `video_every` control steps, the policy's input image and its predicted chunk at
+every inference (eval/video.py draws them). A physical blow-up freezes its environment
+(sim/env.py) and is reported with the results.
 """
 
 from __future__ import annotations
