@@ -13,13 +13,27 @@ compilation; 6 s leaves time for the first stage only, so 0-1 points):
   python -m experiments.collect --config=laundry.py:smoke --embodiment=robot --episodes=2 --out=data/smoke_laundry
 Unseen shirt colors (the paper's held-out test): --config.env.shirt_colors=heldout.
 
+Build the robot dataset (robot_dataset/laundry; episodes of another task are skipped) and train:
+  python -m data_pipelines.build --config=laundry.py --robot=data/laundry/robot --out=data/tfds
+  python -m experiments.cotrain --config=laundry.py --config.method=act --config.data.source=tfds \
+    --config.data.robot_dataset=data/tfds/robot_dataset/laundry/1.1.0 --workdir=runs/laundry_act
+
+Evaluate trained policies (40 episodes: the paper's 8 shirt poses x 5, egomimic_jax/eval/
+conditions.make_laundry; 30 s each; points = stages folded, SR = all 3, and each stage's rate), and
+on the unseen shirt colors:
+  python -m experiments.evaluate --config=laundry.py --checkpoints=runs/laundry_act \
+    --out=results/laundry
+  python -m experiments.evaluate --config=laundry.py --config.env.shirt_colors=heldout \
+    --checkpoints=runs/laundry_act --out=results/laundry_heldout_colors
+Whole tables: python -m experiments.sweep --config=laundry.py ... (Table I's Laundry points, SR).
+
 Expected: the teleoperator folds the shirt (all 3 stages) in 34 of 40 MJX episodes of 30 s (85%,
 Wilson 95% 71-93%; docs/results/laundry_quality_mjx_cpu_n40.json, bench/expert_quality.py
---task laundry). Evaluation conditions: egomimic_jax/eval/conditions.make_laundry (the paper's 8
-shirt positions, 5 episodes each, or random layouts).
+--task laundry).
 
 Not yet wired for laundry: the human demonstrator (--embodiment=hand is the bowl task's simulated
-human), dataset building and policy evaluation, which read the bowl scene's object poses.
+human). The hand dataset has a laundry config (hand_dataset/laundry) for recordings whose metadata
+says task "laundry".
 """
 
 from __future__ import annotations
