@@ -120,6 +120,11 @@ def run(checkpoints, out, *, task: str = "bowl", names=None, episodes: int | Non
   pols += list(policies_list or [])
   if not pols:
     raise ValueError("evaluate: no policies (give --checkpoints)")
+  other = [f"{p.name} ({p.meta['task']})" for p in pols
+           if p.meta.get("task") not in (None, "", task)]
+  if other:
+    raise ValueError(f"evaluate: the task is {task!r} but these policies were trained on another "
+                     f"task (their checkpoints' config.task): {', '.join(other)}")
   options = dict(options or {})
   fields = dict(scene_variant=scene, **options)
   if episode_s is not None:

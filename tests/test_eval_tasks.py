@@ -264,3 +264,13 @@ def test_evaluate_takes_the_task_from_the_config():
   assert s == dict(task="groceries", scene="default", episode_s=6.0, options={})
   assert worlds.task_of(worlds.env_config(s["task"], episode_s=s["episode_s"], **s["options"])) == (
       "groceries")
+
+
+def test_evaluate_refuses_policies_of_another_task(tmp_path):
+  from egomimic_jax.eval import replay
+  from experiments import evaluate
+
+  pol = replay.replay_policy(np.zeros((2, 50, 14), np.float32))
+  pol.meta["task"] = "bowl"
+  with pytest.raises(ValueError, match=r"task is 'laundry'.*replay \(bowl\)"):
+    evaluate.run(None, tmp_path, task="laundry", policies_list=[pol])

@@ -7,11 +7,14 @@ Open Bag (about 3 s) and maybe a first pack. The expert and its replay share one
 per task (equal shapes).
 """
 
+import jax
+import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from egomimic_jax.eval import conditions, replay, report, rollout, tasks
+from egomimic_jax.eval import conditions, observation, policies, replay, report, rollout, tasks
 from egomimic_jax.sim import worlds
+from egomimic_jax.train import sharding
 
 # Several minutes of MJX compilation per task on 2 cores: run with `-m slow`.
 pytestmark = pytest.mark.slow
@@ -60,3 +63,19 @@ def test_task_metrics_come_back_per_episode(replayed):
     np.testing.assert_allclose(m["bag_xy"], conditions.GROCERIES_LAYOUTS[:2])
   s = report.summarize(expert)
   assert s["task"] == task and s["n"] == 2 and 0 <= s["success_rate"] <= 1
+
+
+@pytest.mark.parametrize("task", ["laundry", "groceries"])
+def test_policy_images_render_in_the_task_world(task):
+  """What an image policy sees of the conditions' reset states (the renderer reads the task's
+  per-environment fields): head and wrist images of the spec's sizes, and the proprio."""
+  env_cfg = worlds.env_config(task, episode_s=EPISODE_S[task])
+  conds = conditions.for_task(task, 2)
+  states = rollout.reset_fn(env_cfg, sharding.make_mesh())(conds.keys, jnp.asarray(conds.layouts))
+  spec = policies.PolicySpec(kind="replay", head_hw=(24, 32), wrist_hw=(8, 10),
+                             visual_mode="mask_line")
+  obs = jax.jit(jax.vmap(observation.Sensors(worlds.make(env_cfg), spec)))(states)
+  head = np.asarray(obs["images"]["head"])
+  assert head.shape == (2, 24, 32, 3) and obs["images"]["left_wrist"].shape == (2, 8, 10, 3)
+  assert head.std() > 10  # a scene, not a blank frame
+  assert obs["proprio"].shape == (2, 20) and np.isfinite(np.asarray(obs["proprio"])).all()

@@ -180,9 +180,10 @@ def from_checkpoint(path, name: str | None = None, step: int | None = None) -> P
     raise ValueError(f"{sdir}: meta['norm_stats'] has no 'robot' statistics")
   norm = norm_arrays(meta["norm_stats"]["robot"], bool(d.action_norm), where=str(sdir))
   params = {"variables": jax.tree.map(np.asarray, variables), "norm": norm}
-  info = dict(method=config.method, checkpoint=str(sdir), step=int(meta["step"]),
-              seed=int(config.seed), data_source=d.source, visual_mode=spec.visual_mode,
-              robot_dataset=d.get("robot_dataset", ""), hand_dataset=d.get("hand_dataset", ""))
+  info = dict(method=config.method, task=config.get("task", ""), checkpoint=str(sdir),
+              step=int(meta["step"]), seed=int(config.seed), data_source=d.source,
+              visual_mode=spec.visual_mode, robot_dataset=d.get("robot_dataset", ""),
+              hand_dataset=d.get("hand_dataset", ""))
   return Policy(name or pathlib.Path(path).name, spec, params, info)
 
 
