@@ -146,9 +146,8 @@ def run(checkpoints, out, *, task: str = "bowl", names=None, episodes: int | Non
     results, info = rollout.evaluate(env_cfg, pols, conds, rcfg, batch_envs=batch_envs or None,
                                      progress=progress)
   info.update(task=task, scene=scene, **options, layout=layout, episodes=episodes, seed=seed,
-              episode_s=episode_s,
-              infer_every_s=rcfg.infer_every_s, execute_s=rcfg.execute_s, ensemble=rcfg.ensemble,
-              devices=info["groups"][0]["devices"],
+              episode_s=episode_s, infer_every_s=rcfg.infer_every_s, execute_s=rcfg.execute_s,
+              ensemble=rcfg.ensemble, devices=info["groups"][0]["devices"],
               robot_s_per_wall_s=info["robot_s"] / max(info["wall_s"], 1e-9), command=command)
   out = pathlib.Path(out)
   title = f"{tasks.get(task).title}, {scene} scene"

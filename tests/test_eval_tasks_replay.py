@@ -30,6 +30,8 @@ def replayed(request):
   conds = conditions.for_task(task, 2)
   expert = replay.expert_actions(env_cfg, conds, rcfg)
   (r,), info = rollout.evaluate(env_cfg, [replay.replay_policy(expert.actions)], conds, rcfg)
+  print(f"{task}: expert points {expert.points.tolist()}, replayed {r.points.tolist()}, "
+        f"{info['wall_s']:.0f} s for the replay (with compilation)")
   return task, env_cfg, expert, r, info
 
 
