@@ -245,7 +245,7 @@ def test_laundry_policy_rows_show_each_stage():
 
 def test_evaluate_takes_the_task_from_the_config():
   from experiments import evaluate, sweep
-  from experiments.configs import bowl, laundry
+  from experiments.configs import bowl, groceries, laundry
 
   s = evaluate.task_settings(bowl.get_config())
   assert s == dict(task="bowl", scene="default", episode_s=40.0, options={})
@@ -257,10 +257,7 @@ def test_evaluate_takes_the_task_from_the_config():
   assert evaluate.column_label("laundry", "default", {"shirt_colors": "train"}) == (
       "laundry (default)")
   assert sweep.eval_dir_name("default", s["options"]) == "eval_default_heldout_colors"
-  g = laundry.get_config("smoke")  # a groceries config has the same fields, without shirt colors
-  g.task = "groceries"
-  del g.env["shirt_colors"]
-  s = evaluate.task_settings(g)
+  s = evaluate.task_settings(groceries.get_config("smoke"))
   assert s == dict(task="groceries", scene="default", episode_s=6.0, options={})
   assert worlds.task_of(worlds.env_config(s["task"], episode_s=s["episode_s"], **s["options"])) == (
       "groceries")

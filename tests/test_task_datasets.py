@@ -19,6 +19,7 @@ def test_every_task_has_a_robot_and_a_hand_config():
     assert {c.name: c.task for c in builder.BUILDER_CONFIGS} == {t: t for t in TASKS}
   assert build.resolve_task("laundry.py") == "laundry"
   assert build.resolve_task("laundry.py:smoke") == "laundry"
+  assert build.resolve_task("groceries.py:smoke") == "groceries"
   assert build.resolve_task("groceries") == "groceries"
 
 
@@ -33,7 +34,7 @@ def _collection(folder, task: str) -> dict:
   return {"train": [t0, t1], "validation": [val], "other": other}
 
 
-@pytest.mark.parametrize("task,config", [("laundry", "laundry.py"), ("groceries", "groceries")])
+@pytest.mark.parametrize("task,config", [("laundry", "laundry.py"), ("groceries", "groceries.py")])
 def test_cli_builds_the_task_and_skips_other_tasks(tmp_path, capsys, task, config):
   names = _collection(tmp_path / "c", task)
   args = [f"--config={config}", f"--robot={tmp_path / 'c'}", f"--out={tmp_path / 'o'}"]
