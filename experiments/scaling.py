@@ -105,7 +105,7 @@ def plan(config, out: pathlib.Path, robot_raw, hand_raw, robot_h: float, extra_h
 
 def write_outputs(out: pathlib.Path, runs: list[dict], eval_dir) -> dict:
   """scaling.{md,csv,json} (one row per configuration, seeds pooled) and scaling.png."""
-  from egomimic_jax.eval import plots, report  # noqa: PLC0415
+  from egomimic_jax.eval import plots, report, tasks  # noqa: PLC0415
 
   results = {r.name: r for r in report.load_results(eval_dir)}
   groups: dict = {}
@@ -118,9 +118,12 @@ def write_outputs(out: pathlib.Path, runs: list[dict], eval_dir) -> dict:
     stats = {k: v for k, v in s.items() if k not in ("per_condition", "name", "method")}
     rows.append(dict(method=method, robot_hours=rh, human_hours=hh, total_hours=rh + hh,
                      seeds=len(rs), **stats))
-    cells.append({"method": method, "robot h": f"{rh:.2f}", "human h": f"{hh:.2f}",
-                  "points (95% CI)": report.points_cell(s), "success (95% CI)": report.rate_cell(s),
-                  "episodes": s["n"]})
+    cell = {"method": method, "robot h": f"{rh:.2f}", "human h": f"{hh:.2f}",
+            "points (95% CI)": report.points_cell(s), "success (95% CI)": report.rate_cell(s)}
+    # The task's other Table I cells (Groceries' Open Bag).
+    cell.update({f"{label} (95% CI)": report.rate_cell(s, key)
+                 for key, label in tasks.get(s["task"]).table if key not in ("points", "success")})
+    cells.append({**cell, "episodes": s["n"]})
   (out / "scaling.md").write_text(report.markdown(cells))
   report.write_csv(out / "scaling.csv", rows)
   report.write_json(out / "scaling.json", rows)

@@ -271,3 +271,18 @@ def test_evaluate_refuses_policies_of_another_task(tmp_path):
   pol.meta["task"] = "bowl"
   with pytest.raises(ValueError, match=r"task is 'laundry'.*replay \(bowl\)"):
     evaluate.run(None, tmp_path, task="laundry", policies_list=[pol])
+
+
+def test_groceries_scaling_table_has_open_bag(tmp_path):
+  from experiments import scaling
+
+  runs = [dict(name="act", method="act", robot_h=3.0, human_h=0.0),
+          dict(name="ego", method="egomimic", robot_h=2.0, human_h=1.0)]
+  results = [_groceries("act", "act", [0, 3, 1, 0], [1, 1, 1, 0]),
+             _groceries("ego", "egomimic", [3, 3, 2, 3], [1, 1, 1, 1])]
+  report.write(tmp_path / "eval", results, {})
+  paths = scaling.write_outputs(tmp_path, runs, tmp_path / "eval")
+  table = paths["table"].read_text()
+  assert "Open Bag (95% CI)" in table and "| egomimic | 2.00 | 1.00 |" in table
+  rows = json.loads((tmp_path / "scaling.json").read_text())
+  assert rows[1]["open_bag_rate"] == 1.0 and rows[0]["packs_mean"] == pytest.approx(1.0)
