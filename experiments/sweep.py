@@ -10,7 +10,12 @@
 
 The config's task is what is trained and evaluated (bowl, laundry, groceries), with its env
 settings (episode length, laundry's shirt colors); --episodes defaults to the paper's 5 per
-placement of the task (eval/conditions.py), --episode_s to the config's.
+placement of the task (eval/conditions.py), --episode_s to the config's. The paper's Table I has
+all three tasks as columns: --columns=LABEL:EVAL_DIR (repeatable) adds other sweeps' evaluation
+folders to this sweep's tables, e.g. after the laundry and groceries sweeps
+  python -m experiments.sweep --config=bowl.py ... --out=sweeps/bowl \
+    --columns="laundry (default):sweeps/laundry/eval_default" \
+    --columns="groceries (default):sweeps/groceries/eval_default"
 
 --data=LABEL:ROBOT_DATASET[:HAND_DATASET] (repeatable) names the data amounts: built dataset
 folders (data_pipelines.build; experiments/scaling.py makes them by collection hours). Without it
@@ -52,6 +57,7 @@ def define_flags() -> None:
                        "per placement of the task).")
   flags.DEFINE_float("episode_s", None, "Evaluation episode length (s; default: the config's).")
   flags.DEFINE_integer("videos", 1, "Episodes per policy recorded as MP4.")
+  flags.DEFINE_multi_string("columns", [], "LABEL:EVAL_DIR (repeatable): more table columns.")
   flags.DEFINE_string("out", None, "Sweep folder.")
 
 
@@ -66,6 +72,19 @@ def parse_data(entries) -> dict:
       raise ValueError(f"--data: label {parts[0]!r} given twice")
     out[parts[0]] = (parts[1], parts[2] if len(parts) == 3 else "")
   return out or {"config": None}
+
+
+def parse_columns(entries) -> dict:
+  """['LABEL:EVAL_DIR'] -> {label: eval folder}; the label is everything before the last ':'."""
+  out = {}
+  for e in entries:
+    label, sep, folder = e.rpartition(":")
+    if not sep or not label or not folder:
+      raise ValueError(f"--columns={e!r}: expected LABEL:EVAL_DIR")
+    if not (pathlib.Path(folder) / "summary.json").is_file():
+      raise ValueError(f"--columns={e!r}: {folder} has no summary.json (an evaluation folder)")
+    out[label] = pathlib.Path(folder)
+  return out
 
 
 def run_config(base, method: str, seed: int, data):
@@ -160,6 +179,7 @@ def main(argv):
   F = flags.FLAGS
   out = pathlib.Path(F.out)
   data = parse_data(F.data)
+  more = parse_columns(F.columns)
   runs = {}
   for label, d in data.items():
     for method in F.methods:
@@ -177,7 +197,7 @@ def main(argv):
     evals[label] = evaluate_all(list(runs), out / eval_dir_name(s, settings["options"]), s,
                                 **settings, episodes=F.episodes, rollout_config=rcfg,
                                 command=command)
-  write_tables(out, evals)
+  write_tables(out, {**evals, **more})
 
 
 if __name__ == "__main__":

@@ -286,3 +286,19 @@ def test_groceries_scaling_table_has_open_bag(tmp_path):
   assert "Open Bag (95% CI)" in table and "| egomimic | 2.00 | 1.00 |" in table
   rows = json.loads((tmp_path / "scaling.json").read_text())
   assert rows[1]["open_bag_rate"] == 1.0 and rows[0]["packs_mean"] == pytest.approx(1.0)
+
+
+def test_sweep_tables_take_columns_of_other_tasks(tmp_path):
+  from experiments import sweep
+
+  laundry = [_laundry("a", "act", [1, 3]), _laundry("e", "egomimic", [3, 3])]
+  report.write(tmp_path / "laundry", laundry, {})
+  report.write(tmp_path / "groceries", [_groceries("e", "egomimic", [3, 2], [1, 1])], {})
+  cols = sweep.parse_columns([f"laundry (default):{tmp_path / 'laundry'}",
+                              f"groceries (default):{tmp_path / 'groceries'}"])
+  paths = sweep.write_tables(tmp_path, cols)
+  table = paths["table_i"].read_text()
+  assert "laundry (default) SR" in table and "groceries (default) Open Bag" in table
+  assert "| ACT |" in table and "| EgoMimic |" in table
+  with pytest.raises(ValueError, match="no summary.json"):
+    sweep.parse_columns([f"x:{tmp_path}"])
