@@ -3,12 +3,15 @@
   python -m data_pipelines.build --config=bowl.py --robot=/data/bowl_collection --out=/data/tfds
   python -m data_pipelines.build --config=bowl.py --hand=/data/bowl_aria --out=/data/tfds
   python -m data_pipelines.build --config=bowl.py --robot=... --hand=... --out=/data/tfds
+  python -m data_pipelines.build --config=laundry.py --robot=/data/laundry_collection --out=/data/tfds
+  python -m data_pipelines.build --config=groceries.py --robot=... --out=/data/tfds
 
---config names the task: a config file (a path[:variant], or a bare name looked up in
-experiments/configs/, as experiments.collect resolves it) whose `task` field picks the builder
-config, or the task name itself (`--config=bowl`). The hand images are rectified to the config's
-`data.head_hw` (what training reads; the loader does not resize), or to --hand_hw, default
-(240, 320) for a bare task name. Output, under --out (a TFDS data_dir):
+--config names the task (bowl, laundry, groceries): a config file (a path[:variant], or a bare
+name looked up in experiments/configs/, as experiments.collect resolves it) whose `task` field
+picks the builder config, or the task name itself (`--config=bowl`); episodes whose `task`
+attribute (robot) or metadata (hand) names another task are skipped and listed in the report.
+The hand images are rectified to the config's `data.head_hw` (what training reads; the loader does
+not resize), or to --hand_hw, default (240, 320) for a bare task name. Output, under --out (a TFDS data_dir):
 
   <out>/robot_dataset/<task>/1.1.0/   array_record shards, dataset_info.json, features.json
                                      norm_stats.json    train-split statistics (NormStats)
