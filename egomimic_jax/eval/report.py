@@ -101,8 +101,9 @@ def rate_cell(s: dict, key: str = "success") -> str:
   return "-" if math.isnan(r) else f"{100 * r:.0f}% [{100 * lo:.0f}, {100 * hi:.0f}]"
 
 
-def _label(key: str) -> str:
-  return key.replace("_", " ")
+def _label(key: str, t: tasks.TaskMetrics) -> str:
+  """A column name: the task's Table I name ("Open Bag"), else the key in words."""
+  return next((name for k, name in t.table if k == key), key.replace("_", " "))
 
 
 def policy_rows(summaries) -> list[dict]:
@@ -113,8 +114,8 @@ def policy_rows(summaries) -> list[dict]:
     t = tasks.get(s.get("task", "bowl"))
     row = {"policy": s["name"], "method": s["method"], "episodes": s["n"],
            "points (95% CI)": points_cell(s), "success (95% CI)": rate_cell(s)}
-    row.update({f"{_label(k)} (95% CI)": points_cell(s, k) for k in t.counts})
-    row.update({_label(k): rate_cell(s, k) for k in t.flags})
+    row.update({f"{_label(k, t)} (95% CI)": points_cell(s, k) for k in t.counts})
+    row.update({_label(k, t): rate_cell(s, k) for k in t.flags})
     row["blow-ups"] = s["blowups"]
     rows.append(row)
   return rows
@@ -126,7 +127,7 @@ def condition_rows(summary: dict) -> list[dict]:
   for c, s in summary["per_condition"].items():
     row = {"policy": summary["name"], "condition": c, "episodes": s["n"],
            "points (95% CI)": points_cell(s), "success (95% CI)": rate_cell(s)}
-    row.update({_label(k): rate_cell(s, k) for k in t.flags})
+    row.update({_label(k, t): rate_cell(s, k) for k in t.flags})
     row["blow-ups"] = s["blowups"]
     rows.append(row)
   return rows
