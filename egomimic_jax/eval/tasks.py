@@ -23,8 +23,6 @@ from __future__ import annotations
 
 import dataclasses
 
-import jax.numpy as jnp
-
 from egomimic_jax.sim import worlds
 
 BOWL_SUCCESS_POINTS = 2
