@@ -12,6 +12,15 @@ A CPU-sized run (2 episodes of 6 s at small images, mostly compilation; 6 s leav
 the bag only, so 0-1 points):
   python -m experiments.collect --config=groceries.py:smoke --embodiment=robot --episodes=2 --out=data/smoke_groceries
 
+Build the robot dataset (robot_dataset/groceries; episodes of another task are skipped):
+  python -m data_pipelines.build --config=groceries.py --robot=data/groceries/robot --out=data/tfds
+Evaluate trained policies (50 episodes: the 10 bag positions x 5, egomimic_jax/eval/
+conditions.make_groceries; 30 s each; points, SR = all 3 packs in, Open Bag, packs in the bag):
+  python -m experiments.evaluate --config=groceries.py --checkpoints=runs/groceries_act \
+    --out=results/groceries
+Whole tables: python -m experiments.sweep --config=groceries.py ... (Table I's Groceries points,
+SR, Open Bag).
+
 Expected: the teleoperator packs all three (SR) in 53 of 60 MJX episodes of 30 s (88%, Wilson 95%
 78-94%), opens the bag in all 60, 3.68 points per episode on average
 (docs/results/groceries_quality_mjx_cpu_n60.json, bench/expert_quality.py --task groceries).
