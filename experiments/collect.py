@@ -25,8 +25,7 @@ from tqdm import tqdm
 from data_pipelines.aloha import hdf5_writer
 from egomimic_jax.sim import cameras as cam_lib
 from egomimic_jax.sim import env as env_lib
-from egomimic_jax.sim import (garment, groceries_env, groceries_expert, laundry_env, laundry_expert,
-                              objects, robot_expert, scene)
+from egomimic_jax.sim import garment, groceries_env, laundry_env, objects, scene, worlds
 from experiments import config_loading
 
 _CONFIG = config_flags.DEFINE_config_file("config", None,
@@ -47,21 +46,9 @@ def rig_calibration(env: env_lib.BowlEnv, head_hw) -> dict:
 class RobotCollector:
   def __init__(self, cfg):
     self.cfg = cfg
-    if cfg.task == "laundry":
-      self.env = laundry_env.make(laundry_env.LaundryEnvConfig(
-          episode_s=cfg.env.episode_s, scene_variant=cfg.env.scene_variant,
-          shirt_colors=cfg.env.get("shirt_colors", "train")))
-      self.expert = laundry_expert.LaundryExpert(self.env)
-    elif cfg.task == "groceries":
-      self.env = groceries_env.make(groceries_env.GroceriesConfig(
-          episode_s=cfg.env.episode_s, scene_variant=cfg.env.scene_variant))
-      self.expert = groceries_expert.GroceriesExpert(self.env)
-    elif cfg.task == "bowl":
-      ecfg = env_lib.EnvConfig(episode_s=cfg.env.episode_s, scene_variant=cfg.env.scene_variant)
-      self.env = env_lib.make(ecfg)
-      self.expert = robot_expert.BowlExpert(self.env)
-    else:
-      raise ValueError(f"config task {cfg.task!r}: expected 'bowl', 'laundry' or 'groceries'")
+    # The config's `env` fields are the task's env config fields (laundry: also shirt_colors).
+    self.env = worlds.make(worlds.env_config(cfg.task, **cfg.env.to_dict()))
+    self.expert = worlds.make_expert(self.env)
     self.rig = cam_lib.CameraRig.build(self.env.mj_model, tuple(cfg.collect.head_hw),
                                        tuple(cfg.collect.wrist_hw))
     self.chunk = int(cfg.collect.chunk_steps)
