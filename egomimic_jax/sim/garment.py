@@ -151,18 +151,21 @@ def shirt_element(shirt: Shirt = SHIRT, pos=(0.35, 0.0, 0.0)) -> ET.Element:
   return root
 
 
-def contact_pairs() -> ET.Element:
-  """Explicit finger-knob pairs: condim 3 (no torsional or rolling friction, see the module's
-  docstring), the finger pads' sliding friction, and the rig's contact stiffness. (A pair does
-  not inherit the geoms' solref/solimp; MuJoCo's pair defaults are soft enough that the fingers'
-  18 N squeeze a few-gram knob flat: soft contacts scale with the effective mass.)"""
+ROBOT_PADS = tuple(f"{arm}/{pad}" for arm in scene.ARMS for pad in ("left_pad", "right_pad"))
+
+
+def contact_pairs(pads=ROBOT_PADS) -> ET.Element:
+  """Explicit pad-knob pairs for the finger pad geoms `pads` (the robot's, or the human hands'):
+  condim 3 (no torsional or rolling friction, see the module's docstring), the finger pads'
+  sliding friction, and the rig's contact stiffness. (A pair does not inherit the geoms'
+  solref/solimp; MuJoCo's pair defaults are soft enough that the fingers' 18 N squeeze a few-gram
+  knob flat: soft contacts scale with the effective mass.)"""
   contact = ET.Element("contact")
-  for arm in scene.ARMS:
-    for pad in ("left_pad", "right_pad"):
-      for knob in KNOBS:
-        ET.SubElement(contact, "pair", geom1=f"{arm}/{pad}", geom2=knob, condim="3",
-                      friction="2 2 0.005 0.0001 0.0001", solref="0.008 1",
-                      solimp="0.95 0.99 0.001")
+  for pad in pads:
+    for knob in KNOBS:
+      ET.SubElement(contact, "pair", geom1=pad, geom2=knob, condim="3",
+                    friction="2 2 0.005 0.0001 0.0001", solref="0.008 1",
+                    solimp="0.95 0.99 0.001")
   return contact
 
 

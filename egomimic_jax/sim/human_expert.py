@@ -11,11 +11,11 @@ left against the wall gets pinched together with the wall by the next pick) and 
 again. The hand that is not busy rests in front of the body,
 swaying a little.
 
-Head (the Aria glasses, `head_pose`): the eye sits above the table's near edge, drifts a few cm
-(slow sinusoids of random phase) and bobs; the gaze leads the hands: it turns toward the busy
-hand's next waypoint ahead of the hand itself (a low-pass filter over a point between the
-waypoint and the hand). The pose returned is the upright view of the RGB camera
-(sim/aria_camera.py); the device pose follows from the calibration's T_device_rgb.
+Head (the Aria glasses, sim/human_motion.py `head_pose`): the eye sits above the table's near
+edge, drifts and bobs; the gaze leads the busy hand toward its next waypoint. The pose returned is
+the upright view of the RGB camera (sim/aria_camera.py); the device pose follows from the
+calibration's T_device_rgb. The segments and the head are the ones every task's simulated person
+uses (sim/human_motion.py).
 
 Everything is a pure function of (expert state, env state), jit/vmap-able.
 """
@@ -29,11 +29,10 @@ import jax.numpy as jnp
 from flax import struct
 
 from egomimic_jax import geometry
-from egomimic_jax.data import masking
-from egomimic_jax.sim import aria_camera, bowl_task, human_scene, objects
+from egomimic_jax.sim import bowl_task, human_motion, human_scene, objects
 from egomimic_jax.sim.env import EnvState
 from egomimic_jax.sim.human_env import HumanEnv
-from egomimic_jax.sim.robot_expert import _horizontal, _min_jerk, _slerp_R
+from egomimic_jax.sim.robot_expert import _horizontal
 
 OPEN, CLOSED = human_scene.FINGER_OPEN, human_scene.FINGER_CLOSED
 RIM_OPEN, RELAXED = 0.026, 0.04
@@ -65,11 +64,8 @@ BENDS = jnp.array([p[4] for p in PHASES])
 
 
 @dataclasses.dataclass(frozen=True)
-class HumanExpertConfig:
+class HumanExpertConfig(human_motion.HumanMotionConfig):
   speed: float = 1.6  # >1 is faster; 1.6: a cycle in about 3.3 s, 3.9x faster than the teleoperator
-  timing_jitter: tuple[float, float] = (0.75, 1.3)  # duration factor range per segment
-  bend: float = 0.03  # m, typical via offset of transport segments
-  pos_noise: float = 0.005  # m, per waypoint
   above: float = 0.06  # m above a grasp for the approach
   drop_height: float = 0.07  # m above the rim when dropping the toy
   carry_arc: float = 0.05  # m, extra height of the carry's path over the rim
@@ -79,12 +75,6 @@ class HumanExpertConfig:
   rim_depth: float = 0.02  # pinch point below the rim's top
   finger_pitch: float = 0.95  # rad below horizontal of the fingers pinching the toy
   rim_pitch: float = 1.2  # rad below horizontal of the fingers pinching the rim
-  # Head (upright RGB view): eye position, drift and bob amplitudes (m), gaze filter time (s).
-  eye: tuple[float, float, float] = (-0.16, 0.0, 0.52)
-  drift: float = 0.025
-  bob: float = 0.006
-  gaze_tau: float = 0.12
-  gaze_lead: float = 0.6  # weight of the next waypoint against the hand's position
 
 
 @struct.dataclass
@@ -115,19 +105,11 @@ class HumanExpertState:
 
 
 def rest_rot():
-  """Hand orientation at rest: fingers forward and 30 degrees down, closing along world y."""
-  c, s = jnp.cos(0.5), jnp.sin(0.5)
-  x = jnp.array([c, 0.0, -s])
-  y = jnp.array([0.0, 1.0, 0.0])
-  return jnp.stack([x, y, jnp.cross(x, y)], -1)
+  """Hand orientation at rest (3, 3) world (human_scene.rest_rot)."""
+  return jnp.asarray(human_scene.rest_rot(), jnp.float32)
 
 
-def _frame(x, y):
-  """Rotation with columns x, y (orthonormalized), z = x cross y."""
-  x = x / jnp.linalg.norm(x)
-  y = y - jnp.dot(y, x) * x
-  y = y / jnp.linalg.norm(y)
-  return jnp.stack([x, y, jnp.cross(x, y)], -1)
+_frame = human_motion.frame
 
 
 class HumanExpert:
@@ -277,6 +259,13 @@ class HumanExpert:
         rng=k1, cycles=jnp.int32(0))
     return self._next_phase(x, es, jnp.int32(0))
 
+  def start(self, rng):
+    """A new episode: (env state, expert state)."""
+    k_env, k_expert = jax.random.split(rng)
+    pos, quat = self.start_pose()
+    s = self.env.reset(k_env, pos, quat)
+    return s, self.init(s, k_expert)
+
   def start_pose(self):
     """(2, 3), (2, 4) hand positions and quaternions to reset the env with."""
     return self.env.rest_pos, geometry.mat_to_quat(self.rest_R)
@@ -286,14 +275,10 @@ class HumanExpert:
     (4, 4) of the head's RGB view at this step)."""
     env = self.env
     s = (es.t - x.t0 + 1).astype(jnp.float32) / x.dur.astype(jnp.float32)
-    a = _min_jerk(s)
-    via = jnp.sin(jnp.pi * jnp.clip(s, 0.0, 1.0))
-    p = x.p0 + a * (x.p1 - x.p0) + via * x.bend
-    R = jax.vmap(lambda r0, r1: _slerp_R(r0, r1, a))(x.R0, x.R1)
-    f = x.f0 + jnp.clip(s * 1.5, 0.0, 1.0) * (x.f1 - x.f0)
+    p, R, f = human_motion.segment_pose(x.p0, x.p1, x.R0, x.R1, x.bend, x.f0, x.f1, s)
     x = x.replace(p_cmd=p, R_cmd=R)
     head, x = self._head(x, es)
-    elbow = jnp.stack([masking.elbow_guess(head[:3, 3], head[:3, 0], i) for i in range(2)])
+    elbow = human_motion.elbows(head)
     action = dict(pos=p, quat=geometry.mat_to_quat(R), finger=f, elbow=elbow)
 
     done = es.t + 1 - x.t0 >= x.dur
@@ -325,32 +310,8 @@ class HumanExpert:
     t = es.t.astype(jnp.float32) * self.dt
     busy = jnp.where(MOVER[x.phase] == TOY_HAND, x.toy_hand, x.bowl_hand)
     target = cfg.gaze_lead * x.p1[busy] + (1 - cfg.gaze_lead) * x.p_cmd[busy]
-    target = target.at[2].set(target[2] * 0.5)  # look at the work, not at the hand's back
-    k = 1.0 - jnp.exp(-self.dt / cfg.gaze_tau)
-    gaze = x.gaze + k * (target - x.gaze)
-    ph = x.head_phase
-    drift = cfg.drift * jnp.array([jnp.sin(2 * jnp.pi * 0.11 * t + ph[0]),
-                                   jnp.sin(2 * jnp.pi * 0.17 * t + ph[1]),
-                                   0.4 * jnp.sin(2 * jnp.pi * 0.13 * t + ph[2])])
-    bob = cfg.bob * jnp.array([0.0, 0.5 * jnp.sin(2 * jnp.pi * 0.9 * t + ph[3]),
-                               jnp.sin(2 * jnp.pi * 1.8 * t + ph[4])])
-    eye = jnp.asarray(cfg.eye) + drift + bob
-    # Half of the gaze's sideways turn is the head's own translation (people lean toward the work).
-    eye = eye.at[1].add(0.25 * (gaze[1] - eye[1]))
-    return aria_camera.look_at_upright(eye, gaze), x.replace(gaze=gaze)
+    T, gaze = human_motion.head_pose(cfg, t, x.gaze, target, x.head_phase, self.dt)
+    return T, x.replace(gaze=gaze)
 
 
-def episode(env: HumanEnv, expert: HumanExpert, rng, steps: int):
-  """One seeded episode of `steps` control steps -> (final env state, expert state)."""
-  k_env, k_expert = jax.random.split(rng)
-  pos, quat = expert.start_pose()
-  s = env.reset(k_env, pos, quat)
-  x = expert.init(s, k_expert)
-
-  def body(c, _):
-    s, x = c
-    x, a, _ = expert.act(x, s)
-    return (env.step(s, a), x), None
-
-  (s, x), _ = jax.lax.scan(body, (s, x), None, length=steps)
-  return s, x
+episode = human_motion.episode  # (env, expert, rng, steps) -> (final env state, expert state)

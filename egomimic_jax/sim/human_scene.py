@@ -158,8 +158,22 @@ def _hand_body(side: str, pos) -> tuple[ET.Element, ET.Element, list[ET.Element]
 REST_POS = {"left": (0.12, 0.2, 0.12), "right": (0.12, -0.2, 0.12)}
 
 
-def human_xml(toy: int = 0, bowl: int = 0) -> str:
-  """The human scene with toy template `toy` and bowl template `bowl` (MJCF string)."""
+PADS = tuple(f"{s}/{f}_pad" for s in SIDES for f in ("index", "thumb"))
+
+
+def rest_rot() -> np.ndarray:
+  """Hand orientation at rest (3, 3) world: fingers forward and 30 degrees down, closing along
+  world y."""
+  c, s = np.cos(0.5), np.sin(0.5)
+  x = np.array([c, 0.0, -s])
+  y = np.array([0.0, 1.0, 0.0])
+  return np.stack([x, y, np.cross(x, y)], -1)
+
+
+def human_rig(extra_bodies=()) -> ET.Element:
+  """The rig's table and room with the two hands and `extra_bodies` (a task's objects), as an MJCF
+  tree: the robot's arms, mounts, torso and fixed camera are not in it. Task worlds add their own
+  parts (contact pairs, size settings) before compiling."""
   root = ET.fromstring(scene.rig_xml([]))
   root.find("option").set("timestep", f"{TIMESTEP:.10g}")
   world = root.find("worldbody")
@@ -180,8 +194,15 @@ def human_xml(toy: int = 0, bowl: int = 0) -> str:
     act.extend(acts)
     ET.SubElement(equality, "weld", name=f"{side}/grip", body1=f"{side}/hand_target",
                   body2=f"{side}/hand", solref=WELD_SOLREF, solimp="0.95 0.99 0.001")
-  world.append(objects.toy_element(objects.TOYS[toy]))
-  world.append(objects.bowl_element(objects.BOWLS[bowl]))
+  for b in extra_bodies:
+    world.append(b)
+  return root
+
+
+def human_xml(toy: int = 0, bowl: int = 0) -> str:
+  """The human bowl-task scene with toy template `toy` and bowl template `bowl` (MJCF string)."""
+  root = human_rig([objects.toy_element(objects.TOYS[toy]),
+                    objects.bowl_element(objects.BOWLS[bowl])])
   return ET.tostring(root, encoding="unicode")
 
 
