@@ -30,8 +30,9 @@ import numpy as np
 
 from egomimic_jax.eval import intervals
 from egomimic_jax.sim import env as env_lib
-from egomimic_jax.sim import (groceries_env, groceries_expert, human_env, human_expert, laundry_env,
-                              laundry_expert, robot_expert)
+from egomimic_jax.sim import (groceries_env, groceries_expert, human_env, human_expert,
+                              human_laundry_env, human_laundry_expert, laundry_env, laundry_expert,
+                              robot_expert)
 
 
 def run(n: int, seed: int = 0, steps: int | None = None, batch: int | None = None,
@@ -71,17 +72,23 @@ def run(n: int, seed: int = 0, steps: int | None = None, batch: int | None = Non
 
 
 def run_laundry(n: int, seed: int = 0, steps: int | None = None, batch: int | None = None,
-                out: str | None = None) -> dict:
-  """Laundry teleoperator quality over seeds 0..n-1 of `seed` (writes `out` after each batch)."""
-  env = laundry_env.make()
-  ex = laundry_expert.LaundryExpert(env)
+                out: str | None = None, embodiment: str = "robot") -> dict:
+  """Laundry quality of the teleoperator (embodiment "robot") or the simulated human ("hand")
+  over seeds 0..n-1 of `seed` (writes `out` after each batch)."""
+  if embodiment == "robot":
+    env = laundry_env.make()
+    ex, episode = laundry_expert.LaundryExpert(env), laundry_expert.episode
+  else:
+    env = human_laundry_env.make()
+    ex, episode = human_laundry_expert.HumanLaundryExpert(env), human_laundry_expert.episode
   steps = steps or env.cfg.episode_steps
   batch = batch or n
 
   def rollout(rng):
-    s, x = laundry_expert.episode(env, ex, rng, steps)
+    s, x = episode(env, ex, rng, steps)
     return dict(points=s.task.points, stage_t=s.task.stage_t, blowup=s.blowup,
-                ik_fail=x.ik_fail, tries=x.tries, color=s.color, layout=s.layout)
+                ik_fail=getattr(x, "ik_fail", jnp.int32(0)), tries=x.tries, color=s.color,
+                layout=s.layout)
 
   f = jax.jit(jax.vmap(rollout))
   keys = jax.random.split(jax.random.key(seed), n)
@@ -94,10 +101,11 @@ def run_laundry(n: int, seed: int = 0, steps: int | None = None, batch: int | No
     done = len(pts)
     rate, lo, hi = intervals.wilson(int(np.sum(pts == 3)), done)
     st = np.asarray(res["stage_t"], np.float64)
-    r = dict(task="laundry", embodiment="robot", n=done, n_planned=n, seed=seed, steps=steps,
+    r = dict(task="laundry", embodiment=embodiment, n=done, n_planned=n, seed=seed, steps=steps,
              episode_s=steps / env.cfg.control_hz, wall_s=time.time() - t0,
              device=str(jax.devices()[0]), success_rate=rate, success_wilson95=[lo, hi],
              mean_points=float(pts.mean()),
+             mean_points_ci95=list(intervals.bootstrap_mean(pts)[1:]),
              histogram={int(k): int(v) for k, v in sorted(collections.Counter(pts.tolist()).items())},
              stage_time_s={f"stage{j + 1}": _quantiles(st[:, j][st[:, j] >= 0] / env.cfg.control_hz)
                            for j in range(st.shape[1])},
@@ -218,7 +226,7 @@ def main():
       print(f"  {k} points: {'#' * v} {v}")
     return
   if a.task == "laundry":
-    r = run_laundry(a.n, a.seed, a.steps, a.batch, a.out)
+    r = run_laundry(a.n, a.seed, a.steps, a.batch, a.out, a.embodiment)
     print(f"mean points {r['mean_points']:.2f}  blow-ups {r['blowup_frac']:.0%}  "
           f"IK misses/episode {r['mean_ik_fail']:.1f}  stage times {r['stage_time_s']}")
     for k, v in r["histogram"].items():

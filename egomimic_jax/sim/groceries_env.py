@@ -62,14 +62,22 @@ class GroceriesState:
   ctrl: jax.Array
 
 
-def groceries_xml() -> str:
-  xml = scene.rig_xml([go.bag_element()] + [go.pack_element(i) for i in range(go.N_PACKS)])
-  root = ET.fromstring(xml)
-  # Three packs stacked in a bag touch each other, the walls and the flap at once: keep more of
-  # the nearest box-box pairs than the rig's default 6, or resting contacts would be culled.
+def grocery_bodies() -> list[ET.Element]:
+  """The bag and the packs (their default poses; reset places them)."""
+  return [go.bag_element()] + [go.pack_element(i) for i in range(go.N_PACKS)]
+
+
+def keep_stacked_contacts(root: ET.Element) -> None:
+  """Three packs stacked in a bag touch each other, the walls and the flap at once: keep more of
+  the nearest box-box pairs than the rig's default 6, or resting contacts would be culled."""
   for n in root.find("custom"):
     if n.get("name") == "max_geom_pairs":
       n.set("data", "10")
+
+
+def groceries_xml() -> str:
+  root = ET.fromstring(scene.rig_xml(grocery_bodies()))
+  keep_stacked_contacts(root)
   return ET.tostring(root, encoding="unicode")
 
 
