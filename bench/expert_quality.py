@@ -7,7 +7,11 @@
   --batch, the JSON is rewritten after every batch (a long CPU run leaves its partial result).
 --task groceries: the bimanual Groceries teleoperator (sim/groceries_expert.py, 30 s episodes at
   50 Hz, the bag at one of its 10 positions in turn); reports SR (all three packs in) with a Wilson
-  interval, the Open Bag rate and the points histogram (0..4); also rewritten after every batch.
+  interval, the Open Bag rate, the points histogram (0..4) and the time to success; also
+  rewritten after every batch.
+--task laundry|groceries --embodiment hand: the simulated human of that task
+  (sim/human_laundry_expert.py, 7.5 s; sim/human_groceries_expert.py, 10 s; both at 120 Hz), with
+  the same task metrics and stage (success) times, to compare with the teleoperator's.
 Writes a JSON with per-seed points, blow-ups, IK misses and completed cycles, and prints the points
 histogram. On a CPU keep N small (each 40 s episode is 2000 control steps of 5 physics substeps);
 on a GPU, N=100 runs in one batch.
@@ -15,6 +19,7 @@ on a GPU, N=100 runs in one batch.
   python bench/expert_quality.py --n 100 --out expert_quality.json
   python bench/expert_quality.py --task laundry --n 100 --batch 25 --out laundry_quality.json
   python bench/expert_quality.py --task groceries --n 100 --batch 25 --out groceries_quality.json
+  python bench/expert_quality.py --task laundry --embodiment hand --n 64 --batch 16 --out human_laundry.json
 """
 
 from __future__ import annotations
@@ -31,8 +36,8 @@ import numpy as np
 from egomimic_jax.eval import intervals
 from egomimic_jax.sim import env as env_lib
 from egomimic_jax.sim import (groceries_env, groceries_expert, human_env, human_expert,
-                              human_laundry_env, human_laundry_expert, laundry_env, laundry_expert,
-                              robot_expert)
+                              human_groceries_env, human_groceries_expert, human_laundry_env,
+                              human_laundry_expert, laundry_env, laundry_expert, robot_expert)
 
 
 def run(n: int, seed: int = 0, steps: int | None = None, batch: int | None = None,
@@ -127,20 +132,28 @@ def _quantiles(v) -> dict:
 
 
 def run_groceries(n: int, seed: int = 0, steps: int | None = None, batch: int | None = None,
-                  chunk: int = 50, partial_out: str | None = None) -> dict:
-  """N seeded robot Groceries episodes; episode i stands the bag at position i mod 10.
+                  chunk: int = 50, partial_out: str | None = None,
+                  embodiment: str = "robot") -> dict:
+  """N seeded Groceries episodes of the teleoperator (embodiment "robot") or the simulated human
+  ("hand"); episode i stands the bag at position i mod 10.
 
   Each batch is stepped in compiled chunks of `chunk` control steps (the host loops over chunks),
-  which keeps the compiled program small; with `partial_out` the summary of the batches done so
-  far is written after each batch."""
-  env = groceries_env.make()
-  ex = groceries_expert.GroceriesExpert(env)
+  which keeps the compiled program small; the time of success (all packs in) is known to the
+  chunk. With `partial_out` the summary of the batches done so far is written after each batch."""
+  if embodiment == "robot":
+    env = groceries_env.make()
+    ex = groceries_expert.GroceriesExpert(env)
+  else:
+    env = human_groceries_env.make()
+    ex = human_groceries_expert.HumanGroceriesExpert(env)
   steps = steps or env.cfg.episode_steps
   batch = batch or n
   if steps % chunk:
     raise ValueError(f"--steps {steps}: expected a multiple of the chunk ({chunk})")
 
   def init(rng, pos):
+    if embodiment == "hand":
+      return ex.start(rng, pos)
     k_env, k_expert = jax.random.split(rng)
     s = env.reset(k_env, pos)
     return s, ex.init(s, k_expert)
@@ -148,15 +161,16 @@ def run_groceries(n: int, seed: int = 0, steps: int | None = None, batch: int | 
   def advance(c):
     def body(c, _):
       s, x = c
-      x, a = ex.act(x, s)
+      x, a = ex.act(x, s)[:2]
       return (env.step(s, a), x), None
     return jax.lax.scan(body, c, None, length=chunk)[0]
 
-  def summary(c, pos):
+  def summary(c, pos, success_t):
     s, x = c
+    ik_fail = jnp.sum(x.ik_fail, -1) if hasattr(x, "ik_fail") else jnp.zeros_like(s.t)
     return dict(points=s.task.points, opened=s.task.opened, packed=s.task.n_packed,
-                success=s.task.success, blowup=s.blowup, ik_fail=jnp.sum(x.ik_fail, -1),
-                regrasps=x.regrasps, repicks=x.repicks, bag_position=pos)
+                success=s.task.success, blowup=s.blowup, ik_fail=ik_fail,
+                regrasps=x.regrasps, repicks=x.repicks, bag_position=pos, success_t=success_t)
 
   f_init, f_advance = jax.jit(jax.vmap(init)), jax.jit(jax.vmap(advance))
   keys = jax.random.split(jax.random.key(seed), n)
@@ -166,19 +180,22 @@ def run_groceries(n: int, seed: int = 0, steps: int | None = None, batch: int | 
   r = None
   for i in range(0, n, batch):
     c = f_init(keys[i:i + batch], pos[i:i + batch])
-    for _ in range(steps // chunk):
+    success_t = np.full(len(pos[i:i + batch]), -1)
+    for k in range(steps // chunk):
       c = f_advance(c)
-    outs.append(jax.tree.map(np.asarray, summary(c, pos[i:i + batch])))
+      now = np.asarray(c[0].task.success)
+      success_t = np.where(now & (success_t < 0), (k + 1) * chunk, success_t)
+    outs.append(jax.tree.map(np.asarray, summary(c, pos[i:i + batch], success_t)))
     done = i + len(outs[-1]["points"])
     print(f"  {done}/{n} episodes, {time.time() - t0:.0f} s", flush=True)
-    r = _groceries_report(outs, seed, steps, env, time.time() - t0)
+    r = _groceries_report(outs, seed, steps, env, time.time() - t0, embodiment, chunk)
     if partial_out:
       with open(partial_out, "w") as fh:
         json.dump(r, fh, indent=1)
   return r
 
 
-def _groceries_report(outs, seed, steps, env, wall) -> dict:
+def _groceries_report(outs, seed, steps, env, wall, embodiment, chunk) -> dict:
   res = {k: np.concatenate([o[k] for o in outs]).tolist() for k in outs[0]}
   pts = np.asarray(res["points"])
   n = len(pts)
@@ -190,7 +207,8 @@ def _groceries_report(outs, seed, steps, env, wall) -> dict:
   where = np.asarray(res["bag_position"])
   by_pos = {int(p): [int(np.sum(np.asarray(res["success"])[where == p])), int(np.sum(where == p))]
             for p in sorted(set(where.tolist()))}
-  return dict(task="groceries", embodiment="robot", n=n, seed=seed, steps=steps,
+  st = np.asarray(res["success_t"], np.float64)
+  return dict(task="groceries", embodiment=embodiment, n=n, seed=seed, steps=steps,
               episode_s=steps / env.cfg.control_hz, wall_s=wall, device=str(jax.devices()[0]),
               success_rate=sr, success_ci95=[lo, hi], successes=succ,
               open_bag_rate=ob, open_bag_ci95=[ob_lo, ob_hi],
@@ -198,7 +216,9 @@ def _groceries_report(outs, seed, steps, env, wall) -> dict:
               histogram={int(k): int(v) for k, v in sorted(collections.Counter(pts.tolist()).items())},
               packs_histogram={int(k): int(v) for k, v in
                                sorted(collections.Counter(res["packed"]).items())},
-              successes_by_bag_position=by_pos, blowup_frac=float(np.mean(res["blowup"])),
+              successes_by_bag_position=by_pos,
+              success_time_s=dict(_quantiles(st[st >= 0] / env.cfg.control_hz),
+                                  resolution_s=chunk / env.cfg.control_hz), blowup_frac=float(np.mean(res["blowup"])),
               mean_ik_fail=float(np.mean(res["ik_fail"])), per_seed=res)
 
 
@@ -213,12 +233,10 @@ def main():
   ap.add_argument("--out", default="expert_quality.json")
   a = ap.parse_args()
   if a.task == "groceries":
-    if a.embodiment != "robot":
-      raise ValueError("--task groceries: only --embodiment robot has an expert")
-    r = run_groceries(a.n, a.seed, a.steps, a.batch, partial_out=a.out)
+    r = run_groceries(a.n, a.seed, a.steps, a.batch, partial_out=a.out, embodiment=a.embodiment)
     with open(a.out, "w") as fh:
       json.dump(r, fh, indent=1)
-    print(f"groceries: {r['n']} episodes of {r['episode_s']:.0f} s on {r['device']} ({r['wall_s']:.0f} s wall)")
+    print(f"groceries, {r['embodiment']}: {r['n']} episodes of {r['episode_s']:.0f} s on {r['device']} ({r['wall_s']:.0f} s wall)")
     print(f"SR {r['success_rate']:.0%} [{r['success_ci95'][0]:.0%}, {r['success_ci95'][1]:.0%}]  "
           f"Open Bag {r['open_bag_rate']:.0%}  mean points {r['mean_points']:.2f}  "
           f"blow-ups {r['blowup_frac']:.0%}")

@@ -70,7 +70,9 @@ class HumanGroceriesExpertConfig(human_motion.HumanMotionConfig):
   tilt_jitter: float = 0.1
   pad_clearance: float = 0.003  # m, the pads' lowest corner above the table at a pack grasp
   above: float = 0.06  # m above a grasp for the approach
-  carry_z: float = 0.20  # pinch-point height carrying a pack
+  # Carrying a pack, the pinch point is this high: the pack then clears the sweep of the flap
+  # (and the handle) about its hinge, which it would otherwise meet waiting for the bag to open.
+  carry_z: float = 0.26
   drop_z: float = 0.095  # pinch-point height releasing a pack (inside the walls)
   drop_dy: float = -0.02  # drop spot from the bag's center along y (away from the open flap)
   flap_goal: float = 1.3  # rad the left hand swings the flap to
