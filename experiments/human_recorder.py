@@ -7,6 +7,8 @@ Per episode `<name>` (= episode_%06d) under the output folder (data_pipelines/ar
   mps_<name>_vrs/hand_tracking/wrist_and_palm_poses.csv v2 (with normals), 30 Hz, device frame
   mps_<name>_vrs/hand_tracking/hand_tracking_results.csv 21 landmarks + wrist pose, 30 Hz
   <name>_episode.json                     simulator's record: task, seed, scene, points, times
+The task is the config's (`cfg.task`: bowl, laundry or groceries); each has its simulated person
+(sim/human_expert.py, human_laundry_expert.py, human_groceries_expert.py) and the same files.
 The closed-loop trajectory is written last: a recording with it is complete (a rerun skips it).
 
 Hand tracking as MPS reports it: each hand's points carry tracking noise (a slowly varying offset
@@ -37,7 +39,9 @@ from data_pipelines.aria.rgb_video import RgbVideoWriter
 from data_pipelines.aria.trajectory import trajectory_from_poses, write_trajectory
 from data_pipelines.aria.wrist_and_palm import WristAndPalmPoses, write_wrist_and_palm_poses
 from egomimic_jax import geometry
-from egomimic_jax.sim import aria_camera, human_env, human_expert, objects, render
+from egomimic_jax.sim import (aria_camera, garment, human_env, human_expert, human_groceries_env,
+                              human_groceries_expert, human_laundry_env, human_laundry_expert,
+                              objects, render)
 
 T0_NS = 1_000_000_000
 FRAME_EVERY = 4  # control steps (120 Hz) per RGB frame (30 fps)
@@ -47,19 +51,35 @@ def episode_name(i: int) -> str:
   return f"episode_{i:06d}"
 
 
+def human_world(cfg):
+  """(env, expert) of the simulated person doing the config's task (collect.hand's episode length
+  and scene variant)."""
+  h = cfg.collect.hand
+  common = dict(episode_s=float(h.episode_s), scene_variant=h.scene_variant)
+  if cfg.task == "bowl":
+    env = human_env.make(human_env.HumanEnvConfig(**common))
+    return env, human_expert.HumanExpert(env)
+  if cfg.task == "laundry":
+    env = human_laundry_env.make(human_laundry_env.HumanLaundryConfig(
+        shirt_colors=cfg.env.get("shirt_colors", "train"), **common))
+    return env, human_laundry_expert.HumanLaundryExpert(env)
+  if cfg.task == "groceries":
+    env = human_groceries_env.make(human_groceries_env.HumanGroceriesConfig(**common))
+    return env, human_groceries_expert.HumanGroceriesExpert(env)
+  raise ValueError(f"config task {cfg.task!r}: expected 'bowl', 'laundry' or 'groceries'")
+
+
 def is_complete(out: pathlib.Path, i: int) -> bool:
   return recording_layout(out, episode_name(i)).closed_loop_trajectory.is_file()
 
 
 class HumanCollector:
-  """Batched simulation and recording of human episodes (config: bowl.py's env and collect.hand)."""
+  """Batched simulation and recording of human episodes (config: the task and collect.hand)."""
 
   def __init__(self, cfg):
     self.cfg = cfg
     h = cfg.collect.hand
-    ecfg = human_env.HumanEnvConfig(episode_s=h.episode_s, scene_variant=h.scene_variant)
-    self.env = human_env.make(ecfg)
-    self.expert = human_expert.HumanExpert(self.env)
+    self.env, self.expert = human_world(cfg)
     self.calib = synthetic.aria_rgb_calibration(int(h.rgb_size))
     self.T_device_rgb = np.asarray(self.calib.T_device_camera, np.float64)
     size = int(h.rgb_size)
@@ -74,10 +94,7 @@ class HumanCollector:
     self._run = jax.jit(jax.vmap(self._chunk_one), donate_argnums=0)
 
   def _init_one(self, key):
-    k1, k2 = jax.random.split(key)
-    pos, quat = self.expert.start_pose()
-    s = self.env.reset(k1, pos, quat)
-    return s, self.expert.init(s, k2)
+    return self.expert.start(key)
 
   def _chunk_one(self, carry):
     env, expert = self.env, self.expert
@@ -114,10 +131,7 @@ class HumanCollector:
     env = self.env
     keys = jnp.stack([jax.random.fold_in(jax.random.key(seed + 7919), i) for i in ids])
     carry = self._init(keys)
-    scene_info = jax.device_get(dict(
-        toy=carry[0].toy, bowl=carry[0].bowl,
-        bowl_pose=carry[0].data.qpos[:, env.bowl_qadr:env.bowl_qadr + 7],
-        toy_pose=carry[0].data.qpos[:, env.toy_qadr:env.toy_qadr + 7]))
+    scene_info = jax.device_get(_scene_info(env, carry[0]))
     names = [episode_name(i) for i in ids[:n_real]]
     layouts = [recording_layout(out, n) for n in names]
     writers = [RgbVideoWriter(l.video, fps=30.0) for l in layouts]
@@ -162,13 +176,7 @@ class HumanCollector:
           sim=True, embodiment="hand", task=self.cfg.task, episode=int(i), seed=int(seed),
           control_hz=float(env.cfg.control_hz), rgb_fps=30.0, episode_s=float(env.cfg.episode_s),
           collection_time_s=float(env.cfg.episode_s + h.reset_overhead_s), points=pts,
-          n_filled=int(s.task.n_filled[b]), n_emptied=int(s.task.n_emptied[b]),
-          blowup=bool(s.blowup[b]), cycles=int(x.cycles[b]),
-          scene=dict(variant=env.cfg.scene_variant,
-                     toy=objects.TOYS[int(scene_info["toy"][b])].name,
-                     bowl=objects.BOWLS[int(scene_info["bowl"][b])].name,
-                     toy_pose=scene_info["toy_pose"][b].tolist(),
-                     bowl_pose=scene_info["bowl_pose"][b].tolist()))
+          blowup=bool(s.blowup[b]), **_task_meta(env, s, x, b, scene_info))
       write_text_atomic(lay.video.parent / f"{lay.name}_episode.json", json.dumps(meta, indent=1))
       # The trajectory last: its presence marks the recording complete.
       write_trajectory(lay.closed_loop_trajectory, self._trajectory(tr))
@@ -227,6 +235,38 @@ class HumanCollector:
     write_hand_tracking_results(lay.hand_tracking_results, HandTrackingResults(
         t_us, conf, zero(lm_dev), T_dev_wrist, zero(normal), zero(normal)))
     write_device_calibration(lay.device_calibration, [self.calib])
+
+
+def _scene_info(env, s) -> dict:
+  """Per-episode scene facts of a batch of reset states (device arrays)."""
+  if isinstance(env, human_laundry_env.HumanLaundryEnv):
+    return dict(color=s.color, layout=s.layout, rgb=s.fields["geom_rgba"][:, env.panel_geom[0], :3])
+  if isinstance(env, human_groceries_env.HumanGroceriesEnv):
+    return dict(bag_xy=s.bag_xy,
+                pack_pose=s.data.qpos[:, np.concatenate([np.arange(q, q + 7) for q in env.pack_qadr])])
+  return dict(toy=s.toy, bowl=s.bowl, bowl_pose=s.data.qpos[:, env.bowl_qadr:env.bowl_qadr + 7],
+              toy_pose=s.data.qpos[:, env.toy_qadr:env.toy_qadr + 7])
+
+
+def _task_meta(env, s, x, b, info) -> dict:
+  """The task's part of episode b's sidecar (host arrays of the final batch state)."""
+  if isinstance(env, human_laundry_env.HumanLaundryEnv):
+    return dict(stage_steps=s.task.stage_t[b].tolist(), tries=x.tries[b].tolist(),
+                scene=dict(variant=env.cfg.scene_variant, shirt_colors=env.cfg.shirt_colors,
+                           shirt_color=int(info["color"][b]), shirt_rgb=info["rgb"][b].tolist(),
+                           shirt_layout=info["layout"][b].tolist(), panels=list(garment.PANELS)))
+  if isinstance(env, human_groceries_env.HumanGroceriesEnv):
+    return dict(opened=bool(s.task.opened[b]), packed=s.task.packed[b].tolist(),
+                regrasps=int(x.regrasps[b]), repicks=int(x.repicks[b]),
+                scene=dict(variant=env.cfg.scene_variant, bag_xy=info["bag_xy"][b].tolist(),
+                           pack_pose=info["pack_pose"][b].reshape(-1, 7).tolist()))
+  return dict(n_filled=int(s.task.n_filled[b]), n_emptied=int(s.task.n_emptied[b]),
+              cycles=int(x.cycles[b]),
+              scene=dict(variant=env.cfg.scene_variant,
+                         toy=objects.TOYS[int(info["toy"][b])].name,
+                         bowl=objects.BOWLS[int(info["bowl"][b])].name,
+                         toy_pose=info["toy_pose"][b].tolist(),
+                         bowl_pose=info["bowl_pose"][b].tolist()))
 
 
 def remove_partial(out: pathlib.Path, i: int) -> None:

@@ -1,0 +1,38 @@
+"""Groceries: open the bag by its handle (left arm) and put three packs of chips in (right arm).
+
+The same fields as bowl.py (training, model and data are bowl.py's, unchanged); what differs is the
+task, its episode length and the collection-time defaults, which follow the paper's Groceries rates:
+300 robot demonstrations in 300 minutes (60 s each: a 30 s episode plus 30 s to take the packs out
+and close the bag again) and 160 human demonstrations in 80 minutes (30 s each: 15 s of packing
+plus a 15 s reset).
+
+Collect robot demonstrations (the bimanual scripted teleoperator, ALOHA HDF5):
+  python -m experiments.collect --config=groceries.py --embodiment=robot --episodes=100 --out=data/groceries/robot
+A CPU-sized run (2 episodes of 6 s at small images, mostly compilation; 6 s leaves time to open
+the bag only, so 0-1 points):
+  python -m experiments.collect --config=groceries.py:smoke --embodiment=robot --episodes=2 --out=data/smoke_groceries
+
+Expected: the teleoperator packs all three (SR) in 53 of 60 MJX episodes of 30 s (88%, Wilson 95%
+78-94%), opens the bag in all 60, 3.68 points per episode on average
+(docs/results/groceries_quality_mjx_cpu_n60.json, bench/expert_quality.py --task groceries).
+The bag stands at one of the paper's 10 positions (sim/groceries_env.BAG_POSITIONS), drawn per
+episode; evaluation visits all 10.
+"""
+
+from __future__ import annotations
+
+import ml_collections
+
+from experiments.configs import bowl
+
+
+def get_config(arg: str | None = None) -> ml_collections.ConfigDict:
+  if arg not in (None, "", "smoke"):
+    raise ValueError(f"groceries.py: unknown variant {arg!r}; expected '' or 'smoke'")
+  c = bowl.get_config(arg)
+  c.task = "groceries"
+  c.env.episode_s = 6.0 if arg == "smoke" else 30.0
+  c.collect.reset_overhead_s = 300 * 60 / 300 - 30.0  # 30 s: the paper's 300 demos in 300 min
+  c.collect.hand.episode_s = 4.0 if arg == "smoke" else 15.0
+  c.collect.hand.reset_overhead_s = 80 * 60 / 160 - 15.0  # 15 s: 160 demos in 80 min
+  return c
