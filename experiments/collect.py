@@ -212,7 +212,8 @@ def run_batches(collector, todo, out: pathlib.Path, seed: int, batch: int, what:
 
 
 def collect_hand(cfg, out: pathlib.Path, episodes: int) -> None:
-  """Human recordings (experiments/human_recorder.py) for episodes 0..episodes-1 into `out`."""
+  """Human recordings (experiments/human_recorder.py) of the config's task (bowl, laundry or
+  groceries) for episodes 0..episodes-1 into `out`."""
   from experiments import human_recorder  # noqa: PLC0415 (the robot path does not need it)
   out.mkdir(parents=True, exist_ok=True)
   todo = [i for i in range(episodes) if not human_recorder.is_complete(out, i)]

@@ -18,8 +18,11 @@ Wilson 95% 71-93%; docs/results/laundry_quality_mjx_cpu_n40.json, bench/expert_q
 --task laundry). Evaluation conditions: egomimic_jax/eval/conditions.make_laundry (the paper's 8
 shirt positions, 5 episodes each, or random layouts).
 
-Not yet wired for laundry: the human demonstrator (--embodiment=hand is the bowl task's simulated
-human), dataset building and policy evaluation, which read the bowl scene's object poses.
+Collect human demonstrations (the simulated person folding with both hands, Aria MPS folders):
+  python -m experiments.collect --config=laundry.py --embodiment=hand --episodes=100 --out=data/laundry/aria
+
+Not yet wired for laundry: dataset building and policy evaluation, which read the bowl scene's
+object poses.
 """
 
 from __future__ import annotations
