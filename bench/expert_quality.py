@@ -19,7 +19,8 @@ on a GPU, N=100 runs in one batch.
   python bench/expert_quality.py --n 100 --out expert_quality.json
   python bench/expert_quality.py --task laundry --n 100 --batch 25 --out laundry_quality.json
   python bench/expert_quality.py --task groceries --n 100 --batch 25 --out groceries_quality.json
-  python bench/expert_quality.py --task laundry --embodiment hand --n 64 --batch 16 --out human_laundry.json
+  python bench/expert_quality.py --task laundry --embodiment hand --n 64 --batch 16 \
+    --out human_laundry.json
 """
 
 from __future__ import annotations

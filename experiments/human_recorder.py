@@ -243,7 +243,8 @@ def _scene_info(env, s) -> dict:
     return dict(color=s.color, layout=s.layout, rgb=s.fields["geom_rgba"][:, env.panel_geom[0], :3])
   if isinstance(env, human_groceries_env.HumanGroceriesEnv):
     return dict(bag_xy=s.bag_xy,
-                pack_pose=s.data.qpos[:, np.concatenate([np.arange(q, q + 7) for q in env.pack_qadr])])
+                pack_pose=s.data.qpos[:, np.concatenate([np.arange(q, q + 7)
+                                                         for q in env.pack_qadr])])
   return dict(toy=s.toy, bowl=s.bowl, bowl_pose=s.data.qpos[:, env.bowl_qadr:env.bowl_qadr + 7],
               toy_pose=s.data.qpos[:, env.toy_qadr:env.toy_qadr + 7])
 

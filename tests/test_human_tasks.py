@@ -93,7 +93,8 @@ def test_knob_grasp_closes_along_the_fold_line_and_clears_the_table(laundry):
   m = env.mj_model
   qpos = np.array(m.qpos0)
   yaw = 0.3
-  qpos[env.shirt_qadr:env.shirt_qadr + 7] = [0.4, -0.05, 0.0, np.cos(yaw / 2), 0, 0, np.sin(yaw / 2)]
+  qpos[env.shirt_qadr:env.shirt_qadr + 7] = [0.4, -0.05, 0.0, np.cos(yaw / 2), 0, 0,
+                                             np.sin(yaw / 2)]
   kin = _kinematics(m, qpos)
 
   class _State:
@@ -121,8 +122,9 @@ def test_hand_segments_reach_waypoints_and_arcs_turn_about_the_hinge():
   p1 = jnp.array([[0.1, 0.0, 0.0], [0.0, 0.2, 0.0]])
   axis = jnp.array([[0.0, 0.0, 1.0], [1.0, 0.0, 0.0]])
   r0 = jnp.array([[0.0, 0.0, 0.0], [0.0, 0.1, 0.0]])
-  h = h.begin(jnp.array([True, True]), 0, jnp.array([1, 1]), jnp.where(r0.any(1, keepdims=True), 0.0, p1),
-              eye, jnp.array([0.006, 0.006]), jnp.array([10, 20]), arc_axis=axis, arc_r0=r0,
+  line_p1 = jnp.where(r0.any(1, keepdims=True), 0.0, p1)  # an arc keeps p1 = p0
+  h = h.begin(jnp.array([True, True]), 0, jnp.array([1, 1]), line_p1, eye,
+              jnp.array([0.006, 0.006]), jnp.array([10, 20]), arc_axis=axis, arc_r0=r0,
               arc_ang=jnp.array([0.0, jnp.pi / 2]))
   _, p, _, f = h.command(9)
   np.testing.assert_allclose(np.asarray(p[0]), [0.1, 0.0, 0.0], atol=1e-6)  # left: line, done
@@ -190,7 +192,8 @@ def test_laundry_hand_recording_reads_back_with_the_aria_reader(tmp_path):
   assert len(rec.hand_tracking.tracking_timestamp_us) == 30 and len(rec.rgb) == 30
   assert rec.rgb.frame(0).shape == (40, 40, 3)
   # Without noise, the files' landmarks are the simulated hands' sites (world through SLAM).
-  idx = np.searchsorted(rec.trajectory.tracking_timestamp_us, rec.hand_tracking.tracking_timestamp_us)
+  idx = np.searchsorted(rec.trajectory.tracking_timestamp_us,
+                        rec.hand_tracking.tracking_timestamp_us)
   T_wd = rec.trajectory.T_world_device[idx]
   valid = rec.hand_tracking.confidence > 0
   assert valid.mean() > 0.5

@@ -16,10 +16,10 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import xml.etree.ElementTree as ET
 
 import jax.numpy as jnp
 import mujoco
-import xml.etree.ElementTree as ET
 
 from egomimic_jax.sim import groceries_task, human_hands, human_scene
 from egomimic_jax.sim.groceries_env import (BAG_POSITIONS, GroceriesConfig, GroceriesEnv,
@@ -74,7 +74,8 @@ class HumanGroceriesEnv(human_hands.HumanHands, GroceriesEnv):
     """The hands (human_hands.HumanHands.hand_obs) and the objects: pack_pose (N_PACKS, 7),
     bag_pos (3,) world, flap_angle () rad, as GroceriesEnv.observe."""
     d = state.data
-    return dict(self.hand_obs(state), pack_pose=jnp.stack([d.qpos[q:q + 7] for q in self.pack_qadr]),
+    pack_pose = jnp.stack([d.qpos[q:q + 7] for q in self.pack_qadr])
+    return dict(self.hand_obs(state), pack_pose=pack_pose,
                 bag_pos=d.xpos[self.bag_body], flap_angle=d.qpos[self.flap_qadr])
 
 

@@ -9,9 +9,9 @@ fell back (below `regrasp_angle`) is grasped again.
 
 Right hand, for each pack not yet in the bag (lowest index first): above the pack, down, pinch
 across its short side, lift (a pack that did not come up, or slipped out on the way, is picked
-again from where it lies), carry above the bag turning the pack's long side along the hinge,
-wait there until the flap is open, lower it between the walls, let go, back up. When every pack
-is in, the hand goes back to rest.
+again from where it lies), carry above the bag once the flap is open (it waits with the pack
+lifted), turning the pack's long side along the hinge, lower it between the walls, let go, back
+up. When every pack is in, the hand goes back to rest.
 
 Segments, head and gaze are sim/human_motion.py's (timing jitter and a per-episode pace, bent
 transport paths, waypoint noise; the gaze leads the busy hands). Everything is a pure function
@@ -40,19 +40,19 @@ PAD_HALF_X, PAD_HALF_Z = 0.013, 0.011  # pad box half sizes along the fingers, o
 
 # (name, base duration s, pad target); left hand's phases first, then the right hand's.
 PHASES = (
-    ("handle_above", 0.45, HANDLE_OPEN),
-    ("handle_descend", 0.2, HANDLE_OPEN),
+    ("handle_above", 0.35, HANDLE_OPEN),
+    ("handle_descend", 0.15, HANDLE_OPEN),
     ("handle_pinch", 0.12, CLOSED),
-    ("flap_swing", 0.55, CLOSED),
+    ("flap_swing", 0.45, CLOSED),
     ("flap_hold", HOLD_S, CLOSED),
-    ("pack_above", 0.42, OPEN),
-    ("pack_descend", 0.18, OPEN),
+    ("pack_above", 0.3, OPEN),
+    ("pack_descend", 0.14, OPEN),
     ("pack_pinch", 0.12, CLOSED),
-    ("pack_lift", 0.22, CLOSED),
-    ("bag_above", 0.42, CLOSED),
-    ("bag_lower", 0.18, CLOSED),
-    ("pack_release", 0.1, OPEN),
-    ("bag_retreat", 0.15, OPEN),
+    ("pack_lift", 0.16, CLOSED),
+    ("bag_above", 0.3, CLOSED),
+    ("bag_lower", 0.13, CLOSED),
+    ("pack_release", 0.08, OPEN),
+    ("bag_retreat", 0.12, OPEN),
     ("rest", HOLD_S, RELAXED),
 )
 PHASE = {n: i for i, (n, _, _) in enumerate(PHASES)}
@@ -234,8 +234,14 @@ class HumanGroceriesExpert:
     body = jnp.asarray(env.pack_body)[x.pack]
     pack_p = d.xpos[body]
     missed = (ph[1] == PHASE["pack_lift"]) & done[1] & (pack_p[2] < go.PACK.rest_z + 0.03)
-    lost = (ph[1] == PHASE["bag_above"]) & (jnp.linalg.norm(pack_p - p[1]) > 0.05)
-    wait = (ph[1] == PHASE["bag_above"]) & (flap < cfg.gate_angle) & ~lost
+    # (Against the hand itself: in a fast carry the commanded pinch point leads it by centimeters.)
+    hand = d.xpos[env.hand_body[1]]
+    lost = (ph[1] == PHASE["bag_above"]) & (jnp.linalg.norm(pack_p - hand) > 0.05)
+    # It waits with the pack lifted over the packs' area until the flap is open (moving over the
+    # bag earlier, the pack meets the left hand swinging the handle up), and over the bag should
+    # the flap fall back.
+    wait = (((ph[1] == PHASE["pack_lift"]) & ~missed) | ((ph[1] == PHASE["bag_above"]) & ~lost)) & (
+        flap < cfg.gate_angle)
     r_done = (done[1] | lost) & ~wait
     r_next = jnp.where(missed | lost, PHASE["pack_above"], nxt[1])
     after = ph[1] == PHASE["bag_retreat"]

@@ -64,7 +64,8 @@ class HumanHands:
 
   @staticmethod
   def action_to_ctrl(finger):
-    """(..., 2) pad offsets -> (..., 4) controls: left index, left thumb, right index, right thumb."""
+    """(..., 2) pad offsets -> (..., 4) controls: left index, left thumb, right index, right
+    thumb."""
     return jnp.repeat(finger, 2, axis=-1)
 
   # ---- reset -----------------------------------------------------------------------------------

@@ -33,7 +33,7 @@ from egomimic_jax.sim.human_laundry_env import HumanLaundryEnv
 from egomimic_jax.sim.laundry_env import LaundryState
 from egomimic_jax.sim.robot_expert import _horizontal
 
-OPEN, CLOSED = human_scene.FINGER_OPEN, human_scene.FINGER_CLOSED
+CLOSED = human_scene.FINGER_CLOSED
 KNOB_OPEN, RELAXED = 0.03, 0.04
 # Pad box half sizes (human_scene._hand_body): along the fingers and out of the hand's back.
 PAD_HALF_X, PAD_HALF_Z = 0.013, 0.011
