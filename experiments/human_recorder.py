@@ -51,6 +51,19 @@ def episode_name(i: int) -> str:
   return f"episode_{i:06d}"
 
 
+def chunk_steps(chunk_s: float, episode_s: float, control_hz: float) -> int:
+  """Control steps per device->host transfer: the longest block of whole RGB frames, at most
+  chunk_s, that divides the episode (a 7.5 s Laundry recording with chunk_s 5 goes in 2.5 s
+  blocks)."""
+  steps = int(round(episode_s * control_hz))
+  most = int(round(chunk_s * control_hz))
+  fits = [n for n in range(FRAME_EVERY, most + 1, FRAME_EVERY) if steps % n == 0]
+  if not fits:
+    raise ValueError(f"collect.hand.chunk_s={chunk_s}: no block of whole 1/30 s frames up to it "
+                     f"divides the episode's {episode_s} s")
+  return fits[-1]
+
+
 def human_world(cfg):
   """(env, expert) of the simulated person doing the config's task (collect.hand's episode length
   and scene variant)."""
@@ -85,11 +98,7 @@ class HumanCollector:
     size = int(h.rgb_size)
     self.fisheye = aria_camera.fisheye_rays(self.calib.params, size, size, self.calib.valid_radius)
     self.rm = render.build(self.env.mj_model, size, size)
-    self.chunk = int(round(h.chunk_s * self.env.cfg.control_hz))
-    steps = self.env.cfg.episode_steps
-    if self.chunk % FRAME_EVERY or steps % self.chunk:
-      raise ValueError(f"collect.hand.chunk_s={h.chunk_s}: expected a multiple of 1/30 s dividing "
-                       f"the episode's {h.episode_s} s")
+    self.chunk = chunk_steps(h.chunk_s, h.episode_s, self.env.cfg.control_hz)
     self._init = jax.jit(jax.vmap(self._init_one))
     self._run = jax.jit(jax.vmap(self._chunk_one), donate_argnums=0)
 

@@ -153,6 +153,17 @@ def test_recorder_builds_each_tasks_person():
     human_recorder.human_world(cfg)
 
 
+def test_recording_blocks_divide_each_tasks_episode():
+  from experiments import human_recorder
+  from experiments.configs import bowl, groceries, laundry
+  for mod, want in ((bowl, 600), (laundry, 300), (groceries, 600)):
+    h = mod.get_config().collect.hand
+    n = human_recorder.chunk_steps(h.chunk_s, h.episode_s, 120.0)
+    assert n == want and round(h.episode_s * 120) % n == 0 and n % human_recorder.FRAME_EVERY == 0
+  with pytest.raises(ValueError, match="chunk_s"):
+    human_recorder.chunk_steps(0.01, 1.0, 120.0)
+
+
 # ---- MJX (slow) ------------------------------------------------------------------------------
 @pytest.mark.slow
 def test_human_folds_the_right_sleeve_in_two_seconds(laundry):
