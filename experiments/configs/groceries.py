@@ -3,8 +3,8 @@
 The same fields as bowl.py (training, model and data are bowl.py's, unchanged); what differs is the
 task, its episode length and the collection-time defaults, which follow the paper's Groceries rates:
 300 robot demonstrations in 300 minutes (60 s each: a 30 s episode plus 30 s to take the packs out
-and close the bag again) and 160 human demonstrations in 80 minutes (30 s each: 15 s of packing
-plus a 15 s reset).
+and close the bag again) and 160 human demonstrations in 80 minutes (30 s each: a 10 s recording,
+in which the simulated person has all three packs in after 5 s (median), plus a 20 s reset).
 
 Collect robot demonstrations (the bimanual scripted teleoperator, ALOHA HDF5):
   python -m experiments.collect --config=groceries.py --embodiment=robot --episodes=100 --out=data/groceries/robot
@@ -18,6 +18,9 @@ Evaluate trained policies (50 episodes: the 10 bag positions x 5, egomimic_jax/e
 conditions.make_groceries; 30 s each; points, SR = all 3 packs in, Open Bag, packs in the bag):
   python -m experiments.evaluate --config=groceries.py --checkpoints=runs/groceries_act \
     --out=results/groceries
+Collect human demonstrations (the simulated person: the left hand holds the bag open by its
+handle, the right packs; Aria MPS folders):
+  python -m experiments.collect --config=groceries.py --embodiment=hand --episodes=100 --out=data/groceries/aria
 Whole tables: python -m experiments.sweep --config=groceries.py ... (Table I's Groceries points,
 SR, Open Bag).
 
@@ -42,6 +45,6 @@ def get_config(arg: str | None = None) -> ml_collections.ConfigDict:
   c.task = "groceries"
   c.env.episode_s = 6.0 if arg == "smoke" else 30.0
   c.collect.reset_overhead_s = 300 * 60 / 300 - 30.0  # 30 s: the paper's 300 demos in 300 min
-  c.collect.hand.episode_s = 4.0 if arg == "smoke" else 15.0
-  c.collect.hand.reset_overhead_s = 80 * 60 / 160 - 15.0  # 15 s: 160 demos in 80 min
+  c.collect.hand.episode_s = 4.0 if arg == "smoke" else 10.0
+  c.collect.hand.reset_overhead_s = 80 * 60 / 160 - 10.0  # 20 s: 160 demos in 80 min
   return c

@@ -31,9 +31,10 @@ Expected: the teleoperator folds the shirt (all 3 stages) in 34 of 40 MJX episod
 Wilson 95% 71-93%; docs/results/laundry_quality_mjx_cpu_n40.json, bench/expert_quality.py
 --task laundry).
 
-Not yet wired for laundry: the human demonstrator (--embodiment=hand is the bowl task's simulated
-human). The hand dataset has a laundry config (hand_dataset/laundry) for recordings whose metadata
-says task "laundry".
+Collect human demonstrations (the simulated person folding with both hands, Aria MPS folders);
+the hand dataset has a laundry config (hand_dataset/laundry):
+  python -m experiments.collect --config=laundry.py --embodiment=hand --episodes=100 --out=data/laundry/aria
+  python -m data_pipelines.build --config=laundry.py --hand=data/laundry/aria --out=data/tfds
 """
 
 from __future__ import annotations
