@@ -2,6 +2,7 @@
 # The GPU figures of docs/PERFORMANCE.md in two parts, each time-boxed step by step so that one
 # 10-minute run returns every figure it reached. JSON goes to OUT_DIR, logs to LOG_DIR (default
 # OUT_DIR; a separate one keeps OUT_DIR to the few files a result folder may hold).
+#   bash bench/gpu_suite.sh OUT_DIR 0   physics, renderer and train step only (about 4 minutes)
 #   bash bench/gpu_suite.sh OUT_DIR 1   physics, renderer, train step, batched evaluation vs one env at a
 #                                       time (MuJoCo C + OpenGL: needs MUJOCO_GL=egl), robot collection
 #   bash bench/gpu_suite.sh OUT_DIR 2   physics of the Laundry and Groceries scenes, the dataset loader on
@@ -22,6 +23,12 @@ run() {  # run SECONDS NAME CMD...
 nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv | tee "$out/gpu.txt"
 python3 -c "import jax, mujoco; print(jax.__version__, mujoco.__version__, jax.devices())" | tee -a "$out/gpu.txt"
 case "$part" in
+  0)  # the headline figures only, in about 4 minutes (a short lease)
+    run 70 physics python3 bench/bench_physics.py --batches 1,1024,4096 --steps 20 --out "$out/physics.json"
+    run 60 render python3 bench/bench_render.py --batch 1 1024 --res 120x160 --iters 5 \
+        --out "$out/render.json"
+    run 100 train python3 bench/bench_train.py --setting sim paper --steps 5 --warmup 2 --out "$out/train.json"
+    ;;
   1)  # the headline figures of every issue, in one run
     run 100 physics python3 bench/bench_physics.py --batches 1,64,1024,4096 --steps 50 --out "$out/physics.json"
     run 100 render python3 bench/bench_render.py --batch 1 256 1024 --res 120x160 240x320 --iters 10 \
@@ -43,5 +50,5 @@ case "$part" in
         --config.train.steps=3000 --config.train.checkpoint_every=1000
     cp /tmp/bench_cotrain/metrics.jsonl "$out/cotrain_metrics.jsonl" 2>/dev/null || true
     ;;
-  *) echo "part $part: expected 1 or 2" >&2; exit 2 ;;
+  *) echo "part $part: expected 0, 1 or 2" >&2; exit 2 ;;
 esac

@@ -187,11 +187,13 @@ def test_human_opens_the_bag_and_packs_the_first_pack(groceries):
 
 
 @pytest.mark.slow
-def test_laundry_hand_recording_reads_back_with_the_aria_reader(tmp_path):
+@pytest.mark.parametrize("task", ["laundry", "groceries"])
+def test_task_hand_recording_reads_back_with_the_aria_reader(task, tmp_path):
   from data_pipelines.aria import load_mps_recording
   from experiments import human_recorder
+  from experiments.configs import groceries as groceries_config
   from experiments.configs import laundry as laundry_config
-  cfg = laundry_config.get_config("smoke")
+  cfg = {"laundry": laundry_config, "groceries": groceries_config}[task].get_config("smoke")
   cfg.collect.hand.update(batch=1, episode_s=1.0, chunk_s=0.5, rgb_size=40, dropout_rate=0.0,
                           tracking_noise=0.0)
   c = human_recorder.HumanCollector(cfg)
@@ -212,6 +214,9 @@ def test_laundry_hand_recording_reads_back_with_the_aria_reader(tmp_path):
       + T_wd[:, None, None, :3, 3]
   assert np.max(np.linalg.norm(lm - tracks[0]["landmarks"], axis=-1)[valid]) < 2e-3
   meta = json.loads((tmp_path / "episode_000000_episode.json").read_text())
-  assert meta["task"] == "laundry" and meta["embodiment"] == "hand"
-  assert meta["points"] == points[0] and len(meta["stage_steps"]) == laundry_task.NUM_STAGES
+  assert meta["task"] == task and meta["embodiment"] == "hand" and meta["points"] == points[0]
+  if task == "laundry":
+    assert len(meta["stage_steps"]) == laundry_task.NUM_STAGES
+  else:
+    assert len(meta["packed"]) == 3 and isinstance(meta["opened"], bool)
   assert meta["collection_time_s"] == pytest.approx(1.0 + cfg.collect.hand.reset_overhead_s)
