@@ -24,9 +24,9 @@ handle, the right packs; Aria MPS folders):
 Whole tables: python -m experiments.sweep --config=groceries.py ... (Table I's Groceries points,
 SR, Open Bag).
 
-Expected: the teleoperator packs all three (SR) in 53 of 60 MJX episodes of 30 s (88%, Wilson 95%
-78-94%), opens the bag in all 60, 3.68 points per episode on average
-(docs/results/groceries_quality_mjx_cpu_n60.json, bench/expert_quality.py --task groceries).
+Expected: the teleoperator packs all three (SR) in 99 of 100 MJX episodes of 30 s (99%, Wilson
+95% 95-100%), opens the bag in all 100, 3.99 points per episode, all packs in at 15 s (median;
+docs/results/groceries_quality_mjx_cpu_n100.json, bench/expert_quality.py --task groceries).
 The bag stands at one of the paper's 10 positions (sim/groceries_env.BAG_POSITIONS), drawn per
 episode; evaluation visits all 10.
 """
