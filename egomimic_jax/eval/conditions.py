@@ -134,13 +134,18 @@ def laundry_label(c: int) -> str:
 def make_laundry(episodes: int, seed: int = 0, layout: str = "grid") -> Conditions:
   """Laundry conditions of episodes 0..episodes-1: "grid" puts episode i on LAUNDRY_LAYOUTS[i mod
   8] (N = 40 is 8 x 5), "random" draws the shirt's pose from the key. Layouts (N, 3)."""
+  return _on_layouts(episodes, seed, layout, LAUNDRY_LAYOUTS, laundry_label)
+
+
+def _on_layouts(episodes: int, seed: int, layout: str, table: np.ndarray, label) -> Conditions:
+  """Episode i on table[i mod len(table)] ("grid", labelled label(cell)), or NaN layouts of the
+  table's width, drawn from the key ("random")."""
   keys = _episode_keys(episodes, seed, layout)
   if layout == "random":
-    return Conditions(keys, np.full((episodes, 3), np.nan, np.float32), ("random",) * episodes,
-                      seed, layout)
-  cells = np.arange(episodes) % len(LAUNDRY_LAYOUTS)
-  return Conditions(keys, LAUNDRY_LAYOUTS[cells], tuple(laundry_label(c) for c in cells), seed,
-                    layout)
+    return Conditions(keys, np.full((episodes, table.shape[1]), np.nan, np.float32),
+                      ("random",) * episodes, seed, layout)
+  cells = np.arange(episodes) % len(table)
+  return Conditions(keys, table[cells], tuple(label(c) for c in cells), seed, layout)
 
 
 # Groceries: the paper evaluates with the bag at 10 positions. A layout is the bag's world (x, y)
@@ -157,13 +162,7 @@ def make_groceries(episodes: int, seed: int = 0, layout: str = "grid") -> Condit
   """Groceries conditions of episodes 0..episodes-1: "grid" puts episode i's bag on
   BAG_POSITIONS[i mod 10] (N = 50 is 10 x 5), "random" draws the position from the key (the
   packs' placement always comes from the key). Layouts (N, 2)."""
-  keys = _episode_keys(episodes, seed, layout)
-  if layout == "random":
-    return Conditions(keys, np.full((episodes, 2), np.nan, np.float32), ("random",) * episodes,
-                      seed, layout)
-  cells = np.arange(episodes) % len(GROCERIES_LAYOUTS)
-  return Conditions(keys, GROCERIES_LAYOUTS[cells], tuple(groceries_label(c) for c in cells), seed,
-                    layout)
+  return _on_layouts(episodes, seed, layout, GROCERIES_LAYOUTS, groceries_label)
 
 
 MAKERS = {"bowl": make, "laundry": make_laundry, "groceries": make_groceries}

@@ -261,12 +261,8 @@ class HumanGroceriesExpert:
   def _head(self, x: HumanGroceriesExpertState, es):
     cfg, h = self.cfg, x.hands
     busy = jnp.array([h.phase[0] != PHASE["flap_hold"], h.phase[1] != PHASE["rest"]])
-    busy = busy.astype(jnp.float32)
-    lead = cfg.gaze_lead * h.p1 + (1 - cfg.gaze_lead) * h.p_cmd
-    w = jnp.where(jnp.sum(busy) > 0, busy, jnp.ones(2))
-    target = jnp.sum(w[:, None] * lead, 0) / jnp.sum(w)
     t = es.t.astype(jnp.float32) * self.dt
-    T, gaze = human_motion.head_pose(cfg, t, x.gaze, target, x.head_phase, self.dt)
+    T, gaze = human_motion.head_toward_busy_hands(cfg, h, busy, t, x.gaze, x.head_phase, self.dt)
     return T, x.replace(gaze=gaze)
 
 

@@ -245,12 +245,9 @@ class HumanLaundryExpert:
 
   def _head(self, x: HumanLaundryExpertState, es: LaundryState):
     cfg, h = self.cfg, x.hands
-    busy = ((h.phase != PHASE["wait"]) & (h.phase != PHASE["rest"])).astype(jnp.float32)
-    lead = cfg.gaze_lead * h.p1 + (1 - cfg.gaze_lead) * h.p_cmd
-    w = jnp.where(jnp.sum(busy) > 0, busy, jnp.ones(2))
-    target = jnp.sum(w[:, None] * lead, 0) / jnp.sum(w)
+    busy = (h.phase != PHASE["wait"]) & (h.phase != PHASE["rest"])
     t = es.t.astype(jnp.float32) * self.dt
-    T, gaze = human_motion.head_pose(cfg, t, x.gaze, target, x.head_phase, self.dt)
+    T, gaze = human_motion.head_toward_busy_hands(cfg, h, busy, t, x.gaze, x.head_phase, self.dt)
     return T, x.replace(gaze=gaze)
 
 

@@ -77,6 +77,17 @@ def head_pose(cfg: HumanMotionConfig, t, gaze, target, head_phase, dt):
   return aria_camera.look_at_upright(eye, gaze), gaze
 
 
+def head_toward_busy_hands(cfg: HumanMotionConfig, hands, busy, t, gaze, head_phase, dt):
+  """head_pose looking where the busy hands (busy (2,) bool) are heading: each hand's point
+  gaze_lead of the way from its command to its waypoint, averaged over the busy hands (over both
+  when neither is). hands: Hands. -> (T_world_upright (4, 4), new gaze (3,))."""
+  busy = busy.astype(jnp.float32)
+  lead = cfg.gaze_lead * hands.p1 + (1 - cfg.gaze_lead) * hands.p_cmd
+  w = jnp.where(jnp.sum(busy) > 0, busy, jnp.ones(2))
+  target = jnp.sum(w[:, None] * lead, 0) / jnp.sum(w)
+  return head_pose(cfg, t, gaze, target, head_phase, dt)
+
+
 def elbows(T_up):
   """(2, 3) elbow guesses (left, right) for the head's upright view T_up (4, 4)."""
   return jnp.stack([masking.elbow_guess(T_up[:3, 3], T_up[:3, 0], i) for i in range(2)])
