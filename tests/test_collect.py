@@ -77,6 +77,20 @@ def test_config_names_resolve():
     config_loading.resolve("nope.py")
 
 
+@pytest.mark.parametrize("variant", ["", "smoke", "cpu"])
+def test_bowl_variants_train_on_what_they_collect(variant):
+  """Every variant's loader sizes are its collection sizes (the loader does not resize) and its
+  chunk reaches the 1 s that evaluation executes of it (25 steps at 25 Hz)."""
+  from experiments.configs import bowl
+  c = bowl.get_config(variant)
+  assert tuple(c.data.head_hw) == tuple(c.collect.head_hw)
+  assert tuple(c.data.wrist_hw) == tuple(c.collect.wrist_hw)
+  if variant != "smoke":  # smoke trains 8-step chunks for speed; it is never evaluated for points
+    assert c.data.chunk >= 25
+  with pytest.raises(ValueError, match="unknown variant"):
+    bowl.get_config("big")
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("task", ["laundry", "groceries"])
 def test_bimanual_task_episodes_carry_their_scene(task, tmp_path):

@@ -73,8 +73,10 @@ def get_config(arg: str | None = None) -> ml_collections.ConfigDict:
     c.collect.wrist_hw = (32, 40)
     c.collect.hand.update(batch=2, episode_s=4.0, chunk_s=2.0, rgb_size=96)
     _shrink_training(c)
+  elif arg == "cpu":
+    _cpu_sized(c)
   elif arg not in (None, ""):
-    raise ValueError(f"bowl.py: unknown variant {arg!r}; expected '' or 'smoke'")
+    raise ValueError(f"bowl.py: unknown variant {arg!r}; expected '', 'smoke' or 'cpu'")
   return c
 
 
@@ -150,6 +152,22 @@ def _add_training(c: ml_collections.ConfigDict) -> None:
   c.train.color_jitter.contrast = 0.3
   c.train.color_jitter.saturation = 0.3
   c.train.color_jitter.hue = 0.05
+
+
+def _cpu_sized(c: ml_collections.ConfigDict) -> None:
+  """A run that learns the task on a 2-core CPU: full 40 s episodes and the paper's 4 s chunks,
+  small images and a small model (about 0.5 M parameters), batch 16 + 16, 4000 steps (about 40
+  minutes at 1.7-2.5 steps/s). README "Results" reports what it reaches."""
+  c.collect.batch = 8  # CPU batches above 16 environments stall in this jaxlib (PERFORMANCE.md)
+  c.collect.head_hw = (48, 64)
+  c.collect.wrist_hw = (32, 40)
+  c.collect.hand.update(batch=8, rgb_size=128)
+  c.model.update(hidden=128, heads=4, ff=512, enc_layers=2, dec_layers=3, cvae_layers=2, latent=16,
+                 backbone_widths=(16, 32, 64), backbone_blocks=(1, 1, 1), backbone_groups=8)
+  c.data.update(head_hw=tuple(c.collect.head_hw), wrist_hw=tuple(c.collect.wrist_hw),
+                robot_batch=16, hand_batch=16)
+  c.train.update(steps=4000, planner_steps=2000, checkpoint_every=500)
+  c.train.optimizer.lr = 3e-4
 
 
 def _shrink_training(c: ml_collections.ConfigDict) -> None:
