@@ -27,6 +27,9 @@ paper's 9 bowl/toy placements, 40 s each), in the default scene or the new one:
     --out=results/bowl_new
 Whole tables and the scaling experiment: experiments/sweep.py, experiments/scaling.py.
 
+bowl.py:cpu is the same pipeline sized for a 2-core CPU (48x64 head and 32x40 wrist images, a 1.7 M
+parameter model, 4000 steps): collect, build and train with --config=bowl.py:cpu throughout.
+
 Expected: the teleoperator scores 4.76 points per 40 s episode on average (100 MJX episodes, 95%
 interval 4.48-5.03; docs/PERFORMANCE.md). GPU collection throughput is not yet measured.
 """
@@ -156,8 +159,8 @@ def _add_training(c: ml_collections.ConfigDict) -> None:
 
 def _cpu_sized(c: ml_collections.ConfigDict) -> None:
   """A run that learns the task on a 2-core CPU: full 40 s episodes and the paper's 4 s chunks,
-  small images and a small model (about 0.5 M parameters), batch 16 + 16, 4000 steps (about 40
-  minutes at 1.7-2.5 steps/s). README "Results" reports what it reaches."""
+  small images and a small model (1.7 M parameters), batch 16 + 16, 4000 steps (ACT about 45
+  minutes at 1.5 steps/s, EgoMimic longer). README "Results" reports what it reaches."""
   c.collect.batch = 8  # CPU batches above 16 environments stall in this jaxlib (PERFORMANCE.md)
   c.collect.head_hw = (48, 64)
   c.collect.wrist_hw = (32, 40)
