@@ -80,6 +80,9 @@ def get_config(arg: str | None = None) -> ml_collections.ConfigDict:
     _cpu_sized(c)
   elif arg not in (None, ""):
     raise ValueError(f"bowl.py: unknown variant {arg!r}; expected '', 'smoke' or 'cpu'")
+  # The loader does not resize: training reads the collected sizes.
+  c.data.head_hw = tuple(c.collect.head_hw)
+  c.data.wrist_hw = tuple(c.collect.wrist_hw)
   return c
 
 
@@ -121,9 +124,7 @@ def _add_training(c: ml_collections.ConfigDict) -> None:
   c.data.robot_dataset = ""  # data.source=tfds: a built dataset folder (data_pipelines.build)
   c.data.hand_dataset = ""  # the hand dataset's folder, for methods with human data
   c.data.chunk = 100
-  # The loader does not resize: image sizes are the collected ones (collect.head_hw/wrist_hw).
-  c.data.head_hw = tuple(c.collect.head_hw)
-  c.data.wrist_hw = tuple(c.collect.wrist_hw)
+  # data.head_hw / data.wrist_hw: the collected sizes, set in get_config after the variant.
   c.data.robot_batch = 64
   c.data.hand_batch = 64
   # None: the method decides (methods.py); set to override. Honoured by the dataset loader.
@@ -167,8 +168,7 @@ def _cpu_sized(c: ml_collections.ConfigDict) -> None:
   c.collect.hand.update(batch=8, rgb_size=128)
   c.model.update(hidden=128, heads=4, ff=512, enc_layers=2, dec_layers=3, cvae_layers=2, latent=16,
                  backbone_widths=(16, 32, 64), backbone_blocks=(1, 1, 1), backbone_groups=8)
-  c.data.update(head_hw=tuple(c.collect.head_hw), wrist_hw=tuple(c.collect.wrist_hw),
-                robot_batch=16, hand_batch=16)
+  c.data.update(robot_batch=16, hand_batch=16)
   c.train.update(steps=4000, planner_steps=2000, checkpoint_every=500)
   c.train.optimizer.lr = 3e-4
 
@@ -177,7 +177,6 @@ def _shrink_training(c: ml_collections.ConfigDict) -> None:
   c.model.update(hidden=32, heads=4, ff=64, enc_layers=1, dec_layers=2, cvae_layers=1, latent=8,
                  backbone_widths=(8, 16), backbone_blocks=(1, 1), backbone_groups=8)
   c.model.planner.update(modes=2, waypoints=4, mlp=(32, 32))
-  c.data.update(chunk=8, head_hw=tuple(c.collect.head_hw), wrist_hw=tuple(c.collect.wrist_hw),
-                robot_batch=4, hand_batch=4)
+  c.data.update(chunk=8, robot_batch=4, hand_batch=4)
   c.train.update(steps=20, planner_steps=10, log_every=5, checkpoint_every=10)
   c.train.optimizer.lr = 1e-3  # a visible loss drop within 20 steps
