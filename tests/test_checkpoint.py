@@ -8,7 +8,7 @@ import pytest
 import train_setup
 from egomimic_jax.data import batch_source
 from egomimic_jax.data.schema import HAND, ROBOT
-from egomimic_jax.train import checkpoint, loop, methods
+from egomimic_jax.train import checkpoint, loop, methods, metrics_file
 
 METHOD = "egomimic_no_human"  # the step test_train_step compiles too: one compilation for both
 
@@ -61,6 +61,9 @@ def test_resume_2_plus_2_equals_4(straight, tmp_path):
   out = loop.train(c, tmp_path, sources=_sources(c))["stages"][0]
   assert out["resumed_from"] == 2
   assert int(out["state"].step) == 4
+  steps, loss = metrics_file.read_metrics(tmp_path)["policy"]["loss"]
+  np.testing.assert_array_equal(steps, [2, 4])  # the killed run's log and the resumed one's
+  assert np.isfinite(loss).all()
   jax.tree.map(lambda a, b: np.testing.assert_allclose(a, b, rtol=1e-6, atol=1e-7),
                jax.device_get(out["state"].params), jax.device_get(four.params))
 

@@ -3,6 +3,8 @@
   points_bars(summaries, "points.png")                       mean points per policy, 95% intervals
   scaling_curve(curve, reference, "scaling.png")             points vs human hours at fixed robot
                                                              hours, a baseline as a band
+  training_curves([(name, curves)], "training.png")          L1 terms and total loss against step
+                                                             of cotrain runs (train/metrics_file)
 
 Each returns the path written, or None when matplotlib is not installed (reports then have tables
 only).
@@ -21,6 +23,19 @@ def _pyplot():
   matplotlib.use("Agg")
   import matplotlib.pyplot as plt  # noqa: PLC0415
   return plt
+
+
+def _save(plt, fig, path) -> pathlib.Path:
+  """Written beside the final name and renamed, so a killed run never leaves a cut PNG."""
+  path = pathlib.Path(path)
+  tmp = path.with_name(path.name + ".partial")
+  try:
+    fig.savefig(tmp, format="png")
+    tmp.replace(path)
+  finally:
+    plt.close(fig)
+    tmp.unlink(missing_ok=True)
+  return path
 
 
 def points_bars(summaries, path, title: str = "Mean points per episode (95% bootstrap CI)"):
@@ -42,10 +57,7 @@ def points_bars(summaries, path, title: str = "Mean points per episode (95% boot
   for i, s in enumerate(summaries):
     ax.text(i, s["points_hi"] + 0.02 * top, f"n={s['n']}", ha="center", va="bottom", fontsize=7)
   fig.tight_layout()
-  path = pathlib.Path(path)
-  fig.savefig(path)
-  plt.close(fig)
-  return path
+  return _save(plt, fig, path)
 
 
 def scaling_curve(curve, path, reference=None, xlabel: str = "human data (hours)",
@@ -75,7 +87,40 @@ def scaling_curve(curve, path, reference=None, xlabel: str = "human data (hours)
   ax.set_ylim(bottom=0)
   ax.legend(fontsize=8)
   fig.tight_layout()
-  path = pathlib.Path(path)
-  fig.savefig(path)
-  plt.close(fig)
-  return path
+  return _save(plt, fig, path)
+
+
+def _label(name: str, stage: str, n_stages: int) -> str:
+  return name if n_stages == 1 else f"{name} ({stage})"
+
+
+def training_curves(runs, path, title: str = "Training curves", stages=None):
+  """runs: [(name, read_metrics(run))] -> two log-scale panels against step: every L1 term the
+  runs log (normalized-action L1 of each head: robot joints, robot pose, hand pose) and the total
+  loss. stages: only these stages (default: every stage of every run; MimicPlay has two)."""
+  plt = _pyplot()
+  if plt is None:
+    return None
+  fig, (ax_l1, ax_loss) = plt.subplots(1, 2, figsize=(10.0, 3.8), dpi=110)
+  colors = iter(plt.rcParams["axes.prop_cycle"].by_key()["color"] * 4)
+  for name, curves in runs:
+    chosen = [st for st in curves if stages is None or st in stages]
+    for stage in chosen:
+      series = curves[stage]
+      label = _label(name, stage, len(chosen))
+      for key in sorted(k for k in series if "l1" in k.split("/")[-1]):
+        steps, values = series[key]
+        ax_l1.plot(steps, values, color=next(colors), label=f"{label}: {key}")
+      if "loss" in series:
+        steps, values = series["loss"]
+        ax_loss.plot(steps, values, label=label)
+  for ax, sub in ((ax_l1, "L1 of normalized actions (train batches)"), (ax_loss, "total loss")):
+    ax.set_yscale("log")
+    ax.set_xlabel("step")
+    ax.set_title(sub, fontsize=10)
+    ax.grid(alpha=0.3)
+    if ax.lines:
+      ax.legend(fontsize=7)
+  fig.suptitle(title, fontsize=10)
+  fig.tight_layout()
+  return _save(plt, fig, path)

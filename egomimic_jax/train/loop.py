@@ -104,12 +104,27 @@ def _json_safe(tree):
   return json.loads(json.dumps(tree, default=lambda x: list(x) if isinstance(x, tuple) else str(x)))
 
 
+def _drop_cut_last_line(path: pathlib.Path) -> None:
+  """A run killed while writing a line leaves it without its newline; appending to it would glue
+  the resumed run's first record onto it. Cut the file back to its last whole line."""
+  if not path.exists():
+    return
+  with open(path, "rb+") as f:
+    data = f.read()
+    if data and not data.endswith(b"\n"):
+      f.truncate(data.rfind(b"\n") + 1)
+
+
 class _Writer:
   """metrics.jsonl (+ TensorBoard if installed), on process 0 only."""
 
   def __init__(self, workdir: pathlib.Path, tensorboard: bool):
     self.active = jax.process_index() == 0
-    self.jsonl = open(workdir / "metrics.jsonl", "a") if self.active else None
+    self.jsonl = None
+    if self.active:
+      path = workdir / "metrics.jsonl"
+      _drop_cut_last_line(path)
+      self.jsonl = open(path, "a")
     self.tb = None
     if self.active and tensorboard:
       try:
