@@ -5,6 +5,8 @@
 #   bash bench/gpu_suite.sh OUT_DIR 0   physics, renderer and train step only (about 4 minutes)
 #   bash bench/gpu_suite.sh OUT_DIR 1   physics, renderer, train step, batched evaluation vs one env at a
 #                                       time (MuJoCo C + OpenGL: needs MUJOCO_GL=egl), robot collection
+#   bash bench/gpu_suite.sh OUT_DIR 3   part 0 plus the batched evaluation vs one env at a time (about
+#                                       7 minutes: the headline figure of every single-GPU issue)
 #   bash bench/gpu_suite.sh OUT_DIR 2   physics of the Laundry and Groceries scenes, the dataset loader on
 #                                       a fresh collection (needs tensorflow-datasets and OpenCV), a
 #                                       sim-default co-training run
@@ -29,6 +31,14 @@ case "$part" in
         --out "$out/render.json"
     run 100 train python3 bench/bench_train.py --setting sim paper --steps 5 --warmup 2 --out "$out/train.json"
     ;;
+  3)  # part 0 and the evaluation speedup, in about 7 minutes
+    run 70 physics python3 bench/bench_physics.py --batches 1,1024,4096 --steps 20 --out "$out/physics.json"
+    run 60 render python3 bench/bench_render.py --batch 1 1024 --res 120x160 --iters 5 \
+        --out "$out/render.json"
+    run 100 train python3 bench/bench_train.py --setting sim paper --steps 5 --warmup 2 --out "$out/train.json"
+    run 170 eval python3 bench/bench_eval.py --config=bowl.py --envs=512 --policies=2 --episode_s=10 \
+        --cpu_episodes=1 --out "$out/eval.json"
+    ;;
   1)  # the headline figures of every issue, in one run
     run 100 physics python3 bench/bench_physics.py --batches 1,64,1024,4096 --steps 50 --out "$out/physics.json"
     run 100 render python3 bench/bench_render.py --batch 1 256 1024 --res 120x160 240x320 --iters 10 \
@@ -50,5 +60,5 @@ case "$part" in
         --config.train.steps=3000 --config.train.checkpoint_every=1000
     cp /tmp/bench_cotrain/metrics.jsonl "$out/cotrain_metrics.jsonl" 2>/dev/null || true
     ;;
-  *) echo "part $part: expected 0, 1 or 2" >&2; exit 2 ;;
+  *) echo "part $part: expected 0, 1, 2 or 3" >&2; exit 2 ;;
 esac
