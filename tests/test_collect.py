@@ -70,6 +70,35 @@ def test_rig_calibration(collected):
     assert T[2, 3] > 0.1  # the arm's base is in front of the camera
 
 
+@pytest.mark.slow  # a second env reset and the sensors' render compile: about 2.5 min on 2 cores
+def test_evaluation_sees_what_collection_recorded(collected):
+  """The evaluation's sensors on the state collection started episode 0 from (same key) give the
+  recorded frame bit for bit (head and wrist cameras) and the proprioception the dataset reader
+  computes from the recorded joints and calibration.json: no skew between training data and what a
+  policy sees in evaluation."""
+  import jax
+
+  from data_pipelines.aloha import hdf5_writer, reader, rig_calibration
+  from egomimic_jax.eval import observation, policies
+
+  cfg, out, _ = collected
+  c = collect.RobotCollector(cfg)
+  k_env, _ = jax.random.split(jax.random.fold_in(jax.random.key(3), 0))  # collect's episode 0 key
+  spec = policies.PolicySpec(kind="replay", head_hw=tuple(cfg.collect.head_hw),
+                             wrist_hw=tuple(cfg.collect.wrist_hw))
+  obs = jax.jit(observation.Sensors(c.env, spec))(c.env.reset(k_env))
+  cal_path = out.parent / "calibration.json"  # as the collect command writes it
+  hdf5_writer.write_json_atomic(cal_path, collect.rig_calibration(c.env, tuple(cfg.collect.head_hw)))
+  cal = rig_calibration.read_rig_calibration(cal_path)
+  with h5py.File(out / "episode_000000.hdf5") as f:
+    np.testing.assert_array_equal(obs["images"]["head"], f["/observations/images/cam_high"][0])
+    for side in ("left", "right"):
+      np.testing.assert_array_equal(obs["images"][f"{side}_wrist"],
+                                    f[f"/observations/images/cam_{side}_wrist"][0])
+    want = reader.robot_proprio(f["/observations/qpos"][:1], cal)[0]
+  np.testing.assert_allclose(obs["proprio"], want, atol=1e-5)
+
+
 def test_config_names_resolve():
   path = config_loading.resolve("bowl.py:smoke")
   assert path.endswith("experiments/configs/bowl.py:smoke")
