@@ -17,11 +17,14 @@ from absl import app, flags
 from egomimic_jax.eval import plots
 from egomimic_jax.train import metrics_file
 
-_RUNS = flags.DEFINE_list("runs", None, "Cotrain run folders (or metrics.jsonl files).")
-_NAMES = flags.DEFINE_list("names", None, "Legend names of the runs (default: folder names).")
-_STAGES = flags.DEFINE_list("stages", None, "Only these stages (default: all).")
-_TITLE = flags.DEFINE_string("title", "Training curves", "Figure title.")
-_OUT = flags.DEFINE_string("out", "training.png", "PNG to write.")
+def define_flags() -> None:
+  """The command line's flags (defined only when run as a script, so importing `plot` next to
+  other entry points defines nothing)."""
+  flags.DEFINE_list("runs", None, "Cotrain run folders (or metrics.jsonl files).")
+  flags.DEFINE_list("names", None, "Legend names of the runs (default: folder names).")
+  flags.DEFINE_list("stages", None, "Only these stages (default: all).")
+  flags.DEFINE_string("title", "Training curves", "Figure title.")
+  flags.DEFINE_string("out", "training.png", "PNG to write.")
 
 
 def plot(runs, out, names=None, stages=None, title: str = "Training curves") -> pathlib.Path:
@@ -45,10 +48,12 @@ def plot(runs, out, names=None, stages=None, title: str = "Training curves") -> 
 
 def main(argv) -> None:
   del argv
-  if not _RUNS.value:
+  F = flags.FLAGS
+  if not F.runs:
     raise app.UsageError("--runs is required")
-  print(plot(_RUNS.value, _OUT.value, _NAMES.value, _STAGES.value, _TITLE.value))
+  print(plot(F.runs, F.out, F.names, F.stages, F.title))
 
 
 if __name__ == "__main__":
+  define_flags()
   app.run(main)
