@@ -17,6 +17,7 @@ from absl import app, flags
 from egomimic_jax.eval import plots
 from egomimic_jax.train import metrics_file
 
+
 def define_flags() -> None:
   """The command line's flags (defined only when run as a script, so importing `plot` next to
   other entry points defines nothing)."""

@@ -12,6 +12,7 @@ only).
 
 from __future__ import annotations
 
+import itertools
 import pathlib
 
 
@@ -102,7 +103,7 @@ def training_curves(runs, path, title: str = "Training curves", stages=None):
   if plt is None:
     return None
   fig, (ax_l1, ax_loss) = plt.subplots(1, 2, figsize=(10.0, 3.8), dpi=110)
-  colors = iter(plt.rcParams["axes.prop_cycle"].by_key()["color"] * 4)
+  colors = itertools.cycle(plt.rcParams["axes.prop_cycle"].by_key()["color"])
   for name, curves in runs:
     chosen = [st for st in curves if stages is None or st in stages]
     for stage in chosen:
