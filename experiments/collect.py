@@ -23,6 +23,7 @@ from ml_collections import config_flags
 from tqdm import tqdm
 
 from data_pipelines.aloha import hdf5_writer
+from egomimic_jax.eval import conditions as cond_lib
 from egomimic_jax.sim import cameras as cam_lib
 from egomimic_jax.sim import env as env_lib
 from egomimic_jax.sim import garment, groceries_env, laundry_env, objects, scene, worlds
@@ -58,10 +59,9 @@ class RobotCollector:
     self._init = jax.jit(jax.vmap(self._init_one))
     self._run = jax.jit(jax.vmap(self._chunk_one), donate_argnums=0)
 
-  def _init_one(self, key):
-    k1, k2 = jax.random.split(key)
-    s = self.env.reset(k1)
-    return s, self.expert.init(s, k2)
+  def _init_one(self, k_env, k_expert):
+    s = self.env.reset(k_env)
+    return s, self.expert.init(s, k_expert)
 
   def _chunk_one(self, carry):
     """chunk_steps control steps of one environment, recording observations and images."""
@@ -94,8 +94,7 @@ class RobotCollector:
     cfg, env = self.cfg, self.env
     n_real = len(ids) if n_real is None else n_real
     pad_dir = out / ".pad"
-    keys = jnp.stack([jax.random.fold_in(jax.random.key(seed), i) for i in ids])
-    carry = self._init(keys)
+    carry = self._init(*cond_lib.collection_keys(seed, ids))
     scene_info = jax.device_get(_scene_info(env, carry[0]))
     if n_real < len(ids):
       pad_dir.mkdir(exist_ok=True)

@@ -13,7 +13,8 @@ cotrain run folders (or one stage's checkpoints/ folder); each policy runs with 
 normalization statistics and visual mode from its checkpoint. Episodes follow the paper's protocol
 by default: 5 on each of the task's placements (bowl: the 9-cell grid of bowl/toy spots, 45
 episodes of 40 s; laundry: 8 shirt poses, 40 of 30 s; groceries: the 10 bag positions, 50 of 30 s;
-eval/conditions.py; --layout=random draws placements like the collection), inference at 1 Hz
+eval/conditions.py; --layout=random draws placements like the collection, --layout=collected with
+--seed=S replays the scenes of robot collection S: the training scenes), inference at 1 Hz
 executing the first 1 s of every chunk. Every policy sees the same episodes. Metrics per task
 (eval/tasks.py): points and success (SR) everywhere, the bowl's filled/emptied, laundry's three
 stages, groceries' Open Bag and packs in the bag.
@@ -49,7 +50,8 @@ def define_flags() -> None:
   flags.DEFINE_list("names", None, "Report names of the policies (default: folder names).")
   flags.DEFINE_integer("episodes", None, "Episodes per policy (default: 5 per placement).")
   flags.DEFINE_enum("scene", None, ["default", "new"], "Scene variant (default: the config's).")
-  flags.DEFINE_enum("layout", "grid", ["grid", "random"], "Object placements.")
+  flags.DEFINE_enum("layout", "grid", ["grid", "random", "collected"],
+                    "Object placements (collected: the scenes of robot collection --seed).")
   flags.DEFINE_integer("seed", 0, "Seed of the episodes' conditions.")
   flags.DEFINE_float("episode_s", None, "Episode length (s; default: the config's).")
   flags.DEFINE_float("infer_every_s", 1.0, "Seconds between inferences.")

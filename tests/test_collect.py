@@ -21,17 +21,17 @@ def collected(tmp_path_factory):
   out = tmp_path_factory.mktemp("robot")
   c = collect.RobotCollector(cfg)
   points = c.collect([0, 7], out, seed=3, n_real=1)  # episode 7 is padding: not written
-  return cfg, out, points
+  return cfg, out, points, c
 
 
 def test_files_are_complete_and_only_real_episodes_written(collected):
-  _, out, points = collected
+  _, out, points, _ = collected
   assert sorted(p.name for p in out.iterdir()) == ["episode_000000.hdf5"]
   assert len(points) == 1
 
 
 def test_aloha_layout_shapes_and_rates(collected):
-  cfg, out, _ = collected
+  cfg, out, _, _ = collected
   with h5py.File(out / "episode_000000.hdf5") as f:
     T = 20
     assert f["/observations/qpos"].shape == (T, 14)
@@ -59,8 +59,7 @@ def test_aloha_layout_shapes_and_rates(collected):
 
 
 def test_rig_calibration(collected):
-  cfg, _, _ = collected
-  c = collect.RobotCollector(cfg)
+  _, _, _, c = collected
   cal = collect.rig_calibration(c.env, (480, 640))
   K = np.array(cal["head_camera"]["K"])
   assert K[0, 0] == pytest.approx(266.5, abs=0.5)  # EgoMimic's rectified Aria pinhole
@@ -72,8 +71,8 @@ def test_rig_calibration(collected):
 
 @pytest.mark.slow  # a second env reset and the sensors' render compile: about 2.5 min on 2 cores
 def test_evaluation_sees_what_collection_recorded(collected):
-  """The evaluation's sensors on the state collection started episode 0 from (same key) give the
-  recorded frame bit for bit (head and wrist cameras) and the proprioception the dataset reader
+  """The evaluation's sensors on episode 0 of the "collected" layout (the reset that collection
+  started episode 0 from) give the recorded frame bit for bit (head and wrist cameras) and the proprioception the dataset reader
   computes from the recorded joints and calibration.json: no skew between training data and what a
   policy sees in evaluation."""
   import jax
@@ -81,12 +80,14 @@ def test_evaluation_sees_what_collection_recorded(collected):
   from data_pipelines.aloha import hdf5_writer, reader, rig_calibration
   from egomimic_jax.eval import observation, policies
 
-  cfg, out, _ = collected
-  c = collect.RobotCollector(cfg)
-  k_env, _ = jax.random.split(jax.random.fold_in(jax.random.key(3), 0))  # collect's episode 0 key
+  cfg, out, _, c = collected
+  from egomimic_jax.eval import conditions
+  conds = conditions.make(1, seed=3, layout="collected")  # evaluate --layout=collected --seed=3
   spec = policies.PolicySpec(kind="replay", head_hw=tuple(cfg.collect.head_hw),
                              wrist_hw=tuple(cfg.collect.wrist_hw))
-  obs = jax.jit(observation.Sensors(c.env, spec))(c.env.reset(k_env))
+  sensors = observation.Sensors(c.env, spec)
+  reset_observe = jax.jit(lambda k, l: sensors(c.env.reset(k, l)))
+  obs = reset_observe(conds.keys[0], conds.layouts[0])
   cal_path = out.parent / "calibration.json"  # as the collect command writes it
   hdf5_writer.write_json_atomic(cal_path, collect.rig_calibration(c.env, tuple(cfg.collect.head_hw)))
   cal = rig_calibration.read_rig_calibration(cal_path)

@@ -47,6 +47,23 @@ def test_groceries_conditions_cover_the_ten_bag_positions():
     conditions.make_groceries(3, layout="rows")
 
 
+def test_collected_layout_replays_the_collections_reset_keys():
+  """Episode i of layout "collected", seed S, resets from the first half of split(fold_in(key(S),
+  i)), the key experiments/collect.py resets its episode i from; the placement comes from the key."""
+  for task in worlds.TASKS:
+    c = conditions.for_task(task, 5, seed=4, layout="collected")
+    assert c.labels == ("collected",) * 5 and np.all(np.isnan(c.layouts))
+    want = [jax.random.split(jax.random.fold_in(jax.random.key(4), i))[0] for i in range(5)]
+    np.testing.assert_array_equal(jax.random.key_data(c.keys),
+                                  jax.random.key_data(jnp.stack(want)))
+  reset_keys, expert_keys = conditions.collection_keys(4, [3, 1])
+  np.testing.assert_array_equal(jax.random.key_data(reset_keys),
+                                jax.random.key_data(c.keys[np.array([3, 1])]))
+  assert not np.array_equal(jax.random.key_data(expert_keys), jax.random.key_data(reset_keys))
+  assert not np.array_equal(jax.random.key_data(conditions.make(5, seed=4, layout="random").keys),
+                            jax.random.key_data(c.keys))  # "random" draws other scenes
+
+
 def test_conditions_for_task_follow_the_paper_protocol():
   assert {t: conditions.default_episodes(t) for t in worlds.TASKS} == dict(
       bowl=45, laundry=40, groceries=50)

@@ -13,10 +13,13 @@ For every task the layout argument is one of
   grid    episode i stands on placement i mod C of the task's C placements (the bowl: BOWL_GRID's
           3 bowl spots x 3 toy spots); its rng key still varies everything else
   random  the layout is drawn from the key, as in data collection
+  collected  episode i starts from the scene of robot-collection episode i of the same seed
+          (`collection_keys`, experiments/collect.py): the training scenes, for a policy's
+          success on what it was trained on beside its success on new scenes
 
 Every policy of one evaluation sees the same conditions (a paired comparison: differences between
 policies are not differences between scenes). Keys are fold_in(key(seed), i), so episode i of a
-larger evaluation is episode i of a smaller one.
+larger evaluation is episode i of a smaller one ("collected": the reset half of collection's key).
 """
 
 from __future__ import annotations
@@ -35,7 +38,7 @@ from egomimic_jax.sim import groceries_env, objects
 # toy spot for the largest bowl and toy (`check_grid`).
 BOWL_SPOTS = ((0.30, -0.32), (0.40, -0.26), (0.30, -0.16))
 TOY_SPOTS = ((0.22, 0.06), (0.36, 0.08), (0.48, 0.00))
-LAYOUTS = ("grid", "random")
+LAYOUTS = ("grid", "random", "collected")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -98,12 +101,24 @@ class Conditions:
                       tuple(self.labels[i] for i in index), self.seed, self.layout)
 
 
+def collection_keys(seed: int, ids):
+  """Robot-collection episodes `ids` (N,) of seed `seed` -> (reset keys (N,), teleoperator keys
+  (N,)): the two halves of fold_in(key(seed), i). env.reset(reset key) is the scene episode i was
+  recorded in."""
+  base = jax.random.key(seed)
+  keys = jax.vmap(lambda i: jax.random.split(jax.random.fold_in(base, i)))(np.asarray(ids))
+  return keys[:, 0], keys[:, 1]
+
+
 def _episode_keys(episodes: int, seed: int, layout: str):
-  """(episodes,) keys of episodes 0..episodes-1 (fold_in of the seed), after checking the request."""
+  """(episodes,) reset keys of episodes 0..episodes-1 (fold_in of the seed; "collected": the reset
+  half of collection's key), after checking the request."""
   if layout not in LAYOUTS:
     raise ValueError(f"layout {layout!r}: expected one of {LAYOUTS}")
   if episodes < 1:
     raise ValueError(f"episodes={episodes}: expected at least 1")
+  if layout == "collected":
+    return collection_keys(seed, np.arange(episodes))[0]
   base = jax.random.key(seed)
   return jax.vmap(lambda i: jax.random.fold_in(base, i))(np.arange(episodes))
 
@@ -111,9 +126,9 @@ def _episode_keys(episodes: int, seed: int, layout: str):
 def make(episodes: int, seed: int = 0, layout: str = "grid", grid: Grid = BOWL_GRID) -> Conditions:
   """Conditions of episodes 0..episodes-1 (module docstring)."""
   keys = _episode_keys(episodes, seed, layout)
-  if layout == "random":
+  if layout != "grid":
     return Conditions(keys, np.full((episodes, 2, 2), np.nan, np.float32),
-                      ("random",) * episodes, seed, layout)
+                      (layout,) * episodes, seed, layout)
   check_grid(grid)
   cells = np.arange(episodes) % len(grid.cells)
   return Conditions(keys, grid.cells[cells], tuple(grid.label(c) for c in cells), seed, layout)
@@ -139,11 +154,11 @@ def make_laundry(episodes: int, seed: int = 0, layout: str = "grid") -> Conditio
 
 def _on_layouts(episodes: int, seed: int, layout: str, table: np.ndarray, label) -> Conditions:
   """Episode i on table[i mod len(table)] ("grid", labelled label(cell)), or NaN layouts of the
-  table's width, drawn from the key ("random")."""
+  table's width, drawn from the key ("random", "collected")."""
   keys = _episode_keys(episodes, seed, layout)
-  if layout == "random":
+  if layout != "grid":
     return Conditions(keys, np.full((episodes, table.shape[1]), np.nan, np.float32),
-                      ("random",) * episodes, seed, layout)
+                      (layout,) * episodes, seed, layout)
   cells = np.arange(episodes) % len(table)
   return Conditions(keys, table[cells], tuple(label(c) for c in cells), seed, layout)
 
