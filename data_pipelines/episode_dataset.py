@@ -11,6 +11,8 @@ RecordingError on a bad one); this class does the rest:
   skips    an episode that raises RecordingError is left out and listed in `builder.report`
            (file, field, error), the others are written;
   stats    the train split's unnormalized fields accumulate in `builder.train_stats`;
+  spills   a split over TFDS's in-memory shuffle buffer goes to disk without TensorFlow
+           (tfds_spill.py);
   report   counts summed over episodes (`EpisodeRecords.counts`), zlib bytes of the stored images
            (`image_bytes`, per camera or mask) and one entry per episode (`info`).
 
@@ -31,6 +33,7 @@ import numpy as np
 import tensorflow_datasets as tfds
 from etils import epath
 
+from data_pipelines import tfds_spill
 from data_pipelines.errors import RecordingError
 from egomimic_jax.data.normalization import StatsAccumulator
 
@@ -119,6 +122,7 @@ class EpisodeBuilder(tfds.core.GeneratorBasedBuilder, skip_registration=True):
     self.val_fraction = val_fraction
     self.progress = progress
     self.train_stats = StatsAccumulator()
+    tfds_spill.use_local_files()  # splits over TFDS's 1 GB shuffle buffer, without TensorFlow
     self.report = dict(episodes_read=0, episodes_skipped=0, skipped=[], steps=0,
                        steps_per_split={s: 0 for s in SPLITS},
                        episodes_per_split={s: 0 for s in SPLITS}, image_bytes={}, episodes={})

@@ -98,6 +98,35 @@ def test_corrupt_episode_is_skipped_and_reported(built):
   assert 0 < saved["mask_bytes_per_frame"] < saved["head_bytes_per_frame"]
 
 
+def test_split_spilled_to_disk_builds_the_same_records_without_tensorflow(built, tmp_path,
+                                                                          monkeypatch):
+  """A split over TFDS's in-memory shuffle buffer (here 0 bytes: every record spills into the
+  bucket files) builds, without TensorFlow, the dataset that stayed in memory, record for record
+  and in the same order, and leaves no bucket file behind."""
+  from tensorflow_datasets.core import shuffle
+  root, _, _ = built
+  monkeypatch.setattr(shuffle, "MAX_MEM_BUFFER_SIZE", 0)
+  report = build.build(root / "collection", tmp_path / "tfds", "bowl", progress=False)
+  assert report["episodes_read"] == 3
+  assert "tensorflow" not in sys.modules
+  assert not list((tmp_path / "tfds").rglob("bucket_*"))
+  for split in ("train", "validation"):
+    got = tfds.data_source("robot_dataset/bowl", data_dir=str(tmp_path / "tfds"), split=split)
+    want = tfds.data_source("robot_dataset/bowl", data_dir=str(root / "tfds"), split=split)
+    assert len(got) == len(want) > 0
+    for i in range(len(want)):
+      g, w = got[i], want[i]
+      assert int(g["episode_id"]) == int(w["episode_id"]) and int(g["step"]) == int(w["step"])
+      np.testing.assert_array_equal(g["images"]["head"], w["images"]["head"])
+      np.testing.assert_array_equal(g["joint_actions"], w["joint_actions"])
+
+
+def test_spill_stand_in_refuses_remote_paths():
+  from data_pipelines import tfds_spill
+  with pytest.raises(ValueError, match="gs://b/x.*TensorFlow"):
+    tfds_spill.LOCAL_TF.io.gfile.GFile("gs://b/x", "wb")
+
+
 def test_failed_build_leaves_no_dataset(tmp_path):
   rc.write_collection(tmp_path / "c", corrupt=False)
   (tmp_path / "c" / "calibration.json").write_text("{not json")
