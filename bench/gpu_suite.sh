@@ -1,15 +1,18 @@
 #!/usr/bin/env bash
-# The GPU figures of docs/PERFORMANCE.md in two parts, each time-boxed step by step so that one
-# 10-minute run returns every figure it reached. JSON goes to OUT_DIR, logs to LOG_DIR (default
-# OUT_DIR; a separate one keeps OUT_DIR to the few files a result folder may hold).
-#   bash bench/gpu_suite.sh OUT_DIR 0   physics, renderer and train step only (about 4 minutes)
-#   bash bench/gpu_suite.sh OUT_DIR 1   physics, renderer, train step, batched evaluation vs one env at a
-#                                       time (MuJoCo C + OpenGL: needs MUJOCO_GL=egl), robot collection
-#   bash bench/gpu_suite.sh OUT_DIR 3   part 0 plus the batched evaluation vs one env at a time (about
-#                                       7 minutes: the headline figure of every single-GPU issue)
-#   bash bench/gpu_suite.sh OUT_DIR 2   physics of the Laundry and Groceries scenes, the dataset loader on
-#                                       a fresh collection (needs tensorflow-datasets and OpenCV), a
-#                                       sim-default co-training run
+# The GPU figures of docs/PERFORMANCE.md in parts that each fit one 10-minute command, each step
+# time-boxed so that a run returns every figure it reached. JSON goes to OUT_DIR, logs to LOG_DIR
+# (default OUT_DIR; a separate one keeps OUT_DIR to the few files a result folder may hold).
+# Time boxes from one H100 (2026-12-15): physics compiles in about 20 s per batch size, the
+# renderer at batch 1024 took more than 150 s to compile, the sim-default train step 127 s.
+#   bash bench/gpu_suite.sh OUT_DIR 0   physics at 1024 and 4096 environments, renderer at batch
+#                                       1024 (about 8 minutes: issue 2's headline figures)
+#   bash bench/gpu_suite.sh OUT_DIR 3   train step, sim-default and paper settings (about 7 minutes)
+#   bash bench/gpu_suite.sh OUT_DIR 1   batched evaluation vs one env at a time (MuJoCo C + OpenGL:
+#                                       needs MUJOCO_GL=egl), then robot collection (about 9 minutes)
+#   bash bench/gpu_suite.sh OUT_DIR 2   physics of the Laundry and Groceries scenes, a sim-default
+#                                       co-training run (about 9 minutes)
+#   bash bench/gpu_suite.sh OUT_DIR 4   the dataset loader on a fresh collection (needs
+#                                       tensorflow-datasets and OpenCV; about 8 minutes)
 set -uo pipefail
 out="${1:-bench_out}"
 part="${2:-1}"
@@ -25,40 +28,32 @@ run() {  # run SECONDS NAME CMD...
 nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv | tee "$out/gpu.txt"
 python3 -c "import jax, mujoco; print(jax.__version__, mujoco.__version__, jax.devices())" | tee -a "$out/gpu.txt"
 case "$part" in
-  0)  # the headline figures only, in about 4 minutes (a short lease)
-    run 70 physics python3 bench/bench_physics.py --batches 1,1024,4096 --steps 20 --out "$out/physics.json"
-    run 60 render python3 bench/bench_render.py --batch 1 1024 --res 120x160 --iters 5 \
+  0)  # issue 2's headline figures
+    run 150 physics python3 bench/bench_physics.py --batches 1024,4096 --steps 20 --out "$out/physics.json"
+    run 330 render python3 bench/bench_render.py --batch 1024 --res 120x160 --iters 5 \
         --out "$out/render.json"
-    run 100 train python3 bench/bench_train.py --setting sim paper --steps 5 --warmup 2 --out "$out/train.json"
     ;;
-  3)  # part 0 and the evaluation speedup, in about 7 minutes
-    run 70 physics python3 bench/bench_physics.py --batches 1,1024,4096 --steps 20 --out "$out/physics.json"
-    run 60 render python3 bench/bench_render.py --batch 1 1024 --res 120x160 --iters 5 \
-        --out "$out/render.json"
-    run 100 train python3 bench/bench_train.py --setting sim paper --steps 5 --warmup 2 --out "$out/train.json"
-    run 170 eval python3 bench/bench_eval.py --config=bowl.py --envs=512 --policies=2 --episode_s=10 \
-        --cpu_episodes=1 --out "$out/eval.json"
+  3)  # issue 4's train step at both settings
+    run 420 train python3 bench/bench_train.py --setting sim paper --steps 5 --warmup 2 --out "$out/train.json"
     ;;
-  1)  # the headline figures of every issue, in one run
-    run 100 physics python3 bench/bench_physics.py --batches 1,64,1024,4096 --steps 50 --out "$out/physics.json"
-    run 100 render python3 bench/bench_render.py --batch 1 256 1024 --res 120x160 240x320 --iters 10 \
-        --out "$out/render.json"
-    run 110 train python3 bench/bench_train.py --setting sim paper --steps 10 --warmup 2 --out "$out/train.json"
-    run 170 eval python3 bench/bench_eval.py --config=bowl.py --envs=512 --policies=2 --episode_s=10 \
+  1)  # issue 5's evaluation speedup, then collection
+    run 450 eval python3 bench/bench_eval.py --config=bowl.py --envs=512 --policies=2 --episode_s=10 \
         --cpu_episodes=1 --out "$out/eval.json"
-    run 60 collect_robot python3 -m experiments.collect --config=bowl.py --embodiment=robot --episodes=32 \
+    run 90 collect_robot python3 -m experiments.collect --config=bowl.py --embodiment=robot --episodes=32 \
         --out=/tmp/bench_robot
     ;;
-  2)  # the two bimanual scenes' physics, the loader on a fresh collection, a co-training run
-    run 110 physics_tasks python3 bench/bench_physics.py --scenes laundry,groceries --batches 1,1024,4096 \
+  2)  # the two bimanual scenes' physics, a sim-default co-training run
+    run 200 physics_tasks python3 bench/bench_physics.py --scenes laundry,groceries --batches 1,1024,4096 \
         --steps 20 --out "$out/physics_tasks.json"
-    run 100 collect_small python3 -m experiments.collect --config=bowl.py --embodiment=robot \
-        --episodes=16 --config.collect.batch=16 --config.env.episode_s=10 --out=/tmp/bench_loader_raw
-    run 80 loader python3 bench/bench_loader.py --robot /tmp/bench_loader_raw --batch 64 --steps 30 \
-        --out "$out/loader.json"
-    run 250 cotrain python3 -m experiments.cotrain --config=bowl.py --workdir=/tmp/bench_cotrain \
+    run 330 cotrain python3 -m experiments.cotrain --config=bowl.py --workdir=/tmp/bench_cotrain \
         --config.train.steps=3000 --config.train.checkpoint_every=1000
     cp /tmp/bench_cotrain/metrics.jsonl "$out/cotrain_metrics.jsonl" 2>/dev/null || true
     ;;
-  *) echo "part $part: expected 0, 1, 2 or 3" >&2; exit 2 ;;
+  4)  # the dataset loader on a fresh collection (the collection compiles the renderer)
+    run 330 collect_small python3 -m experiments.collect --config=bowl.py --embodiment=robot \
+        --episodes=16 --config.collect.batch=16 --config.env.episode_s=10 --out=/tmp/bench_loader_raw
+    run 150 loader python3 bench/bench_loader.py --robot /tmp/bench_loader_raw --batch 64 --steps 30 \
+        --out "$out/loader.json"
+    ;;
+  *) echo "part $part: expected 0, 1, 2, 3 or 4" >&2; exit 2 ;;
 esac
