@@ -16,11 +16,21 @@ bench/bench_loader.py's).
 FLOPs per step are XLA's cost analysis of the compiled step (multiply-adds count 2). MFU divides
 the achieved FLOP/s by the card's dense bf16 peak (the table below; `--peak` overrides) times the
 device count. `--method` picks any method of egomimic_jax/train/methods.py (its first stage).
+
+Where the time goes: the cost analysis's bytes accessed give the step's memory-traffic floor at
+the card's HBM bandwidth (`hbm_floor_ms`; a step far above both floors is bound by neither, e.g.
+by launches or poorly fused ops); `--set model.backbone_norm=frozen_bn` (any config field,
+repeatable) benches a variant; `--profile DIR` writes a jax.profiler trace of the timed steps
+(TensorBoard's profile plugin or Perfetto read it).
+
+  python bench/bench_train.py --setting sim --set model.backbone_norm=frozen_bn --profile /tmp/prof
 """
 
 from __future__ import annotations
 
 import argparse
+import ast
+import contextlib
 import json
 import platform
 import sys
@@ -38,17 +48,42 @@ from experiments.configs import bowl  # noqa: E402
 
 # Dense bf16 tensor-core peaks in FLOP/s (vendor data sheets, SXM parts, no sparsity).
 PEAK_BF16 = {"H100": 989e12, "H200": 989e12, "A100": 312e12, "A40": 150e12}
+# HBM bandwidth in bytes/s (SXM parts).
+PEAK_HBM = {"H100": 3.35e12, "H200": 4.8e12, "A100": 2.0e12, "A40": 0.696e12}
 
 
-def peak_flops(device) -> float | None:
+def peak_flops(device, table=PEAK_BF16) -> float | None:
   kind = getattr(device, "device_kind", "")
-  for name, peak in PEAK_BF16.items():
+  for name, peak in table.items():
     if name in kind:
       return peak
   return None
 
 
-def setting_config(name: str, method: str):
+def apply_overrides(config, overrides) -> None:
+  """`--set path=value` items onto a ConfigDict: value as a Python literal (1e-4, (8, 16), True),
+  else as a string; an unknown path raises naming it."""
+  for item in overrides:
+    path, sep, text = item.partition("=")
+    if not sep:
+      raise SystemExit(f"--set {item!r}: expected FIELD=VALUE, e.g. model.backbone_norm=frozen_bn")
+    *parents, leaf = path.split(".")
+    node = config
+    for name in parents:
+      node = getattr(node, name, None)
+      if node is None:
+        raise SystemExit(f"--set {item!r}: the config has no field {path!r}")
+    if leaf not in node:
+      raise SystemExit(f"--set {item!r}: the config has no field {path!r}")
+    try:
+      value = ast.literal_eval(text)
+    except (ValueError, SyntaxError):
+      value = text
+    setattr(node, leaf, value)
+
+
+def setting_config(name: str, method: str, overrides=()):
+  """The setting's bowl.py config with `--set` overrides applied before methods.resolve."""
   c = bowl.get_config("smoke" if name == "smoke" else None)
   c.method = method
   if name == "paper":
@@ -56,11 +91,12 @@ def setting_config(name: str, method: str):
     c.data.wrist_hw = (480, 640)
   elif name not in ("sim", "smoke"):
     raise ValueError(f"--setting {name!r}: expected sim, paper or smoke")
+  apply_overrides(c, overrides)
   return methods.resolve(c)
 
 
-def bench(name: str, method: str, steps: int, warmup: int) -> dict:
-  config = setting_config(name, method)
+def bench(name: str, method: str, steps: int, warmup: int, overrides=(), profile: str = "") -> dict:
+  config = setting_config(name, method, overrides)
   mesh = sharding.make_mesh()
   d = config.data
   sources = {e: batch_source.SyntheticSource(e, b, tuple(d.head_hw), tuple(d.wrist_hw), d.chunk)
@@ -84,27 +120,35 @@ def bench(name: str, method: str, steps: int, warmup: int) -> dict:
   cost = compiled.cost_analysis()
   cost = cost[0] if isinstance(cost, (list, tuple)) else cost
   flops = float(cost.get("flops", float("nan"))) if cost else float("nan")
+  bytes_accessed = float(cost.get("bytes accessed", float("nan"))) if cost else float("nan")
   mem = compiled.memory_analysis()
   temp_gib = getattr(mem, "temp_size_in_bytes", 0) / 2**30 if mem is not None else float("nan")
 
   for _ in range(warmup):
     state, metrics = compiled(state, rb, hb, rng)
   jax.block_until_ready(metrics)
-  t = time.perf_counter()
-  for _ in range(steps):
-    state, metrics = compiled(state, rb, hb, rng)
-  loss = float(jax.block_until_ready(metrics)["loss"])
-  dt = (time.perf_counter() - t) / steps
+  trace = jax.profiler.trace(f"{profile}/{name}") if profile else contextlib.nullcontext()
+  with trace:
+    t = time.perf_counter()
+    for _ in range(steps):
+      state, metrics = compiled(state, rb, hb, rng)
+    loss = float(jax.block_until_ready(metrics)["loss"])
+    dt = (time.perf_counter() - t) / steps
 
   samples = d.robot_batch + (d.hand_batch if stage.uses_hand else 0)
   peak = peak_flops(jax.devices()[0])
+  hbm = peak_flops(jax.devices()[0], PEAK_HBM)
   row = {"setting": name, "method": method, "stage": stage.name, "params": n_params,
          "head_hw": list(d.head_hw), "wrist_hw": list(d.wrist_hw),
          "robot_batch": d.robot_batch, "hand_batch": d.hand_batch if stage.uses_hand else 0,
          "dtype": config.model.dtype, "compile_s": compile_s, "step_s": dt,
          "steps_per_s": 1.0 / dt, "samples_per_s": samples / dt, "flops_per_step": flops,
          "tflops_per_s": flops / dt / 1e12, "temp_gib": temp_gib, "loss": loss,
-         "mfu": (flops / dt / (peak * jax.device_count())) if peak else None}
+         "mfu": (flops / dt / (peak * jax.device_count())) if peak else None,
+         "bytes_per_step": bytes_accessed,
+         "flops_floor_ms": 1e3 * flops / (peak * jax.device_count()) if peak else None,
+         "hbm_floor_ms": 1e3 * bytes_accessed / (hbm * jax.device_count()) if hbm else None,
+         "overrides": list(overrides)}
   if name == "paper":
     # The paper's schedule: 120k iterations at batch 128.
     row["hours_for_120k_steps"] = 120_000 * dt / 3600
@@ -118,6 +162,9 @@ def main():
   p.add_argument("--steps", type=int, default=20)
   p.add_argument("--warmup", type=int, default=3)
   p.add_argument("--peak", type=float, default=0.0, help="peak FLOP/s per device (overrides)")
+  p.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
+                 help="config override, e.g. model.backbone_norm=frozen_bn (repeatable)")
+  p.add_argument("--profile", default="", help="folder for a jax.profiler trace of the timed steps")
   p.add_argument("--out", default="")
   a = p.parse_args()
   if a.peak:
@@ -131,18 +178,21 @@ def main():
   rows = []
   for s in a.setting:
     try:
-      rows.append(bench(s, a.method, a.steps, a.warmup))
+      rows.append(bench(s, a.method, a.steps, a.warmup, a.set, a.profile))
     except Exception as e:  # an OOM at one setting must not lose the others' figures
       rows.append({"setting": s, "method": a.method, "error": f"{type(e).__name__}: {e}"[:2000]})
     print(json.dumps(rows[-1]), flush=True)
-  print(f"\n{'setting':8s} {'steps/s':>8s} {'samples/s':>10s} {'TFLOP/s':>8s} {'MFU':>6s}")
+  print(f"\n{'setting':8s} {'steps/s':>8s} {'samples/s':>10s} {'TFLOP/s':>8s} {'MFU':>6s} "
+        f"{'step ms':>8s} {'FLOP ms':>8s} {'HBM ms':>8s}")
   for r in rows:
     if "error" in r:
       print(f"{r['setting']:8s} error: {r['error'][:200]}")
       continue
     mfu = f"{100 * r['mfu']:5.1f}%" if r["mfu"] is not None else "   n/a"
+    floors = " ".join(f"{r[k]:8.1f}" if r[k] is not None else "     n/a"
+                      for k in ("flops_floor_ms", "hbm_floor_ms"))
     print(f"{r['setting']:8s} {r['steps_per_s']:8.2f} {r['samples_per_s']:10.1f} "
-          f"{r['tflops_per_s']:8.1f} {mfu}")
+          f"{r['tflops_per_s']:8.1f} {mfu} {1e3 * r['step_s']:8.1f} {floors}")
   if a.out:
     Path(a.out).write_text(json.dumps({"meta": meta, "rows": rows}, indent=2))
 

@@ -13,6 +13,8 @@
 #                                       co-training run (about 9 minutes)
 #   bash bench/gpu_suite.sh OUT_DIR 4   the dataset loader on a fresh collection (needs
 #                                       tensorflow-datasets and OpenCV; about 8 minutes)
+#   bash bench/gpu_suite.sh OUT_DIR 5   the sim-default train step profiled (trace under LOG_DIR/profile)
+#                                       and with frozen-BN instead of GroupNorm (about 8 minutes)
 set -uo pipefail
 out="${1:-bench_out}"
 part="${2:-1}"
@@ -55,5 +57,11 @@ case "$part" in
     run 150 loader python3 bench/bench_loader.py --robot /tmp/bench_loader_raw --batch 64 --steps 30 \
         --out "$out/loader.json"
     ;;
-  *) echo "part $part: expected 0, 1, 2, 3 or 4" >&2; exit 2 ;;
+  5)  # where the sim-default train step's time goes: a profiled step, and one without GroupNorm
+    run 240 train_profile python3 bench/bench_train.py --setting sim --steps 5 --warmup 2 \
+        --profile "$logs/profile" --out "$out/train_profile.json"
+    run 240 train_frozen_bn python3 bench/bench_train.py --setting sim --steps 5 --warmup 2 \
+        --set model.backbone_norm=frozen_bn --out "$out/train_frozen_bn.json"
+    ;;
+  *) echo "part $part: expected 0, 1, 2, 3, 4 or 5" >&2; exit 2 ;;
 esac
