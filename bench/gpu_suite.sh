@@ -4,7 +4,7 @@
 # (default OUT_DIR; a separate one keeps OUT_DIR to the few files a result folder may hold).
 # Time boxes from one H100 (2026-12-15): physics compiles in about 20 s per batch size, the
 # renderer at batch 1024 took more than 150 s to compile, the sim-default train step 127 s.
-#   bash bench/gpu_suite.sh OUT_DIR 0   physics at 1024 and 4096 environments, renderer at batch
+#   bash bench/gpu_suite.sh OUT_DIR 0   physics at 4096, 8192 and 1024 environments, renderer at batch
 #                                       1024 (about 8 minutes: issue 2's headline figures)
 #   bash bench/gpu_suite.sh OUT_DIR 3   train step, sim-default and paper settings (about 7 minutes)
 #   bash bench/gpu_suite.sh OUT_DIR 1   batched evaluation vs one env at a time (MuJoCo C + OpenGL:
@@ -31,7 +31,7 @@ nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv | tee "$out
 python3 -c "import jax, mujoco; print(jax.__version__, mujoco.__version__, jax.devices())" | tee -a "$out/gpu.txt"
 case "$part" in
   0)  # issue 2's headline figures
-    run 150 physics python3 bench/bench_physics.py --batches 1024,4096 --steps 20 --out "$out/physics.json"
+    run 200 physics python3 bench/bench_physics.py --batches 4096,8192,1024 --steps 20 --out "$out/physics.json"
     run 330 render python3 bench/bench_render.py --batch 1024 --res 120x160 --iters 5 \
         --out "$out/render.json"
     ;;
