@@ -72,16 +72,15 @@ def test_rig_calibration(collected):
 @pytest.mark.slow  # a second env reset and the sensors' render compile: about 2.5 min on 2 cores
 def test_evaluation_sees_what_collection_recorded(collected):
   """The evaluation's sensors on episode 0 of the "collected" layout (the reset that collection
-  started episode 0 from) give the recorded frame bit for bit (head and wrist cameras) and the proprioception the dataset reader
-  computes from the recorded joints and calibration.json: no skew between training data and what a
-  policy sees in evaluation."""
+  started episode 0 from) give the recorded frame bit for bit (head and wrist cameras) and the
+  proprioception the dataset reader computes from the recorded joints and calibration.json: no
+  skew between training data and what a policy sees in evaluation."""
   import jax
 
   from data_pipelines.aloha import hdf5_writer, reader, rig_calibration
-  from egomimic_jax.eval import observation, policies
+  from egomimic_jax.eval import conditions, observation, policies
 
   cfg, out, _, c = collected
-  from egomimic_jax.eval import conditions
   conds = conditions.make(1, seed=3, layout="collected")  # evaluate --layout=collected --seed=3
   spec = policies.PolicySpec(kind="replay", head_hw=tuple(cfg.collect.head_hw),
                              wrist_hw=tuple(cfg.collect.wrist_hw))
