@@ -6,6 +6,11 @@
 --scenes: bowl (toy and bowl, sim/env.py), laundry (the articulated shirt, sim/laundry_env.py) and/or
 groceries (bag, flap and three packs, sim/groceries_env.py), side by side in one table.
 
+--opt NAME:KEY=VALUE,...: also time the scene with MuJoCo's solver options changed (fields of
+mjModel.opt: iterations, ls_iterations, solver 0/1/2 = PGS/CG/Newton, cone 0/1 = pyramidal/elliptic,
+tolerance, noslip_iterations, ...), one row per variant at every batch; the timestep stays, so a
+control step keeps its substeps. A variant is a speed probe: the experts were tuned on the default.
+
 A control step is `BowlEnv.step` (5 physics substeps of 4 ms at 50 Hz); physics steps/s counts
 substeps x environments. Actions hold the arms near their home pose with a small random walk, so
 the contact set is that of a resting scene (toy and bowl, or the flat shirt, on the table).
@@ -14,6 +19,7 @@ the contact set is that of a resting scene (toy and bowl, or the flat shirt, on 
 from __future__ import annotations
 
 import argparse
+import copy
 import json
 import platform
 import time
@@ -22,6 +28,8 @@ import jax
 import jax.numpy as jnp
 import mujoco
 import numpy as np
+
+from mujoco import mjx
 
 from egomimic_jax.sim import env as env_lib
 from egomimic_jax.sim import groceries_env, laundry_env
@@ -63,6 +71,32 @@ def bench_mjx(env, batch: int, steps: int) -> dict:
               blowups=int(jnp.sum(states.blowup)))
 
 
+def parse_variant(spec: str) -> tuple[str, dict]:
+  """'it4:iterations=4,ls_iterations=4' -> ('it4', {'iterations': 4, 'ls_iterations': 4})."""
+  name, sep, body = spec.partition(":")
+  if not sep or not body:
+    raise SystemExit(f"--opt {spec!r}: expected NAME:KEY=VALUE[,KEY=VALUE...]")
+  opts = {}
+  probe = mujoco.MjModel.from_xml_string("<mujoco/>").opt
+  for item in body.split(","):
+    key, eq, val = item.partition("=")
+    if not eq or not hasattr(probe, key) or key == "timestep":
+      raise SystemExit(f"--opt {spec!r}: {item!r} is not KEY=VALUE with KEY a field of "
+                       "mjModel.opt other than timestep")
+    opts[key] = type(getattr(probe, key))(float(val))
+  return name, opts
+
+
+def with_options(env, opts: dict):
+  """A shallow copy of `env` whose MuJoCo and MJX models have `opts` set in their `opt`."""
+  m = copy.copy(env.mj_model)
+  for key, val in opts.items():
+    setattr(m.opt, key, val)
+  out = copy.copy(env)
+  out.mj_model, out.model = m, mjx.put_model(m)
+  return out
+
+
 def bench_c(env, seconds: float = 3.0) -> dict:
   m = env.mj_model
   d = mujoco.MjData(m)
@@ -84,24 +118,29 @@ def main():
   p.add_argument("--batches", default="1,64,1024,4096")
   p.add_argument("--steps", type=int, default=50, help="control steps per timed call")
   p.add_argument("--scenes", default="bowl", help="comma-separated: bowl, laundry, groceries")
+  p.add_argument("--opt", action="append", default=[], help="NAME:KEY=VALUE,... (repeatable)")
   p.add_argument("--out", default="")
   args = p.parse_args()
+  variants = [("default", {})] + [parse_variant(v) for v in args.opt]
   rows, ncon = [], {}
   for name in args.scenes.split(","):
     if name not in SCENES:
       raise SystemExit(f"--scenes: unknown scene {name!r}; expected some of {sorted(SCENES)}")
     env = SCENES[name]()
     ncon[name] = int(env_lib.mjx.make_data(env.model)._impl.contact.dist.shape[0])
-    rows.append(dict(scene=name, **bench_c(env)))
-    for b in [int(x) for x in args.batches.split(",")]:
-      rows.append(dict(scene=name, **bench_mjx(env, b, args.steps)))
-      print(rows[-1], flush=True)
+    rows.append(dict(scene=name, variant="default", **bench_c(env)))
+    for vname, opts in variants:
+      e = with_options(env, opts) if opts else env
+      for b in [int(x) for x in args.batches.split(",")]:
+        rows.append(dict(scene=name, variant=vname, opt=opts, **bench_mjx(e, b, args.steps)))
+        print(rows[-1], flush=True)
   meta = dict(device=_device_name(), host=platform.node(), jax=jax.__version__,
               mujoco=mujoco.__version__, date=time.strftime("%Y-%m-%d"), ncon=ncon)
-  print(f"\n{meta}\n{'scene':8s} {'engine':22s} {'batch':>6s} {'physics steps/s':>16s} "
-        f"{'control steps/s':>16s}")
+  print(f"\n{meta}\n{'scene':8s} {'variant':10s} {'engine':22s} {'batch':>6s} "
+        f"{'physics steps/s':>16s} {'control steps/s':>16s}")
   for r in rows:
-    print(f"{r['scene']:8s} {r['engine']:22s} {r['batch']:6d} {r['physics_steps_per_s']:16,.0f} "
+    print(f"{r['scene']:8s} {r['variant']:10s} {r['engine']:22s} {r['batch']:6d} "
+          f"{r['physics_steps_per_s']:16,.0f} "
           f"{r['control_steps_per_s']:16,.0f}")
   if args.out:
     with open(args.out, "w") as f:

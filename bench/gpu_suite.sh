@@ -4,8 +4,9 @@
 # (default OUT_DIR; a separate one keeps OUT_DIR to the few files a result folder may hold).
 # Time boxes from one H100 (2026-12-15): physics compiles in about 20 s per batch size, the
 # renderer at batch 1024 took more than 150 s to compile, the sim-default train step 127 s.
-#   bash bench/gpu_suite.sh OUT_DIR 0   physics at 4096, 8192 and 1024 environments, renderer at batch
-#                                       1024 (about 8 minutes: issue 2's headline figures)
+#   bash bench/gpu_suite.sh OUT_DIR 0   physics at 4096, 8192 and 16384 environments and with other
+#                                       solver options, renderer at batch 1024 in chunks of 128 and
+#                                       256 (about 9 minutes: issue 2's headline figures)
 #   bash bench/gpu_suite.sh OUT_DIR 3   train step, sim-default and paper settings (about 7 minutes)
 #   bash bench/gpu_suite.sh OUT_DIR 1   batched evaluation vs one env at a time (MuJoCo C + OpenGL:
 #                                       needs MUJOCO_GL=egl), then robot collection (about 9 minutes)
@@ -30,10 +31,16 @@ run() {  # run SECONDS NAME CMD...
 nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv | tee "$out/gpu.txt"
 python3 -c "import jax, mujoco; print(jax.__version__, mujoco.__version__, jax.devices())" | tee -a "$out/gpu.txt"
 case "$part" in
-  0)  # issue 2's headline figures
-    run 200 physics python3 bench/bench_physics.py --batches 4096,8192,1024 --steps 20 --out "$out/physics.json"
-    run 330 render python3 bench/bench_render.py --batch 1024 --res 120x160 --iters 5 \
-        --out "$out/render.json"
+  0)  # issue 2's headline figures: physics by batch and by solver option, the renderer in chunks
+    run 130 physics python3 bench/bench_physics.py --batches 4096,8192,16384 --steps 20 \
+        --out "$out/physics.json"
+    run 150 physics_opts python3 bench/bench_physics.py --batches 4096 --steps 20 \
+        --opt it4:iterations=4,ls_iterations=4 --opt ls4:ls_iterations=4 --opt cg:solver=1 \
+        --opt elliptic:cone=1 --out "$out/physics_opts.json"
+    run 150 render python3 bench/bench_render.py --batch 1024 --res 120x160 --iters 5 --chunk 128 \
+        --out "$out/render_c128.json"
+    run 110 render_c256 python3 bench/bench_render.py --batch 1024 --res 120x160 --iters 5 \
+        --chunk 256 --out "$out/render_c256.json"
     ;;
   3)  # issue 4's train step at both settings
     run 420 train python3 bench/bench_train.py --setting sim paper --steps 5 --warmup 2 --out "$out/train.json"
