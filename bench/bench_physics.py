@@ -19,6 +19,7 @@ the contact set is that of a resting scene (toy and bowl, or the flat shirt, on 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import copy
 import json
 import platform
@@ -42,7 +43,7 @@ def _device_name():
   return f"{d.platform}:{getattr(d, 'device_kind', '')}"
 
 
-def bench_mjx(env, batch: int, steps: int) -> dict:
+def bench_mjx(env, batch: int, steps: int, profile: str = "") -> dict:
   reset = jax.jit(jax.vmap(env.reset))
   states = reset(jax.random.split(jax.random.key(0), batch))
 
@@ -59,11 +60,14 @@ def bench_mjx(env, batch: int, steps: int) -> dict:
   jax.block_until_ready(states)
   compile_s = time.perf_counter() - t0
   times = []
-  for i in range(3):
-    t0 = time.perf_counter()
-    states = run(states, jax.random.key(2 + i))
-    jax.block_until_ready(states)
-    times.append(time.perf_counter() - t0)
+  trace = (jax.profiler.trace(profile, create_perfetto_trace=True) if profile
+           else contextlib.nullcontext())
+  with trace:
+    for i in range(3):
+      t0 = time.perf_counter()
+      states = run(states, jax.random.key(2 + i))
+      jax.block_until_ready(states)
+      times.append(time.perf_counter() - t0)
   dt = float(np.median(times))
   ctrl_sps = batch * steps / dt
   return dict(engine="mjx", batch=batch, control_steps_per_s=ctrl_sps,
@@ -119,6 +123,8 @@ def main():
   p.add_argument("--steps", type=int, default=50, help="control steps per timed call")
   p.add_argument("--scenes", default="bowl", help="comma-separated: bowl, laundry, groceries")
   p.add_argument("--opt", action="append", default=[], help="NAME:KEY=VALUE,... (repeatable)")
+  p.add_argument("--profile", default="", help="folder for a jax.profiler trace of each timed "
+                 "batch (DIR/SCENE_VARIANT_BATCH; 3 calls of --steps control steps each)")
   p.add_argument("--out", default="")
   args = p.parse_args()
   variants = [("default", {})] + [parse_variant(v) for v in args.opt]
@@ -132,7 +138,8 @@ def main():
     for vname, opts in variants:
       e = with_options(env, opts) if opts else env
       for b in [int(x) for x in args.batches.split(",")]:
-        rows.append(dict(scene=name, variant=vname, opt=opts, **bench_mjx(e, b, args.steps)))
+        prof = f"{args.profile}/{name}_{vname}_{b}" if args.profile else ""
+        rows.append(dict(scene=name, variant=vname, opt=opts, **bench_mjx(e, b, args.steps, prof)))
         print(rows[-1], flush=True)
   meta = dict(device=_device_name(), host=platform.node(), jax=jax.__version__,
               mujoco=mujoco.__version__, date=time.strftime("%Y-%m-%d"), ncon=ncon)

@@ -21,7 +21,8 @@ Where the time goes: the cost analysis's bytes accessed give the step's memory-t
 the card's HBM bandwidth (`hbm_floor_ms`; a step far above both floors is bound by neither, e.g.
 by launches or poorly fused ops); `--set model.backbone_norm=frozen_bn` (any config field,
 repeatable) benches a variant; `--profile DIR` writes a jax.profiler trace of the timed steps
-(TensorBoard's profile plugin or Perfetto read it).
+(TensorBoard's profile plugin or Perfetto read it; `bench/trace_summary.py DIR` prints the
+kernels that take the time).
 
   python bench/bench_train.py --setting sim --set model.backbone_norm=frozen_bn --profile /tmp/prof
 """
@@ -127,7 +128,8 @@ def bench(name: str, method: str, steps: int, warmup: int, overrides=(), profile
   for _ in range(warmup):
     state, metrics = compiled(state, rb, hb, rng)
   jax.block_until_ready(metrics)
-  trace = jax.profiler.trace(f"{profile}/{name}") if profile else contextlib.nullcontext()
+  trace = (jax.profiler.trace(f"{profile}/{name}", create_perfetto_trace=True) if profile
+           else contextlib.nullcontext())
   with trace:
     t = time.perf_counter()
     for _ in range(steps):

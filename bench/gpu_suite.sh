@@ -5,8 +5,8 @@
 # Time boxes from one H100 (2026-12-15): physics compiles in about 20 s per batch size, the
 # renderer at batch 1024 took more than 150 s to compile, the sim-default train step 127 s.
 #   bash bench/gpu_suite.sh OUT_DIR 0   physics at 4096, 8192 and 16384 environments and with other
-#                                       solver options, renderer at batch 1024 in chunks of 128 and
-#                                       256 (about 9 minutes: issue 2's headline figures)
+#                                       solver options, its kernels profiled, renderer at batch 1024
+#                                       in chunks of 128 (about 9 minutes: issue 2's headline figures)
 #   bash bench/gpu_suite.sh OUT_DIR 3   train step, sim-default and paper settings (about 7 minutes)
 #   bash bench/gpu_suite.sh OUT_DIR 1   batched evaluation vs one env at a time (MuJoCo C + OpenGL:
 #                                       needs MUJOCO_GL=egl), then robot collection (about 9 minutes)
@@ -37,10 +37,12 @@ case "$part" in
     run 150 physics_opts python3 bench/bench_physics.py --batches 4096 --steps 20 \
         --opt it4:iterations=4,ls_iterations=4 --opt ls4:ls_iterations=4 --opt cg:solver=1 \
         --opt elliptic:cone=1 --out "$out/physics_opts.json"
+    run 60 physics_profile python3 bench/bench_physics.py --batches 4096 --steps 4 \
+        --profile "$logs/physics_profile"
+    run 30 physics_kernels python3 bench/trace_summary.py "$logs/physics_profile" --steps 12 \
+        --out "$out/physics_kernels.json"
     run 150 render python3 bench/bench_render.py --batch 1024 --res 120x160 --iters 5 --chunk 128 \
         --out "$out/render_c128.json"
-    run 110 render_c256 python3 bench/bench_render.py --batch 1024 --res 120x160 --iters 5 \
-        --chunk 256 --out "$out/render_c256.json"
     ;;
   3)  # issue 4's train step at both settings
     run 420 train python3 bench/bench_train.py --setting sim paper --steps 5 --warmup 2 --out "$out/train.json"
@@ -67,6 +69,8 @@ case "$part" in
   5)  # where the sim-default train step's time goes: a profiled step, and one without GroupNorm
     run 240 train_profile python3 bench/bench_train.py --setting sim --steps 5 --warmup 2 \
         --profile "$logs/profile" --out "$out/train_profile.json"
+    run 30 train_kernels python3 bench/trace_summary.py "$logs/profile" --steps 5 \
+        --out "$out/train_kernels.json"
     run 240 train_frozen_bn python3 bench/bench_train.py --setting sim --steps 5 --warmup 2 \
         --set model.backbone_norm=frozen_bn --out "$out/train_frozen_bn.json"
     ;;

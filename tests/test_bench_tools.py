@@ -1,0 +1,82 @@
+"""bench/trace_summary.py on a synthetic GPU trace, and bench/bench_physics.py's solver variants."""
+
+import gzip
+import importlib.util
+import json
+import pathlib
+
+import pytest
+
+_BENCH = pathlib.Path(__file__).resolve().parents[1] / "bench"
+
+
+def _load(name):
+  spec = importlib.util.spec_from_file_location(name, _BENCH / f"{name}.py")
+  module = importlib.util.module_from_spec(spec)
+  spec.loader.exec_module(module)
+  return module
+
+
+@pytest.fixture(scope="module")
+def trace_summary():
+  return _load("trace_summary")
+
+
+def _trace():
+  meta = lambda pid, tid, kind, name: dict(ph="M", pid=pid, tid=tid, name=kind, args=dict(name=name))
+  x = lambda pid, tid, name, dur: dict(ph="X", pid=pid, tid=tid, ts=0.0, dur=dur, name=name)
+  return dict(traceEvents=[
+      meta(1, None, "process_name", "/host:CPU"), meta(1, 5, "thread_name", "python"),
+      meta(2, None, "process_name", "/device:GPU:0"),
+      meta(2, 7, "thread_name", "Stream #7(Compute)"), meta(2, 8, "thread_name", "XLA Ops"),
+      x(1, 5, "python work", 9000.0),                                   # host: not counted
+      x(2, 7, "sm90_xmma_fprop_implicit_gemm_bf16", 600.0), x(2, 7, "loop_add_fusion", 100.0),
+      x(2, 7, "loop_add_fusion", 100.0), x(2, 7, "input_reduce_fusion_3", 200.0),
+      x(2, 8, "convolution.4", 600.0), x(2, 8, "fusion.2", 400.0)])    # derived: not kernels
+
+
+def test_kernels_are_grouped_and_derived_tracks_kept_apart(trace_summary, tmp_path):
+  run = tmp_path / "plugins" / "profile" / "run1"
+  run.mkdir(parents=True)
+  with gzip.open(run / "perfetto_trace.json.gz", "wt") as f:
+    json.dump(_trace(), f)
+  out = tmp_path / "summary.json"
+  trace_summary.main([str(tmp_path), "--steps", "2", "--out", str(out)])
+  s = json.loads(out.read_text())
+  assert s["device_ms_per_step"] == pytest.approx(0.5)   # 1000 us of kernels over 2 steps
+  assert s["launches_per_step"] == 2
+  assert s["classes"]["convolution"]["share"] == pytest.approx(0.6)
+  assert s["classes"]["reduction"]["ms_per_step"] == pytest.approx(0.1)
+  top = {k["name"]: k for k in s["top"]}
+  assert top["loop_add_fusion"]["launches_per_step"] == 1 and top["loop_add_fusion"]["share"] == 0.2
+  assert s["xla_ops"]["device_ms_per_step"] == pytest.approx(0.5)
+
+
+def test_a_cpu_only_trace_is_refused_with_its_path(trace_summary, tmp_path):
+  trace = dict(traceEvents=[e for e in _trace()["traceEvents"] if e["pid"] == 1])
+  with gzip.open(tmp_path / "perfetto_trace.json.gz", "wt") as f:
+    json.dump(trace, f)
+  with pytest.raises(SystemExit, match="perfetto_trace.json.gz: no device kernels"):
+    trace_summary.main([str(tmp_path)])
+  with pytest.raises(SystemExit, match="no perfetto_trace.json.gz"):
+    trace_summary.main([str(tmp_path / "empty")])
+
+
+def test_physics_variants_parse_and_reach_the_mjx_model():
+  bench_physics = _load("bench_physics")
+  assert bench_physics.parse_variant("it4:iterations=4,ls_iterations=4") == (
+      "it4", {"iterations": 4, "ls_iterations": 4})
+  name, opts = bench_physics.parse_variant("tol:tolerance=1e-4")
+  assert isinstance(opts["tolerance"], float)
+  for bad in ("it4", "x:timestep=0.002", "x:nosuchfield=1", "x:iterations"):
+    with pytest.raises(SystemExit, match="--opt"):
+      bench_physics.parse_variant(bad)
+
+  class Fake:  # the two attributes `with_options` touches
+    import mujoco
+    mj_model = mujoco.MjModel.from_xml_string("<mujoco><option iterations='6'/></mujoco>")
+    model = None
+  env = Fake()
+  e = bench_physics.with_options(env, {"iterations": 3, "cone": 1})
+  assert e.mj_model.opt.iterations == 3 and env.mj_model.opt.iterations == 6
+  assert int(e.model.opt.iterations) == 3 and int(e.model.opt.cone) == 1
