@@ -16,6 +16,8 @@
 #                                       tensorflow-datasets and OpenCV; about 8 minutes)
 #   bash bench/gpu_suite.sh OUT_DIR 5   the sim-default train step profiled (trace under LOG_DIR/profile)
 #                                       and with frozen-BN instead of GroupNorm (about 8 minutes)
+#   bash bench/gpu_suite.sh OUT_DIR 6   physics solver variants, renderer at batch 1024, the profiled
+#                                       train step and physics (about 10 minutes; one lease's worth)
 set -uo pipefail
 out="${1:-bench_out}"
 part="${2:-1}"
@@ -74,5 +76,20 @@ case "$part" in
     run 240 train_frozen_bn python3 bench/bench_train.py --setting sim --steps 5 --warmup 2 \
         --set model.backbone_norm=frozen_bn --out "$out/train_frozen_bn.json"
     ;;
-  *) echo "part $part: expected 0, 1, 2, 3, 4 or 5" >&2; exit 2 ;;
+  6)  # the most per lease when starts are scarce: solver variants, the renderer, both profiles
+    run 140 physics_opts python3 bench/bench_physics.py --batches 4096 --steps 20 \
+        --opt it4:iterations=4,ls_iterations=4 --opt ls4:ls_iterations=4 --opt cg:solver=1 \
+        --opt elliptic:cone=1 --out "$out/physics_opts.json"
+    run 150 render python3 bench/bench_render.py --batch 1024 --res 120x160 --iters 5 --chunk 128 \
+        --out "$out/render_c128.json"
+    run 200 train_profile python3 bench/bench_train.py --setting sim --steps 5 --warmup 2 \
+        --profile "$logs/profile" --out "$out/train_profile.json"
+    run 30 train_kernels python3 bench/trace_summary.py "$logs/profile" --steps 5 \
+        --out "$out/train_kernels.json"
+    run 45 physics_profile python3 bench/bench_physics.py --batches 4096 --steps 4 \
+        --profile "$logs/physics_profile"
+    run 20 physics_kernels python3 bench/trace_summary.py "$logs/physics_profile" --steps 12 \
+        --out "$out/physics_kernels.json"
+    ;;
+  *) echo "part $part: expected 0 to 6" >&2; exit 2 ;;
 esac
