@@ -9,7 +9,10 @@ groceries (bag, flap and three packs, sim/groceries_env.py), side by side in one
 --opt NAME:KEY=VALUE,...: also time the scene with MuJoCo's solver options changed (fields of
 mjModel.opt: iterations, ls_iterations, solver 0/1/2 = PGS/CG/Newton, cone 0/1 = pyramidal/elliptic,
 tolerance, noslip_iterations, ...), one row per variant at every batch; the timestep stays, so a
-control step keeps its substeps. A variant is a speed probe: the experts were tuned on the default.
+control step keeps its substeps. One key that is not an option: max_condim=N caps every geom's
+contact dimensionality at N (3: sliding friction only; the toy's rolling and the pads' torsional
+friction go), which shrinks the constraint rows the solver works on. A variant is a speed probe:
+the experts were tuned on the default.
 
 A control step is `BowlEnv.step` (5 physics substeps of 4 ms at 50 Hz); physics steps/s counts
 substeps x environments. Actions hold the arms near their home pose with a small random walk, so
@@ -84,9 +87,12 @@ def parse_variant(spec: str) -> tuple[str, dict]:
   probe = mujoco.MjModel.from_xml_string("<mujoco/>").opt
   for item in body.split(","):
     key, eq, val = item.partition("=")
+    if eq and key == "max_condim" and val in ("1", "3", "4", "6"):
+      opts[key] = int(val)
+      continue
     if not eq or not hasattr(probe, key) or key == "timestep":
       raise SystemExit(f"--opt {spec!r}: {item!r} is not KEY=VALUE with KEY a field of "
-                       "mjModel.opt other than timestep")
+                       "mjModel.opt other than timestep, or max_condim=1|3|4|6")
     opts[key] = type(getattr(probe, key))(float(val))
   return name, opts
 
@@ -95,7 +101,11 @@ def with_options(env, opts: dict):
   """A shallow copy of `env` whose MuJoCo and MJX models have `opts` set in their `opt`."""
   m = copy.copy(env.mj_model)
   for key, val in opts.items():
-    setattr(m.opt, key, val)
+    if key == "max_condim":
+      m.geom_condim[:] = np.minimum(m.geom_condim, val)
+      m.pair_dim[:] = np.minimum(m.pair_dim, val)
+    else:
+      setattr(m.opt, key, val)
   out = copy.copy(env)
   out.mj_model, out.model = m, mjx.put_model(m)
   return out

@@ -77,9 +77,10 @@ case "$part" in
         --set model.backbone_norm=frozen_bn --out "$out/train_frozen_bn.json"
     ;;
   6)  # the most per lease when starts are scarce: solver variants, the renderer, both profiles
-    run 140 physics_opts python3 bench/bench_physics.py --batches 4096 --steps 20 \
-        --opt it4:iterations=4,ls_iterations=4 --opt ls4:ls_iterations=4 --opt cg:solver=1 \
-        --opt elliptic:cone=1 --out "$out/physics_opts.json"
+    run 160 physics_opts python3 bench/bench_physics.py --batches 4096 --steps 20 \
+        --opt it4:iterations=4,ls_iterations=4 --opt cg:solver=1 --opt elliptic:cone=1 \
+        --opt condim3:max_condim=3 --opt lean:max_condim=3,iterations=4,ls_iterations=4 \
+        --out "$out/physics_opts.json"
     run 150 render python3 bench/bench_render.py --batch 1024 --res 120x160 --iters 5 --chunk 128 \
         --out "$out/render_c128.json"
     run 200 train_profile python3 bench/bench_train.py --setting sim --steps 5 --warmup 2 \

@@ -68,15 +68,19 @@ def test_physics_variants_parse_and_reach_the_mjx_model():
       "it4", {"iterations": 4, "ls_iterations": 4})
   name, opts = bench_physics.parse_variant("tol:tolerance=1e-4")
   assert isinstance(opts["tolerance"], float)
-  for bad in ("it4", "x:timestep=0.002", "x:nosuchfield=1", "x:iterations"):
+  assert bench_physics.parse_variant("c3:max_condim=3,cone=1") == ("c3", {"max_condim": 3, "cone": 1})
+  for bad in ("it4", "x:timestep=0.002", "x:nosuchfield=1", "x:iterations", "x:max_condim=5"):
     with pytest.raises(SystemExit, match="--opt"):
       bench_physics.parse_variant(bad)
 
   class Fake:  # the two attributes `with_options` touches
     import mujoco
-    mj_model = mujoco.MjModel.from_xml_string("<mujoco><option iterations='6'/></mujoco>")
+    mj_model = mujoco.MjModel.from_xml_string(
+        "<mujoco><option iterations='6'/><worldbody><geom size='1' condim='6'/><geom size='1'/>"
+        "</worldbody></mujoco>")
     model = None
   env = Fake()
-  e = bench_physics.with_options(env, {"iterations": 3, "cone": 1})
+  e = bench_physics.with_options(env, {"iterations": 3, "cone": 1, "max_condim": 4})
   assert e.mj_model.opt.iterations == 3 and env.mj_model.opt.iterations == 6
+  assert list(e.mj_model.geom_condim) == [4, 3] and list(env.mj_model.geom_condim) == [6, 3]
   assert int(e.model.opt.iterations) == 3 and int(e.model.opt.cone) == 1
