@@ -81,15 +81,19 @@ case "$part" in
         --opt it4:iterations=4,ls_iterations=4 --opt cg:solver=1 --opt elliptic:cone=1 \
         --opt condim3:max_condim=3 --opt lean:max_condim=3,iterations=4,ls_iterations=4 \
         --out "$out/physics_opts.json"
-    run 150 render python3 bench/bench_render.py --batch 1024 --res 120x160 --iters 5 --chunk 128 \
+    # XLA's CUDA graphs also over loops (the substeps, the solver's iterations): fewer launches
+    run 50 physics_cmdbuf env XLA_FLAGS="--xla_gpu_enable_command_buffer=+WHILE,+CONDITIONAL \
+--xla_gpu_graph_min_graph_size=1" python3 bench/bench_physics.py --batches 4096 --steps 20 \
+        --out "$out/physics_cmdbuf.json"
+    run 140 render python3 bench/bench_render.py --batch 1024 --res 120x160 --iters 5 --chunk 128 \
         --out "$out/render_c128.json"
-    run 200 train_profile python3 bench/bench_train.py --setting sim --steps 5 --warmup 2 \
+    run 190 train_profile python3 bench/bench_train.py --setting sim --steps 5 --warmup 2 \
         --profile "$logs/profile" --out "$out/train_profile.json"
-    run 30 train_kernels python3 bench/trace_summary.py "$logs/profile" --steps 5 \
+    run 20 train_kernels python3 bench/trace_summary.py "$logs/profile" --steps 5 \
         --out "$out/train_kernels.json"
     run 45 physics_profile python3 bench/bench_physics.py --batches 4096 --steps 4 \
         --profile "$logs/physics_profile"
-    run 20 physics_kernels python3 bench/trace_summary.py "$logs/physics_profile" --steps 12 \
+    run 15 physics_kernels python3 bench/trace_summary.py "$logs/physics_profile" --steps 12 \
         --out "$out/physics_kernels.json"
     ;;
   *) echo "part $part: expected 0 to 6" >&2; exit 2 ;;
