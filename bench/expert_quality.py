@@ -40,11 +40,15 @@ from egomimic_jax.sim import (groceries_env, groceries_expert, human_env, human_
                               human_groceries_env, human_groceries_expert, human_laundry_env,
                               human_laundry_expert, laundry_env, laundry_expert, robot_expert)
 
+import bench_physics  # bench/ is sys.path[0] when this script runs
+
 
 def run(n: int, seed: int = 0, steps: int | None = None, batch: int | None = None,
-        embodiment: str = "robot") -> dict:
+        embodiment: str = "robot", opts: dict | None = None) -> dict:
   if embodiment == "robot":
     env = env_lib.make()
+    if opts:  # a physics speed probe (bench_physics.py --opt): does the teleoperator still work?
+      env = bench_physics.with_options(env, opts)
     ex, episode = robot_expert.BowlExpert(env), robot_expert.episode
   elif embodiment == "hand":
     env = human_env.make()
@@ -69,7 +73,7 @@ def run(n: int, seed: int = 0, steps: int | None = None, batch: int | None = Non
   wall = time.time() - t0
   res = {k: np.concatenate([o[k] for o in outs]).tolist() for k in outs[0]}
   pts = np.asarray(res["points"])
-  return dict(embodiment=embodiment, n=n, seed=seed, steps=steps,
+  return dict(embodiment=embodiment, n=n, seed=seed, steps=steps, opt=opts or {},
               episode_s=steps / env.cfg.control_hz, wall_s=wall,
               device=str(jax.devices()[0]), mean_points=float(pts.mean()),
               histogram={int(k): int(v) for k, v in sorted(collections.Counter(pts.tolist()).items())},
@@ -231,8 +235,13 @@ def main():
   ap.add_argument("--steps", type=int, default=None, help="control steps (default: a full episode)")
   ap.add_argument("--batch", type=int, default=None, help="episodes per compiled batch")
   ap.add_argument("--task", default="bowl", choices=["bowl", "laundry", "groceries"])
+  ap.add_argument("--opt", default="", help="NAME:KEY=VALUE,... solver options or max_condim, as "
+                  "bench_physics.py --opt (bowl robot only)")
   ap.add_argument("--out", default="expert_quality.json")
   a = ap.parse_args()
+  opts = bench_physics.parse_variant(a.opt)[1] if a.opt else None
+  if opts and (a.task != "bowl" or a.embodiment != "robot"):
+    raise SystemExit("--opt: only the bowl task's robot teleoperator takes solver variants")
   if a.task == "groceries":
     r = run_groceries(a.n, a.seed, a.steps, a.batch, partial_out=a.out, embodiment=a.embodiment)
     with open(a.out, "w") as fh:
@@ -251,7 +260,7 @@ def main():
     for k, v in r["histogram"].items():
       print(f"  {k} points: {'#' * v} {v}")
     return
-  r = run(a.n, a.seed, a.steps, a.batch, a.embodiment)
+  r = run(a.n, a.seed, a.steps, a.batch, a.embodiment, opts)
   with open(a.out, "w") as fh:
     json.dump(r, fh, indent=1)
   print(f"{r['embodiment']}: {r['n']} episodes of {r['episode_s']:.0f} s on {r['device']} ({r['wall_s']:.0f} s wall)")
