@@ -9,10 +9,11 @@ groceries (bag, flap and three packs, sim/groceries_env.py), side by side in one
 --opt NAME:KEY=VALUE,...: also time the scene with MuJoCo's solver options changed (fields of
 mjModel.opt: iterations, ls_iterations, solver 0/1/2 = PGS/CG/Newton, cone 0/1 = pyramidal/elliptic,
 tolerance, noslip_iterations, ...), one row per variant at every batch; the timestep stays, so a
-control step keeps its substeps. One key that is not an option: max_condim=N caps every geom's
+control step keeps its substeps. Two keys that are not options: max_condim=N caps every geom's
 contact dimensionality at N (3: sliding friction only; the toy's rolling and the pads' torsional
-friction go), which shrinks the constraint rows the solver works on. A variant is a speed probe:
-the experts were tuned on the default.
+friction go), and condim@PART=N sets it for the geoms whose names contain PART (condim@pad=3: the
+finger pads only); both change the constraint rows the solver works on. A variant is a speed
+probe: the experts were tuned on the default.
 
 A control step is `BowlEnv.step` (5 physics substeps of 4 ms at 50 Hz); physics steps/s counts
 substeps x environments. Actions hold the arms near their home pose with a small random walk, so
@@ -87,12 +88,13 @@ def parse_variant(spec: str) -> tuple[str, dict]:
   probe = mujoco.MjModel.from_xml_string("<mujoco/>").opt
   for item in body.split(","):
     key, eq, val = item.partition("=")
-    if eq and key == "max_condim" and val in ("1", "3", "4", "6"):
+    if eq and (key == "max_condim" or key.startswith("condim@") and len(key) > 7) \
+        and val in ("1", "3", "4", "6"):
       opts[key] = int(val)
       continue
     if not eq or not hasattr(probe, key) or key == "timestep":
       raise SystemExit(f"--opt {spec!r}: {item!r} is not KEY=VALUE with KEY a field of "
-                       "mjModel.opt other than timestep, or max_condim=1|3|4|6")
+                       "mjModel.opt other than timestep, or max_condim=1|3|4|6, or condim@PART=1|3|4|6")
     opts[key] = type(getattr(probe, key))(float(val))
   return name, opts
 
@@ -104,6 +106,12 @@ def with_options(env, opts: dict):
     if key == "max_condim":
       m.geom_condim[:] = np.minimum(m.geom_condim, val)
       m.pair_dim[:] = np.minimum(m.pair_dim, val)
+    elif key.startswith("condim@"):
+      part = key[len("condim@"):]
+      ids = [i for i in range(m.ngeom) if part in (m.geom(i).name or "")]
+      if not ids:
+        raise SystemExit(f"--opt {key}={val}: no geom name contains {part!r}")
+      m.geom_condim[ids] = val
     else:
       setattr(m.opt, key, val)
   out = copy.copy(env)

@@ -69,18 +69,24 @@ def test_physics_variants_parse_and_reach_the_mjx_model():
   name, opts = bench_physics.parse_variant("tol:tolerance=1e-4")
   assert isinstance(opts["tolerance"], float)
   assert bench_physics.parse_variant("c3:max_condim=3,cone=1") == ("c3", {"max_condim": 3, "cone": 1})
-  for bad in ("it4", "x:timestep=0.002", "x:nosuchfield=1", "x:iterations", "x:max_condim=5"):
+  assert bench_physics.parse_variant("p:condim@pad=3") == ("p", {"condim@pad": 3})
+  for bad in ("it4", "x:timestep=0.002", "x:nosuchfield=1", "x:iterations", "x:max_condim=5",
+              "x:condim@=3", "x:condim@pad=2"):
     with pytest.raises(SystemExit, match="--opt"):
       bench_physics.parse_variant(bad)
 
   class Fake:  # the two attributes `with_options` touches
     import mujoco
     mj_model = mujoco.MjModel.from_xml_string(
-        "<mujoco><option iterations='6'/><worldbody><geom size='1' condim='6'/><geom size='1'/>"
-        "</worldbody></mujoco>")
+        "<mujoco><option iterations='6'/><worldbody><geom size='1' condim='6'/>"
+        "<geom name='left_pad' size='1'/></worldbody></mujoco>")
     model = None
   env = Fake()
   e = bench_physics.with_options(env, {"iterations": 3, "cone": 1, "max_condim": 4})
   assert e.mj_model.opt.iterations == 3 and env.mj_model.opt.iterations == 6
   assert list(e.mj_model.geom_condim) == [4, 3] and list(env.mj_model.geom_condim) == [6, 3]
   assert int(e.model.opt.iterations) == 3 and int(e.model.opt.cone) == 1
+  pads = bench_physics.with_options(env, {"condim@pad": 1})
+  assert list(pads.mj_model.geom_condim) == [6, 1]
+  with pytest.raises(SystemExit, match="no geom name contains 'toy'"):
+    bench_physics.with_options(env, {"condim@toy": 3})
