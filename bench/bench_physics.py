@@ -12,8 +12,10 @@ tolerance, noslip_iterations, ...), one row per variant at every batch; the time
 control step keeps its substeps. Two keys that are not options: max_condim=N caps every geom's
 contact dimensionality at N (3: sliding friction only; the toy's rolling and the pads' torsional
 friction go), and condim@PART=N sets it for the geoms whose names contain PART (condim@pad=3: the
-finger pads only); both change the constraint rows the solver works on. A variant is a speed
-probe: the experts were tuned on the default.
+finger pads only); both change the constraint rows the solver works on. angdamp@PART=D gives the
+rotational dofs of the free joints whose names contain PART a damping of D N m s/rad (a stand-in
+for rolling friction once condim 3 has removed it). A variant is a speed probe: the experts were
+tuned on the default.
 
 A control step is `BowlEnv.step` (5 physics substeps of 4 ms at 50 Hz); physics steps/s counts
 substeps x environments. Actions hold the arms near their home pose with a small random walk, so
@@ -92,9 +94,13 @@ def parse_variant(spec: str) -> tuple[str, dict]:
         and val in ("1", "3", "4", "6"):
       opts[key] = int(val)
       continue
+    if eq and key.startswith("angdamp@") and len(key) > 8:
+      opts[key] = float(val)
+      continue
     if not eq or not hasattr(probe, key) or key == "timestep":
       raise SystemExit(f"--opt {spec!r}: {item!r} is not KEY=VALUE with KEY a field of "
-                       "mjModel.opt other than timestep, or max_condim=1|3|4|6, or condim@PART=1|3|4|6")
+                       "mjModel.opt other than timestep, or max_condim=1|3|4|6, condim@PART=1|3|4|6, "
+                       "angdamp@PART=D")
     opts[key] = type(getattr(probe, key))(float(val))
   return name, opts
 
@@ -112,6 +118,14 @@ def with_options(env, opts: dict):
       if not ids:
         raise SystemExit(f"--opt {key}={val}: no geom name contains {part!r}")
       m.geom_condim[ids] = val
+    elif key.startswith("angdamp@"):
+      part = key[len("angdamp@"):]
+      free = [j for j in range(m.njnt) if m.jnt_type[j] == mujoco.mjtJoint.mjJNT_FREE
+              and part in (m.joint(j).name or "")]
+      if not free:
+        raise SystemExit(f"--opt {key}={val}: no free joint's name contains {part!r}")
+      for j in free:
+        m.dof_damping[m.jnt_dofadr[j] + 3:m.jnt_dofadr[j] + 6] = val
     else:
       setattr(m.opt, key, val)
   out = copy.copy(env)

@@ -79,14 +79,19 @@ def test_physics_variants_parse_and_reach_the_mjx_model():
     import mujoco
     mj_model = mujoco.MjModel.from_xml_string(
         "<mujoco><option iterations='6'/><worldbody><geom size='1' condim='6'/>"
-        "<geom name='left_pad' size='1'/></worldbody></mujoco>")
+        "<geom name='left_pad' size='1'/><body name='toy'><freejoint name='toy'/>"
+        "<geom size='0.1'/></body></worldbody></mujoco>")
     model = None
   env = Fake()
   e = bench_physics.with_options(env, {"iterations": 3, "cone": 1, "max_condim": 4})
   assert e.mj_model.opt.iterations == 3 and env.mj_model.opt.iterations == 6
-  assert list(e.mj_model.geom_condim) == [4, 3] and list(env.mj_model.geom_condim) == [6, 3]
+  assert list(e.mj_model.geom_condim) == [4, 3, 3] and list(env.mj_model.geom_condim) == [6, 3, 3]
   assert int(e.model.opt.iterations) == 3 and int(e.model.opt.cone) == 1
   pads = bench_physics.with_options(env, {"condim@pad": 1})
-  assert list(pads.mj_model.geom_condim) == [6, 1]
+  assert list(pads.mj_model.geom_condim) == [6, 1, 3]
+  damped = bench_physics.with_options(env, bench_physics.parse_variant("r:angdamp@toy=0.002")[1])
+  assert list(damped.mj_model.dof_damping) == [0, 0, 0, 0.002, 0.002, 0.002]
   with pytest.raises(SystemExit, match="no geom name contains 'toy'"):
     bench_physics.with_options(env, {"condim@toy": 3})
+  with pytest.raises(SystemExit, match="no free joint's name contains 'bowl'"):
+    bench_physics.with_options(env, {"angdamp@bowl": 1.0})
