@@ -78,8 +78,9 @@ case "$part" in
     ;;
   6)  # the most per lease when starts are scarce: solver variants, the renderer, both profiles
     run 160 physics_opts python3 bench/bench_physics.py --batches 4096 --steps 20 \
-        --opt it4:iterations=4,ls_iterations=4 --opt cg:solver=1 --opt elliptic:cone=1 \
+        --opt it4:iterations=4,ls_iterations=4 --opt elliptic:cone=1 \
         --opt condim3:max_condim=3 --opt pads3:condim@pad=3 \
+        --opt c3roll:max_condim=3,angdamp@toy=0.0003 \
         --out "$out/physics_opts.json"
     # XLA's CUDA graphs also over loops (the substeps, the solver's iterations): fewer launches
     run 50 physics_cmdbuf env XLA_FLAGS="--xla_gpu_enable_command_buffer=+WHILE,+CONDITIONAL \
