@@ -52,6 +52,8 @@ def run(n: int, seed: int = 0, steps: int | None = None, batch: int | None = Non
     ex, episode = robot_expert.BowlExpert(env), robot_expert.episode
   elif embodiment == "hand":
     env = human_env.make()
+    if opts:
+      env = bench_physics.with_options(env, opts)
     ex, episode = human_expert.HumanExpert(env), human_expert.episode
   else:
     raise ValueError(f"embodiment {embodiment!r}: expected 'robot' or 'hand'")
@@ -236,12 +238,12 @@ def main():
   ap.add_argument("--batch", type=int, default=None, help="episodes per compiled batch")
   ap.add_argument("--task", default="bowl", choices=["bowl", "laundry", "groceries"])
   ap.add_argument("--opt", default="", help="NAME:KEY=VALUE,... solver options or max_condim, as "
-                  "bench_physics.py --opt (bowl robot only)")
+                  "bench_physics.py --opt (bowl task only)")
   ap.add_argument("--out", default="expert_quality.json")
   a = ap.parse_args()
   opts = bench_physics.parse_variant(a.opt)[1] if a.opt else None
-  if opts and (a.task != "bowl" or a.embodiment != "robot"):
-    raise SystemExit("--opt: only the bowl task's robot teleoperator takes solver variants")
+  if opts and a.task != "bowl":
+    raise SystemExit("--opt: only the bowl task's demonstrators take physics variants")
   if a.task == "groceries":
     r = run_groceries(a.n, a.seed, a.steps, a.batch, partial_out=a.out, embodiment=a.embodiment)
     with open(a.out, "w") as fh:
