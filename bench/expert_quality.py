@@ -140,7 +140,7 @@ def _quantiles(v) -> dict:
 
 def run_groceries(n: int, seed: int = 0, steps: int | None = None, batch: int | None = None,
                   chunk: int = 50, partial_out: str | None = None,
-                  embodiment: str = "robot") -> dict:
+                  embodiment: str = "robot", opts: dict | None = None) -> dict:
   """N seeded Groceries episodes of the teleoperator (embodiment "robot") or the simulated human
   ("hand"); episode i stands the bag at position i mod 10.
 
@@ -149,6 +149,8 @@ def run_groceries(n: int, seed: int = 0, steps: int | None = None, batch: int | 
   chunk. With `partial_out` the summary of the batches done so far is written after each batch."""
   if embodiment == "robot":
     env = groceries_env.make()
+    if opts:
+      env = bench_physics.with_options(env, opts)
     ex = groceries_expert.GroceriesExpert(env)
   else:
     env = human_groceries_env.make()
@@ -215,7 +217,7 @@ def _groceries_report(outs, seed, steps, env, wall, embodiment, chunk) -> dict:
   by_pos = {int(p): [int(np.sum(np.asarray(res["success"])[where == p])), int(np.sum(where == p))]
             for p in sorted(set(where.tolist()))}
   st = np.asarray(res["success_t"], np.float64)
-  return dict(task="groceries", embodiment=embodiment, n=n, seed=seed, steps=steps,
+  return dict(task="groceries", embodiment=embodiment, n=n, seed=seed, steps=steps, opt=opts or {},
               episode_s=steps / env.cfg.control_hz, wall_s=wall, device=str(jax.devices()[0]),
               success_rate=sr, success_ci95=[lo, hi], successes=succ,
               open_bag_rate=ob, open_bag_ci95=[ob_lo, ob_hi],
@@ -238,14 +240,16 @@ def main():
   ap.add_argument("--batch", type=int, default=None, help="episodes per compiled batch")
   ap.add_argument("--task", default="bowl", choices=["bowl", "laundry", "groceries"])
   ap.add_argument("--opt", default="", help="NAME:KEY=VALUE,... solver options or max_condim, as "
-                  "bench_physics.py --opt (bowl task only)")
+                  "bench_physics.py --opt (bowl task, Groceries robot)")
   ap.add_argument("--out", default="expert_quality.json")
   a = ap.parse_args()
   opts = bench_physics.parse_variant(a.opt)[1] if a.opt else None
-  if opts and a.task != "bowl":
-    raise SystemExit("--opt: only the bowl task's demonstrators take physics variants")
+  if opts and not (a.task == "bowl" or a.task == "groceries" and a.embodiment == "robot"):
+    raise SystemExit("--opt: the bowl task's demonstrators and the Groceries teleoperator take "
+                     "physics variants")
   if a.task == "groceries":
-    r = run_groceries(a.n, a.seed, a.steps, a.batch, partial_out=a.out, embodiment=a.embodiment)
+    r = run_groceries(a.n, a.seed, a.steps, a.batch, partial_out=a.out, embodiment=a.embodiment,
+                      opts=opts)
     with open(a.out, "w") as fh:
       json.dump(r, fh, indent=1)
     print(f"groceries, {r['embodiment']}: {r['n']} episodes of {r['episode_s']:.0f} s on {r['device']} ({r['wall_s']:.0f} s wall)")
