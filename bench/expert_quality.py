@@ -198,6 +198,7 @@ def run_groceries(n: int, seed: int = 0, steps: int | None = None, batch: int | 
     done = i + len(outs[-1]["points"])
     print(f"  {done}/{n} episodes, {time.time() - t0:.0f} s", flush=True)
     r = _groceries_report(outs, seed, steps, env, time.time() - t0, embodiment, chunk)
+    r["opt"] = opts or {}
     if partial_out:
       with open(partial_out, "w") as fh:
         json.dump(r, fh, indent=1)
@@ -217,7 +218,7 @@ def _groceries_report(outs, seed, steps, env, wall, embodiment, chunk) -> dict:
   by_pos = {int(p): [int(np.sum(np.asarray(res["success"])[where == p])), int(np.sum(where == p))]
             for p in sorted(set(where.tolist()))}
   st = np.asarray(res["success_t"], np.float64)
-  return dict(task="groceries", embodiment=embodiment, n=n, seed=seed, steps=steps, opt=opts or {},
+  return dict(task="groceries", embodiment=embodiment, n=n, seed=seed, steps=steps,
               episode_s=steps / env.cfg.control_hz, wall_s=wall, device=str(jax.devices()[0]),
               success_rate=sr, success_ci95=[lo, hi], successes=succ,
               open_bag_rate=ob, open_bag_ci95=[ob_lo, ob_hi],
