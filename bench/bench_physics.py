@@ -106,7 +106,9 @@ def parse_variant(spec: str) -> tuple[str, dict]:
 
 
 def with_options(env, opts: dict):
-  """A shallow copy of `env` whose MuJoCo and MJX models have `opts` set in their `opt`."""
+  """A shallow copy of `env` whose MuJoCo and MJX models have `opts` applied; `env` if none."""
+  if not opts:
+    return env
   m = copy.copy(env.mj_model)
   for key, val in opts.items():
     if key == "max_condim":
@@ -168,7 +170,7 @@ def main():
     ncon[name] = int(env_lib.mjx.make_data(env.model)._impl.contact.dist.shape[0])
     rows.append(dict(scene=name, variant="default", **bench_c(env)))
     for vname, opts in variants:
-      e = with_options(env, opts) if opts else env
+      e = with_options(env, opts)
       for b in [int(x) for x in args.batches.split(",")]:
         prof = f"{args.profile}/{name}_{vname}_{b}" if args.profile else ""
         rows.append(dict(scene=name, variant=vname, opt=opts, **bench_mjx(e, b, args.steps, prof)))

@@ -46,14 +46,11 @@ import bench_physics  # bench/ is sys.path[0] when this script runs
 def run(n: int, seed: int = 0, steps: int | None = None, batch: int | None = None,
         embodiment: str = "robot", opts: dict | None = None) -> dict:
   if embodiment == "robot":
-    env = env_lib.make()
-    if opts:  # a physics speed probe (bench_physics.py --opt): does the teleoperator still work?
-      env = bench_physics.with_options(env, opts)
+    # opts: a physics speed probe (bench_physics.py --opt): does the demonstrator still work?
+    env = bench_physics.with_options(env_lib.make(), opts)
     ex, episode = robot_expert.BowlExpert(env), robot_expert.episode
   elif embodiment == "hand":
-    env = human_env.make()
-    if opts:
-      env = bench_physics.with_options(env, opts)
+    env = bench_physics.with_options(human_env.make(), opts)
     ex, episode = human_expert.HumanExpert(env), human_expert.episode
   else:
     raise ValueError(f"embodiment {embodiment!r}: expected 'robot' or 'hand'")
@@ -148,9 +145,7 @@ def run_groceries(n: int, seed: int = 0, steps: int | None = None, batch: int | 
   which keeps the compiled program small; the time of success (all packs in) is known to the
   chunk. With `partial_out` the summary of the batches done so far is written after each batch."""
   if embodiment == "robot":
-    env = groceries_env.make()
-    if opts:
-      env = bench_physics.with_options(env, opts)
+    env = bench_physics.with_options(groceries_env.make(), opts)
     ex = groceries_expert.GroceriesExpert(env)
   else:
     env = human_groceries_env.make()
@@ -240,7 +235,7 @@ def main():
   ap.add_argument("--steps", type=int, default=None, help="control steps (default: a full episode)")
   ap.add_argument("--batch", type=int, default=None, help="episodes per compiled batch")
   ap.add_argument("--task", default="bowl", choices=["bowl", "laundry", "groceries"])
-  ap.add_argument("--opt", default="", help="NAME:KEY=VALUE,... solver options or max_condim, as "
+  ap.add_argument("--opt", default="", help="NAME:KEY=VALUE,... a physics variant as "
                   "bench_physics.py --opt (bowl task, Groceries robot)")
   ap.add_argument("--out", default="expert_quality.json")
   a = ap.parse_args()
