@@ -9,13 +9,13 @@ groceries (bag, flap and three packs, sim/groceries_env.py), side by side in one
 --opt NAME:KEY=VALUE,...: also time the scene with MuJoCo's solver options changed (fields of
 mjModel.opt: iterations, ls_iterations, solver 0/1/2 = PGS/CG/Newton, cone 0/1 = pyramidal/elliptic,
 tolerance, noslip_iterations, ...), one row per variant at every batch; the timestep stays, so a
-control step keeps its substeps. Two keys that are not options: max_condim=N caps every geom's
-contact dimensionality at N (3: sliding friction only; the toy's rolling and the pads' torsional
-friction go), and condim@PART=N sets it for the geoms whose names contain PART (condim@pad=3: the
-finger pads only); both change the constraint rows the solver works on. angdamp@PART=D gives the
-rotational dofs of the free joints whose names contain PART a damping of D N m s/rad (a stand-in
-for rolling friction once condim 3 has removed it). A variant is a speed probe: the experts were
-tuned on the default.
+control step keeps its substeps. Three keys that are not options: max_condim=N caps every geom's
+contact dimensionality at N, condim@PART=N sets it for the geoms whose names contain PART, and
+angdamp@PART=D gives the rotational dofs of the free joints whose names contain PART a damping of
+D N m s/rad. The bowl scenes have every contact at condim 3 and the toy's rotation damped
+(sim/objects.py); `prev:condim@toy=6,condim@pad=4,angdamp@toy=0` gives the constraint rows of
+the bowl scene as it was before (rolling friction on the toy, torsional on the pads). A variant is
+a speed probe: the experts are tuned on the default.
 
 A control step is `BowlEnv.step` (5 physics substeps of 4 ms at 50 Hz); physics steps/s counts
 substeps x environments. Actions hold the arms near their home pose with a small random walk, so

@@ -16,8 +16,10 @@
 #                                       tensorflow-datasets and OpenCV; about 8 minutes)
 #   bash bench/gpu_suite.sh OUT_DIR 5   the sim-default train step profiled (trace under LOG_DIR/profile)
 #                                       and with frozen-BN instead of GroupNorm (about 8 minutes)
-#   bash bench/gpu_suite.sh OUT_DIR 6   physics solver variants, renderer at batch 1024, the profiled
-#                                       train step and physics (about 10 minutes; one lease's worth)
+#   bash bench/gpu_suite.sh OUT_DIR 6   physics at 4096 and 8192 against the scene before its contacts
+#                                       went to condim 3 ("prev") and with fewer solver iterations,
+#                                       renderer at batch 1024, the profiled train step and physics
+#                                       (about 10 minutes; one lease's worth)
 set -uo pipefail
 out="${1:-bench_out}"
 part="${2:-1}"
@@ -37,8 +39,8 @@ case "$part" in
     run 130 physics python3 bench/bench_physics.py --batches 4096,8192,16384 --steps 20 \
         --out "$out/physics.json"
     run 150 physics_opts python3 bench/bench_physics.py --batches 4096 --steps 20 \
-        --opt it4:iterations=4,ls_iterations=4 --opt ls4:ls_iterations=4 --opt cg:solver=1 \
-        --opt elliptic:cone=1 --out "$out/physics_opts.json"
+        --opt prev:condim@toy=6,condim@pad=4,angdamp@toy=0 --opt it4:iterations=4,ls_iterations=4 \
+        --opt cg:solver=1 --out "$out/physics_opts.json"
     run 60 physics_profile python3 bench/bench_physics.py --batches 4096 --steps 4 \
         --profile "$logs/physics_profile"
     run 30 physics_kernels python3 bench/trace_summary.py "$logs/physics_profile" --steps 12 \
@@ -76,11 +78,9 @@ case "$part" in
     run 240 train_frozen_bn python3 bench/bench_train.py --setting sim --steps 5 --warmup 2 \
         --set model.backbone_norm=frozen_bn --out "$out/train_frozen_bn.json"
     ;;
-  6)  # the most per lease when starts are scarce: solver variants, the renderer, both profiles
-    run 160 physics_opts python3 bench/bench_physics.py --batches 4096 --steps 20 \
-        --opt it4:iterations=4,ls_iterations=4 --opt elliptic:cone=1 \
-        --opt condim3:max_condim=3 --opt pads3:condim@pad=3 \
-        --opt c3roll:max_condim=3,angdamp@toy=0.0003 \
+  6)  # the most per lease when starts are scarce: scene variants, the renderer, both profiles
+    run 160 physics_opts python3 bench/bench_physics.py --batches 4096,8192 --steps 20 \
+        --opt prev:condim@toy=6,condim@pad=4,angdamp@toy=0 --opt it4:iterations=4,ls_iterations=4 \
         --out "$out/physics_opts.json"
     # XLA's CUDA graphs also over loops (the substeps, the solver's iterations): fewer launches
     run 50 physics_cmdbuf env XLA_FLAGS="--xla_gpu_enable_command_buffer=+WHILE,+CONDITIONAL \

@@ -103,3 +103,32 @@ def test_variant_fields_match_a_compiled_model():
     for f, v in got.items():
       np.testing.assert_allclose(np.asarray(v), getattr(ref, f), rtol=1e-5, atol=1e-6,
                                  err_msg=f"field {f} of toy {toy} bowl {bowl}")
+
+
+def _colliding_condims(m):
+  return {m.geom(i).name: int(m.geom_condim[i]) for i in range(m.ngeom)
+          if m.geom_contype[i] or m.geom_conaffinity[i]}
+
+
+def test_bowl_scenes_have_sliding_friction_contacts_only():
+  """Robot and human bowl scenes: every contact at condim 3 (4 pyramidal rows each), the toy's
+  free joint damped; the Groceries rigs keep the pads' torsional friction (condim 4)."""
+  from egomimic_jax.sim import groceries_env, human_groceries_env, human_scene, scene
+  for name, m in (("robot", scene.bowl_model(2, 1)), ("human", human_scene.human_model(2, 1))):
+    dims = _colliding_condims(m)
+    assert set(dims.values()) == {objects.BOWL_SCENE_CONDIM}, (name, dims)
+    assert any(k.endswith("_pad") for k in dims), name
+    j = m.joint("toy")
+    assert j.type == mujoco.mjtJoint.mjJNT_FREE
+    np.testing.assert_allclose(m.dof_damping[j.dofadr[0]:j.dofadr[0] + 6], objects.TOY_ROLL_DAMPING)
+    # A resting scene's contacts (MuJoCo C): the toy and the bowl on the table.
+    d = mujoco.MjData(m)
+    for _ in range(100):
+      mujoco.mj_step(m, d)
+    assert d.ncon > 0 and set(d.contact.dim[:d.ncon].tolist()) == {3}, name
+    rows = d.efc_type[:d.nefc] == mujoco.mjtConstraint.mjCNSTR_CONTACT_PYRAMIDAL
+    assert rows.sum() == 4 * d.ncon, name
+  for name, m in (("groceries", groceries_env.groceries_model()),
+                  ("human groceries", human_groceries_env.human_groceries_model())):
+    pads = {k: v for k, v in _colliding_condims(m).items() if k.endswith("_pad")}
+    assert pads and set(pads.values()) == {4}, (name, pads)

@@ -85,6 +85,18 @@ N_BOWL_WALLS = 8
 # Smooth plastic. The table (1.2) and the finger pads (2.0) keep their own, larger coefficients in
 # contact with the bowl (MuJoCo uses the larger of the pair), so only the toy slides more easily.
 BOWL_FRICTION = "0.5 0.01 0.001"
+# Every contact of a bowl scene (robot or human) has sliding friction only. MJX builds the
+# constraint rows of each contact dimensionality as their own group of operations: with the toy at
+# condim 6 (rolling friction) and the finger pads at 4 (torsional), the resting scene's 69 contacts
+# gave 498 rows in three groups, at condim 3 276 rows in one, and the physics runs 1.4x faster
+# (CPU, docs/PERFORMANCE.md). The Laundry and Groceries scenes keep the pads at condim 4: pinching
+# a bag's handle needs torsional friction.
+BOWL_SCENE_CONDIM = 3
+# Damping of the toy's free joint (N m s/rad on its rotation): for the 0.04 kg, 29 mm toy rolling
+# at 0.3 m/s it resists about as the rolling friction it replaces did (0.003 against 0.004 N m) and
+# stops it within about 4 cm; 0.001 would hold it in a tipped bowl. On the translation (N s/m) it
+# is negligible: 1e-4 N at 0.3 m/s against 0.24 N of sliding friction.
+TOY_ROLL_DAMPING = 3e-4
 
 
 def _fmt(v) -> str:
@@ -100,13 +112,15 @@ def _quat_mul(a, b):
 
 def toy_element(toy: Toy, pos=(1.0, 0.0, 0.1)) -> ET.Element:
   body = ET.Element("body", name="toy", pos=_fmt(pos))
-  ET.SubElement(body, "freejoint", name="toy")
-  # condim 6 with rolling friction: a plush toy stops within a few cm instead of rolling off the
-  # table like a rigid ball (which would end the episode's scoring after the first pour).
+  # A plush toy stops within a few cm instead of rolling off the table like a rigid ball (which
+  # would end the episode's scoring after the first pour). Damping on the free joint does that
+  # (TOY_ROLL_DAMPING) instead of rolling friction, so the toy's contacts stay at condim 3 like
+  # every other contact of a bowl scene (BOWL_SCENE_CONDIM).
+  ET.SubElement(body, "joint", name="toy", type="free", damping=f"{TOY_ROLL_DAMPING:.6g}")
   # Sliding friction 0.6, like fabric on plastic: MuJoCo takes the larger of two geoms'
   # coefficients, so this (with the bowl's 0.5) lowers only toy-on-bowl friction, and a toy in a
   # tipped bowl slides out; against the table (1.2) and the finger pads (2.0) nothing changes.
-  common = dict(contype="2", conaffinity="29", condim="6", friction="0.6 0.02 0.01",
+  common = dict(contype="2", conaffinity="29", condim=str(BOWL_SCENE_CONDIM), friction="0.6",
                 rgba=_fmt(toy.rgba), group="0")
   ET.SubElement(body, "geom", name="toy_sphere", type="sphere", size=_fmt([toy.sphere_r]),
                 pos=_fmt(toy.sphere_pos), mass=f"{toy.mass * 0.6:.6g}", **common)

@@ -55,10 +55,21 @@ def rig_xml(extra_bodies: list[ET.Element] = ()) -> str:
   return ET.tostring(root, encoding="unicode")
 
 
+def set_pad_condim(root: ET.Element, condim: int) -> ET.Element:
+  """Sets the contact dimensionality of every finger pad (geoms named `*_pad`, robot or human) in
+  an MJCF tree, in place; returns `root`."""
+  for g in root.iter("geom"):
+    if g.get("name", "").endswith("_pad"):
+      g.set("condim", str(condim))
+  return root
+
+
 def bowl_xml(toy: int = 0, bowl: int = 0) -> str:
-  """The Continuous Object-in-Bowl scene with toy template `toy` and bowl template `bowl`."""
-  return rig_xml([objects.toy_element(objects.TOYS[toy]),
-                  objects.bowl_element(objects.BOWLS[bowl])])
+  """The Continuous Object-in-Bowl scene with toy template `toy` and bowl template `bowl`; every
+  contact at `objects.BOWL_SCENE_CONDIM`."""
+  root = ET.fromstring(rig_xml([objects.toy_element(objects.TOYS[toy]),
+                                objects.bowl_element(objects.BOWLS[bowl])]))
+  return ET.tostring(set_pad_condim(root, objects.BOWL_SCENE_CONDIM), encoding="unicode")
 
 
 @functools.lru_cache(maxsize=None)
