@@ -9,10 +9,12 @@ groceries (bag, flap and three packs, sim/groceries_env.py), side by side in one
 --opt NAME:KEY=VALUE,...: also time the scene with MuJoCo's solver options changed (fields of
 mjModel.opt: iterations, ls_iterations, solver 0/1/2 = PGS/CG/Newton, cone 0/1 = pyramidal/elliptic,
 tolerance, noslip_iterations, ...), one row per variant at every batch; the timestep stays, so a
-control step keeps its substeps. Three keys that are not options: max_condim=N caps every geom's
+control step keeps its substeps. Keys that are not options: max_condim=N caps every geom's
 contact dimensionality at N, condim@PART=N sets it for the geoms whose names contain PART, and
 angdamp@PART=D gives the rotational dofs of the free joints whose names contain PART a damping of
-D N m s/rad. The bowl scenes have every contact at condim 3 and the toy's rotation damped
+D N m s/rad; max_geom_pairs=N keeps the N nearest candidate pairs of each collision function
+(the scene's custom numeric), nocollide@PART=1 takes the geoms whose names contain PART out of
+collisions. The bowl scenes have every contact at condim 3 and the toy's rotation damped
 (sim/objects.py); `prev:condim@toy=6,condim@pad=4,angdamp@toy=0` gives the constraint rows of
 the bowl scene as it was before (rolling friction on the toy, torsional on the pads). A variant is
 a speed probe: the experts are tuned on the default.
@@ -97,10 +99,16 @@ def parse_variant(spec: str) -> tuple[str, dict]:
     if eq and key.startswith("angdamp@") and len(key) > 8:
       opts[key] = float(val)
       continue
+    if eq and key == "max_geom_pairs" and val.isdigit():
+      opts[key] = int(val)
+      continue
+    if eq and key.startswith("nocollide@") and len(key) > 10 and val == "1":
+      opts[key] = 1
+      continue
     if not eq or not hasattr(probe, key) or key == "timestep":
       raise SystemExit(f"--opt {spec!r}: {item!r} is not KEY=VALUE with KEY a field of "
                        "mjModel.opt other than timestep, or max_condim=1|3|4|6, condim@PART=1|3|4|6, "
-                       "angdamp@PART=D")
+                       "angdamp@PART=D, max_geom_pairs=N, nocollide@PART=1")
     opts[key] = type(getattr(probe, key))(float(val))
   return name, opts
 
@@ -128,6 +136,18 @@ def with_options(env, opts: dict):
         raise SystemExit(f"--opt {key}={val}: no free joint's name contains {part!r}")
       for j in free:
         m.dof_damping[m.jnt_dofadr[j] + 3:m.jnt_dofadr[j] + 6] = val
+    elif key == "max_geom_pairs":
+      i = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_NUMERIC, key)
+      if i < 0:
+        raise SystemExit(f"--opt {key}={val}: the scene has no numeric {key!r}")
+      m.numeric_data[m.numeric_adr[i]] = val
+    elif key.startswith("nocollide@"):
+      part = key[len("nocollide@"):]
+      ids = [i for i in range(m.ngeom) if part in (m.geom(i).name or "")]
+      if not ids:
+        raise SystemExit(f"--opt {key}={val}: no geom name contains {part!r}")
+      m.geom_contype[ids] = 0
+      m.geom_conaffinity[ids] = 0
     else:
       setattr(m.opt, key, val)
   out = copy.copy(env)

@@ -16,8 +16,8 @@
 #                                       tensorflow-datasets and OpenCV; about 8 minutes)
 #   bash bench/gpu_suite.sh OUT_DIR 5   the sim-default train step profiled (trace under LOG_DIR/profile)
 #                                       and with frozen-BN instead of GroupNorm (about 8 minutes)
-#   bash bench/gpu_suite.sh OUT_DIR 6   physics at 4096 and 8192 against the scene before its contacts
-#                                       went to condim 3 ("prev") and with fewer solver iterations,
+#   bash bench/gpu_suite.sh OUT_DIR 6   physics at 4096 against the scene before its contacts went to
+#                                       condim 3 ("prev"), with fewer solver iterations or contacts,
 #                                       renderer at batch 1024, the profiled train step and physics
 #                                       (about 10 minutes; one lease's worth)
 set -uo pipefail
@@ -40,7 +40,7 @@ case "$part" in
         --out "$out/physics.json"
     run 150 physics_opts python3 bench/bench_physics.py --batches 4096 --steps 20 \
         --opt prev:condim@toy=6,condim@pad=4,angdamp@toy=0 --opt it4:iterations=4,ls_iterations=4 \
-        --opt cg:solver=1 --out "$out/physics_opts.json"
+        --opt gp4:max_geom_pairs=4 --out "$out/physics_opts.json"
     run 60 physics_profile python3 bench/bench_physics.py --batches 4096 --steps 4 \
         --profile "$logs/physics_profile"
     run 30 physics_kernels python3 bench/trace_summary.py "$logs/physics_profile" --steps 12 \
@@ -79,9 +79,9 @@ case "$part" in
         --set model.backbone_norm=frozen_bn --out "$out/train_frozen_bn.json"
     ;;
   6)  # the most per lease when starts are scarce: scene variants, the renderer, both profiles
-    run 160 physics_opts python3 bench/bench_physics.py --batches 4096,8192 --steps 20 \
+    run 160 physics_opts python3 bench/bench_physics.py --batches 4096 --steps 20 \
         --opt prev:condim@toy=6,condim@pad=4,angdamp@toy=0 --opt it4:iterations=4,ls_iterations=4 \
-        --out "$out/physics_opts.json"
+        --opt gp4:max_geom_pairs=4 --out "$out/physics_opts.json"
     # XLA's CUDA graphs also over loops (the substeps, the solver's iterations): fewer launches
     run 50 physics_cmdbuf env XLA_FLAGS="--xla_gpu_enable_command_buffer=+WHILE,+CONDITIONAL \
 --xla_gpu_graph_min_graph_size=1" python3 bench/bench_physics.py --batches 4096 --steps 20 \
