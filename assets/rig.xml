@@ -20,8 +20,9 @@
   </option>
   <size memory="4M"/>
   <!-- MJX computes every candidate pair each step; keep only the 6 nearest (bounding spheres) pairs
-       of each collision-function group (planes excluded). At most two walls and two pads touch a
-       toy or a finger at once, so nothing real is dropped while the contact set stays small. -->
+       of each collision-function group (planes excluded), so the contact set stays small. Task
+       scenes set their own: 4 in the bowl scenes (objects.BOWL_SCENE_MAX_GEOM_PAIRS, checked by
+       bench/contact_pairs.py), 10 for the Groceries bag with stacked packs. -->
   <custom>
     <numeric name="max_geom_pairs" data="6"/>
   </custom>

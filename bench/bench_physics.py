@@ -14,10 +14,11 @@ contact dimensionality at N, condim@PART=N sets it for the geoms whose names con
 angdamp@PART=D gives the rotational dofs of the free joints whose names contain PART a damping of
 D N m s/rad; max_geom_pairs=N keeps the N nearest candidate pairs of each collision function
 (the scene's custom numeric), nocollide@PART=1 takes the geoms whose names contain PART out of
-collisions. The bowl scenes have every contact at condim 3 and the toy's rotation damped
-(sim/objects.py); `prev:condim@toy=6,condim@pad=4,angdamp@toy=0` gives the constraint rows of
-the bowl scene as it was before (rolling friction on the toy, torsional on the pads). A variant is
-a speed probe: the experts are tuned on the default.
+collisions. The bowl scenes have every contact at condim 3, the toy's rotation damped and 4 pairs
+per collision function (sim/objects.py); `prev:condim@toy=6,condim@pad=4,angdamp@toy=0,
+max_geom_pairs=6` (one argument) gives the contacts and constraint rows of the bowl scene as it was
+before (rolling friction on the toy, torsional on the pads). A variant is a speed probe: the
+experts are tuned on the default.
 
 A control step is `BowlEnv.step` (5 physics substeps of 4 ms at 50 Hz); physics steps/s counts
 substeps x environments. Actions hold the arms near their home pose with a small random walk, so

@@ -17,7 +17,8 @@
 #   bash bench/gpu_suite.sh OUT_DIR 5   the sim-default train step profiled (trace under LOG_DIR/profile)
 #                                       and with frozen-BN instead of GroupNorm (about 8 minutes)
 #   bash bench/gpu_suite.sh OUT_DIR 6   physics at 4096 against the scene before its contacts went to
-#                                       condim 3 ("prev"), with fewer solver iterations or contacts,
+#                                       condim 3 and 4 pairs per collision function ("prev"), with 6
+#                                       pairs ("gp6") and with fewer solver iterations,
 #                                       renderer at batch 1024, the profiled train step and physics
 #                                       (about 10 minutes; one lease's worth)
 set -uo pipefail
@@ -39,8 +40,8 @@ case "$part" in
     run 130 physics python3 bench/bench_physics.py --batches 4096,8192,16384 --steps 20 \
         --out "$out/physics.json"
     run 150 physics_opts python3 bench/bench_physics.py --batches 4096 --steps 20 \
-        --opt prev:condim@toy=6,condim@pad=4,angdamp@toy=0 --opt it4:iterations=4,ls_iterations=4 \
-        --opt gp4:max_geom_pairs=4 --out "$out/physics_opts.json"
+        --opt prev:condim@toy=6,condim@pad=4,angdamp@toy=0,max_geom_pairs=6 \
+        --opt gp6:max_geom_pairs=6 --opt it4:iterations=4,ls_iterations=4 --out "$out/physics_opts.json"
     run 60 physics_profile python3 bench/bench_physics.py --batches 4096 --steps 4 \
         --profile "$logs/physics_profile"
     run 30 physics_kernels python3 bench/trace_summary.py "$logs/physics_profile" --steps 12 \
@@ -80,8 +81,8 @@ case "$part" in
     ;;
   6)  # the most per lease when starts are scarce: scene variants, the renderer, both profiles
     run 160 physics_opts python3 bench/bench_physics.py --batches 4096 --steps 20 \
-        --opt prev:condim@toy=6,condim@pad=4,angdamp@toy=0 --opt it4:iterations=4,ls_iterations=4 \
-        --opt gp4:max_geom_pairs=4 --out "$out/physics_opts.json"
+        --opt prev:condim@toy=6,condim@pad=4,angdamp@toy=0,max_geom_pairs=6 \
+        --opt gp6:max_geom_pairs=6 --opt it4:iterations=4,ls_iterations=4 --out "$out/physics_opts.json"
     # XLA's CUDA graphs also over loops (the substeps, the solver's iterations): fewer launches
     run 50 physics_cmdbuf env XLA_FLAGS="--xla_gpu_enable_command_buffer=+WHILE,+CONDITIONAL \
 --xla_gpu_graph_min_graph_size=1" python3 bench/bench_physics.py --batches 4096 --steps 20 \

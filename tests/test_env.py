@@ -112,9 +112,11 @@ def _colliding_condims(m):
 
 def test_bowl_scenes_have_sliding_friction_contacts_only():
   """Robot and human bowl scenes: every contact at condim 3 (4 pyramidal rows each), the toy's
-  free joint damped; the Groceries rigs keep the pads' torsional friction (condim 4)."""
+  free joint damped, 4 pairs per collision function; the Groceries rigs keep the pads' torsional
+  friction (condim 4) and their own broad phase."""
   from egomimic_jax.sim import groceries_env, human_groceries_env, human_scene, scene
   for name, m in (("robot", scene.bowl_model(2, 1)), ("human", human_scene.human_model(2, 1))):
+    assert m.numeric("max_geom_pairs").data[0] == objects.BOWL_SCENE_MAX_GEOM_PAIRS, name
     dims = _colliding_condims(m)
     assert set(dims.values()) == {objects.BOWL_SCENE_CONDIM}, (name, dims)
     assert any(k.endswith("_pad") for k in dims), name
@@ -132,3 +134,4 @@ def test_bowl_scenes_have_sliding_friction_contacts_only():
                   ("human groceries", human_groceries_env.human_groceries_model())):
     pads = {k: v for k, v in _colliding_condims(m).items() if k.endswith("_pad")}
     assert pads and set(pads.values()) == {4}, (name, pads)
+    assert m.numeric("max_geom_pairs").data[0] == 10, name

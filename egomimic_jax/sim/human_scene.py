@@ -200,11 +200,11 @@ def human_rig(extra_bodies=()) -> ET.Element:
 
 
 def human_xml(toy: int = 0, bowl: int = 0) -> str:
-  """The human bowl-task scene with toy template `toy` and bowl template `bowl` (MJCF string);
-  every contact at `objects.BOWL_SCENE_CONDIM`, the fingers' too."""
+  """The human bowl-task scene with toy template `toy` and bowl template `bowl` (MJCF string), with
+  the bowl scenes' contact settings (`scene.bowl_scene_contacts`), the fingers' too."""
   root = human_rig([objects.toy_element(objects.TOYS[toy]),
                     objects.bowl_element(objects.BOWLS[bowl])])
-  return ET.tostring(scene.set_pad_condim(root, objects.BOWL_SCENE_CONDIM), encoding="unicode")
+  return ET.tostring(scene.bowl_scene_contacts(root), encoding="unicode")
 
 
 @functools.lru_cache(maxsize=None)

@@ -55,21 +55,24 @@ def rig_xml(extra_bodies: list[ET.Element] = ()) -> str:
   return ET.tostring(root, encoding="unicode")
 
 
-def set_pad_condim(root: ET.Element, condim: int) -> ET.Element:
-  """Sets the contact dimensionality of every finger pad (geoms named `*_pad`, robot or human) in
-  an MJCF tree, in place; returns `root`."""
+def bowl_scene_contacts(root: ET.Element) -> ET.Element:
+  """The bowl scenes' contact settings on an MJCF tree (robot or human rig), in place: every
+  finger pad (geoms named `*_pad`) at `objects.BOWL_SCENE_CONDIM` and the collision broad phase
+  keeping `objects.BOWL_SCENE_MAX_GEOM_PAIRS` pairs per collision function. Returns `root`."""
   for g in root.iter("geom"):
     if g.get("name", "").endswith("_pad"):
-      g.set("condim", str(condim))
+      g.set("condim", str(objects.BOWL_SCENE_CONDIM))
+  numeric = root.find("custom/numeric[@name='max_geom_pairs']")
+  numeric.set("data", str(objects.BOWL_SCENE_MAX_GEOM_PAIRS))
   return root
 
 
 def bowl_xml(toy: int = 0, bowl: int = 0) -> str:
-  """The Continuous Object-in-Bowl scene with toy template `toy` and bowl template `bowl`; every
-  contact at `objects.BOWL_SCENE_CONDIM`."""
+  """The Continuous Object-in-Bowl scene with toy template `toy` and bowl template `bowl`, with
+  the bowl scenes' contact settings (`bowl_scene_contacts`)."""
   root = ET.fromstring(rig_xml([objects.toy_element(objects.TOYS[toy]),
                                 objects.bowl_element(objects.BOWLS[bowl])]))
-  return ET.tostring(set_pad_condim(root, objects.BOWL_SCENE_CONDIM), encoding="unicode")
+  return ET.tostring(bowl_scene_contacts(root), encoding="unicode")
 
 
 @functools.lru_cache(maxsize=None)
