@@ -18,9 +18,10 @@
 #                                       and with frozen-BN instead of GroupNorm (about 8 minutes)
 #   bash bench/gpu_suite.sh OUT_DIR 6   physics at 4096 against the scene before its contacts went to
 #                                       condim 3 and 4 pairs per collision function ("prev"), with 6
-#                                       pairs ("gp6") and with fewer solver iterations,
-#                                       renderer at batch 1024, the profiled train step and physics
-#                                       (about 10 minutes; one lease's worth)
+#                                       pairs ("gp6") and with fewer solver iterations, renderer
+#                                       at batch 1024 in chunks of 32, the profiled train step and
+#                                       physics, renderer in chunks of 128 (about 10 minutes; one
+#                                       lease's worth)
 set -uo pipefail
 out="${1:-bench_out}"
 part="${2:-1}"
@@ -80,15 +81,13 @@ case "$part" in
         --set model.backbone_norm=frozen_bn --out "$out/train_frozen_bn.json"
     ;;
   6)  # the most per lease when starts are scarce: scene variants, the renderer, both profiles
-    run 160 physics_opts python3 bench/bench_physics.py --batches 4096 --steps 20 \
+    run 150 physics_opts python3 bench/bench_physics.py --batches 4096 --steps 20 \
         --opt prev:condim@toy=6,condim@pad=4,angdamp@toy=0,max_geom_pairs=6 \
-        --opt gp6:max_geom_pairs=6 --opt it4:iterations=4,ls_iterations=4 --out "$out/physics_opts.json"
-    # XLA's CUDA graphs also over loops (the substeps, the solver's iterations): fewer launches
-    run 50 physics_cmdbuf env XLA_FLAGS="--xla_gpu_enable_command_buffer=+WHILE,+CONDITIONAL \
---xla_gpu_graph_min_graph_size=1" python3 bench/bench_physics.py --batches 4096 --steps 20 \
-        --out "$out/physics_cmdbuf.json"
-    run 140 render python3 bench/bench_render.py --batch 1024 --res 120x160 --iters 5 --chunk 128 \
-        --out "$out/render_c128.json"
+        --opt gp6:max_geom_pairs=6 --opt it4:iterations=4,ls_iterations=4 \
+        --out "$out/physics_opts.json"
+    # The renderer in chunks of 32 environments first: a small program, so a sure figure
+    run 70 render_c32 python3 bench/bench_render.py --batch 1024 --res 120x160 --iters 5 --chunk 32 \
+        --out "$out/render_c32.json"
     run 190 train_profile python3 bench/bench_train.py --setting sim --steps 5 --warmup 2 \
         --profile "$logs/profile" --out "$out/train_profile.json"
     run 20 train_kernels python3 bench/trace_summary.py "$logs/profile" --steps 5 \
@@ -97,6 +96,8 @@ case "$part" in
         --profile "$logs/physics_profile"
     run 15 physics_kernels python3 bench/trace_summary.py "$logs/physics_profile" --steps 12 \
         --out "$out/physics_kernels.json"
+    run 90 render_c128 python3 bench/bench_render.py --batch 1024 --res 120x160 --iters 5 --chunk 128 \
+        --out "$out/render_c128.json"
     ;;
   *) echo "part $part: expected 0 to 6" >&2; exit 2 ;;
 esac
