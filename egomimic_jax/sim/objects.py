@@ -98,10 +98,11 @@ BOWL_SCENE_CONDIM = 3
 # is negligible: 1e-4 N at 0.3 m/s against 0.24 N of sliding friction.
 TOY_ROLL_DAMPING = 3e-4
 # The collision broad phase of a bowl scene keeps the 4 nearest candidate pairs of each collision
-# function (the rig's default is 6; planes are never culled): a toy touches at most the bowl's two
-# bottom plates and one wall, or two pads and the table, and a rim grasp pinches one or two walls
-# with one gripper's two pads. 55 contacts instead of 69, and 1.23x the physics (CPU) with the
-# teleoperator's points unchanged (docs/PERFORMANCE.md).
+# function (the rig's default is 6; planes are never culled). In demonstrator episodes with 6 kept
+# (bench/contact_pairs.py) the teleoperator never touched more than 4 pairs of one function at
+# once, the person 5 or 6 pad-wall pairs in 7 of 57,600 steps; 3 would cut rim grasps. 55 contacts
+# instead of 69, 1.23x the physics on the CPU, the demonstrators' points unchanged
+# (docs/PERFORMANCE.md).
 BOWL_SCENE_MAX_GEOM_PAIRS = 4
 
 
