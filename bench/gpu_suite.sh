@@ -22,6 +22,9 @@
 #                                       at batch 1024 in chunks of 32, the profiled train step and
 #                                       physics, renderer in chunks of 128 (about 10 minutes; one
 #                                       lease's worth)
+#   bash bench/gpu_suite.sh OUT_DIR 7   part 6 without fewer iterations and renderer chunks of 128,
+#                                       physics profiled before the train step (for a nearly spent
+#                                       device budget: the first 5 minutes carry issue 2's figures)
 set -uo pipefail
 out="${1:-bench_out}"
 part="${2:-1}"
@@ -79,6 +82,21 @@ case "$part" in
         --out "$out/train_kernels.json"
     run 240 train_frozen_bn python3 bench/bench_train.py --setting sim --steps 5 --warmup 2 \
         --set model.backbone_norm=frozen_bn --out "$out/train_frozen_bn.json"
+    ;;
+  7)  # what is left of a nearly spent device budget: part 6's physics and renderer first
+    run 150 physics_opts python3 bench/bench_physics.py --batches 4096 --steps 20 \
+        --opt prev:condim@toy=6,condim@pad=4,angdamp@toy=0,max_geom_pairs=6 \
+        --opt gp6:max_geom_pairs=6 --out "$out/physics_opts.json"
+    run 70 render_c32 python3 bench/bench_render.py --batch 1024 --res 120x160 --iters 5 --chunk 32 \
+        --out "$out/render_c32.json"
+    run 45 physics_profile python3 bench/bench_physics.py --batches 4096 --steps 4 \
+        --profile "$logs/physics_profile"
+    run 15 physics_kernels python3 bench/trace_summary.py "$logs/physics_profile" --steps 12 \
+        --out "$out/physics_kernels.json"
+    run 190 train_profile python3 bench/bench_train.py --setting sim --steps 5 --warmup 2 \
+        --profile "$logs/profile" --out "$out/train_profile.json"
+    run 20 train_kernels python3 bench/trace_summary.py "$logs/profile" --steps 5 \
+        --out "$out/train_kernels.json"
     ;;
   6)  # the most per lease when starts are scarce: scene variants, the renderer, both profiles
     run 150 physics_opts python3 bench/bench_physics.py --batches 4096 --steps 20 \
