@@ -71,14 +71,16 @@ def test_physics_variants_parse_and_reach_the_mjx_model():
   assert bench_physics.parse_variant("c3:max_condim=3,cone=1") == ("c3", {"max_condim": 3, "cone": 1})
   assert bench_physics.parse_variant("p:condim@pad=3") == ("p", {"condim@pad": 3})
   for bad in ("it4", "x:timestep=0.002", "x:nosuchfield=1", "x:iterations", "x:max_condim=5",
-              "x:condim@=3", "x:condim@pad=2"):
+              "x:condim@=3", "x:condim@pad=2", "x:max_geom_pairs=a", "x:nocollide@pad=2",
+              "x:nocollide@=1"):
     with pytest.raises(SystemExit, match="--opt"):
       bench_physics.parse_variant(bad)
 
   class Fake:  # the two attributes `with_options` touches
     import mujoco
     mj_model = mujoco.MjModel.from_xml_string(
-        "<mujoco><option iterations='6'/><worldbody><geom size='1' condim='6'/>"
+        "<mujoco><option iterations='6'/><custom><numeric name='max_geom_pairs' data='6'/>"
+        "</custom><worldbody><geom size='1' condim='6'/>"
         "<geom name='left_pad' size='1'/><body name='toy'><freejoint name='toy'/>"
         "<geom size='0.1'/></body></worldbody></mujoco>")
     model = None
@@ -91,6 +93,11 @@ def test_physics_variants_parse_and_reach_the_mjx_model():
   assert list(pads.mj_model.geom_condim) == [6, 1, 3]
   damped = bench_physics.with_options(env, bench_physics.parse_variant("r:angdamp@toy=0.002")[1])
   assert list(damped.mj_model.dof_damping) == [0, 0, 0, 0.002, 0.002, 0.002]
+  fewer = bench_physics.with_options(
+      env, bench_physics.parse_variant("g:max_geom_pairs=4,nocollide@pad=1")[1])
+  assert fewer.mj_model.numeric("max_geom_pairs").data[0] == 4
+  assert env.mj_model.numeric("max_geom_pairs").data[0] == 6
+  assert list(fewer.mj_model.geom_contype) == [1, 0, 1] and list(fewer.mj_model.geom_conaffinity) == [1, 0, 1]
   with pytest.raises(SystemExit, match="no geom name contains 'toy'"):
     bench_physics.with_options(env, {"condim@toy": 3})
   with pytest.raises(SystemExit, match="no free joint's name contains 'bowl'"):
