@@ -31,6 +31,7 @@ import argparse
 import contextlib
 import copy
 import json
+import os
 import platform
 import time
 
@@ -184,29 +185,35 @@ def main():
   args = p.parse_args()
   variants = [("default", {})] + [parse_variant(v) for v in args.opt]
   rows, ncon = [], {}
+  meta = dict(device=_device_name(), host=platform.node(), jax=jax.__version__,
+              mujoco=mujoco.__version__, date=time.strftime("%Y-%m-%d"), ncon=ncon)
+
+  def save():  # after every row: a run cut short by its time box keeps what it measured
+    if args.out:
+      with open(args.out + ".tmp", "w") as f:
+        json.dump(dict(meta=meta, rows=rows), f, indent=1)
+      os.replace(args.out + ".tmp", args.out)
+
   for name in args.scenes.split(","):
     if name not in SCENES:
       raise SystemExit(f"--scenes: unknown scene {name!r}; expected some of {sorted(SCENES)}")
     env = SCENES[name]()
     ncon[name] = int(env_lib.mjx.make_data(env.model)._impl.contact.dist.shape[0])
     rows.append(dict(scene=name, variant="default", **bench_c(env)))
+    save()
     for vname, opts in variants:
       e = with_options(env, opts)
       for b in [int(x) for x in args.batches.split(",")]:
         prof = f"{args.profile}/{name}_{vname}_{b}" if args.profile else ""
         rows.append(dict(scene=name, variant=vname, opt=opts, **bench_mjx(e, b, args.steps, prof)))
         print(rows[-1], flush=True)
-  meta = dict(device=_device_name(), host=platform.node(), jax=jax.__version__,
-              mujoco=mujoco.__version__, date=time.strftime("%Y-%m-%d"), ncon=ncon)
+        save()
   print(f"\n{meta}\n{'scene':8s} {'variant':10s} {'engine':22s} {'batch':>6s} "
         f"{'physics steps/s':>16s} {'control steps/s':>16s}")
   for r in rows:
     print(f"{r['scene']:8s} {r['variant']:10s} {r['engine']:22s} {r['batch']:6d} "
           f"{r['physics_steps_per_s']:16,.0f} "
           f"{r['control_steps_per_s']:16,.0f}")
-  if args.out:
-    with open(args.out, "w") as f:
-      json.dump(dict(meta=meta, rows=rows), f, indent=1)
 
 
 if __name__ == "__main__":

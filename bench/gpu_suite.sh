@@ -3,10 +3,14 @@
 # time-boxed so that a run returns every figure it reached. JSON goes to OUT_DIR, logs to LOG_DIR
 # (default OUT_DIR; a separate one keeps OUT_DIR to the few files a result folder may hold).
 # Time boxes from one H100 (2026-12-15): physics compiles in about 20 s per batch size, the
-# renderer at batch 1024 took more than 150 s to compile, the sim-default train step 127 s.
-#   bash bench/gpu_suite.sh OUT_DIR 0   physics at 4096, 8192 and 16384 environments and with other
-#                                       solver options, its kernels profiled, renderer at batch 1024
-#                                       in chunks of 128 (about 9 minutes: issue 2's headline figures)
+# renderer at batch 1024 took more than 150 s to compile, the sim-default train step 127 s. One
+# H200 (later that day): each physics row at 4096 took about 55 s on a fresh machine (26 s of
+# compile), the profiled physics run more than 45 s, the renderer in chunks of 32 compiled in 7 s.
+# bench_physics.py rewrites its JSON after every row, so a box that ends keeps the rows it reached.
+#   bash bench/gpu_suite.sh OUT_DIR 0   physics at 4096, 1024 and 16384 environments, with 6 pairs
+#                                       and fewer solver iterations, its kernels profiled, renderer
+#                                       at batch 1024 and 256, 120x160 and 240x320, in chunks of 32
+#                                       (about 10 minutes: issue 2's headline figures on an H100)
 #   bash bench/gpu_suite.sh OUT_DIR 3   train step, sim-default and paper settings (about 7 minutes)
 #   bash bench/gpu_suite.sh OUT_DIR 1   batched evaluation vs one env at a time (MuJoCo C + OpenGL:
 #                                       needs MUJOCO_GL=egl), then robot collection (about 9 minutes)
@@ -16,15 +20,15 @@
 #                                       tensorflow-datasets and OpenCV; about 8 minutes)
 #   bash bench/gpu_suite.sh OUT_DIR 5   the sim-default train step profiled (trace under LOG_DIR/profile)
 #                                       and with frozen-BN instead of GroupNorm (about 8 minutes)
-#   bash bench/gpu_suite.sh OUT_DIR 6   physics at 4096 against the scene before its contacts went to
-#                                       condim 3 and 4 pairs per collision function ("prev"), with 6
-#                                       pairs ("gp6") and with fewer solver iterations, renderer
+#   bash bench/gpu_suite.sh OUT_DIR 6   physics at 4096 with 6 pairs per collision function ("gp6")
+#                                       and with fewer solver iterations, renderer
 #                                       at batch 1024 in chunks of 32, the profiled train step and
 #                                       physics, renderer in chunks of 128 (about 10 minutes; one
 #                                       lease's worth)
 #   bash bench/gpu_suite.sh OUT_DIR 7   part 6 without fewer iterations and renderer chunks of 128,
 #                                       physics profiled before the train step (for a nearly spent
-#                                       device budget: the first 5 minutes carry issue 2's figures)
+#                                       device budget: the first 5 minutes carry issue 2's figures;
+#                                       the H200 figures of 2026-12-15 came from it)
 set -uo pipefail
 out="${1:-bench_out}"
 part="${2:-1}"
@@ -41,17 +45,16 @@ nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv | tee "$out
 python3 -c "import jax, mujoco; print(jax.__version__, mujoco.__version__, jax.devices())" | tee -a "$out/gpu.txt"
 case "$part" in
   0)  # issue 2's headline figures: physics by batch and by solver option, the renderer in chunks
-    run 130 physics python3 bench/bench_physics.py --batches 4096,8192,16384 --steps 20 \
+    run 190 physics python3 bench/bench_physics.py --batches 4096,1024,16384 --steps 20 \
         --out "$out/physics.json"
-    run 150 physics_opts python3 bench/bench_physics.py --batches 4096 --steps 20 \
-        --opt prev:condim@toy=6,condim@pad=4,angdamp@toy=0,max_geom_pairs=6 \
+    run 130 physics_opts python3 bench/bench_physics.py --batches 4096 --steps 20 \
         --opt gp6:max_geom_pairs=6 --opt it4:iterations=4,ls_iterations=4 --out "$out/physics_opts.json"
-    run 60 physics_profile python3 bench/bench_physics.py --batches 4096 --steps 4 \
+    run 90 physics_profile python3 bench/bench_physics.py --batches 4096 --steps 4 \
         --profile "$logs/physics_profile"
     run 30 physics_kernels python3 bench/trace_summary.py "$logs/physics_profile" --steps 12 \
         --out "$out/physics_kernels.json"
-    run 150 render python3 bench/bench_render.py --batch 1024 --res 120x160 --iters 5 --chunk 128 \
-        --out "$out/render_c128.json"
+    run 150 render python3 bench/bench_render.py --batch 1024 256 --res 120x160 240x320 --iters 5 \
+        --chunk 32 --out "$out/render_c32.json"
     ;;
   3)  # issue 4's train step at both settings
     run 420 train python3 bench/bench_train.py --setting sim paper --steps 5 --warmup 2 --out "$out/train.json"
@@ -84,12 +87,11 @@ case "$part" in
         --set model.backbone_norm=frozen_bn --out "$out/train_frozen_bn.json"
     ;;
   7)  # what is left of a nearly spent device budget: part 6's physics and renderer first
-    run 150 physics_opts python3 bench/bench_physics.py --batches 4096 --steps 20 \
-        --opt prev:condim@toy=6,condim@pad=4,angdamp@toy=0,max_geom_pairs=6 \
+    run 130 physics_opts python3 bench/bench_physics.py --batches 4096 --steps 20 \
         --opt gp6:max_geom_pairs=6 --out "$out/physics_opts.json"
     run 70 render_c32 python3 bench/bench_render.py --batch 1024 --res 120x160 --iters 5 --chunk 32 \
         --out "$out/render_c32.json"
-    run 45 physics_profile python3 bench/bench_physics.py --batches 4096 --steps 4 \
+    run 90 physics_profile python3 bench/bench_physics.py --batches 4096 --steps 4 \
         --profile "$logs/physics_profile"
     run 15 physics_kernels python3 bench/trace_summary.py "$logs/physics_profile" --steps 12 \
         --out "$out/physics_kernels.json"
@@ -99,8 +101,7 @@ case "$part" in
         --out "$out/train_kernels.json"
     ;;
   6)  # the most per lease when starts are scarce: scene variants, the renderer, both profiles
-    run 150 physics_opts python3 bench/bench_physics.py --batches 4096 --steps 20 \
-        --opt prev:condim@toy=6,condim@pad=4,angdamp@toy=0,max_geom_pairs=6 \
+    run 180 physics_opts python3 bench/bench_physics.py --batches 4096 --steps 20 \
         --opt gp6:max_geom_pairs=6 --opt it4:iterations=4,ls_iterations=4 \
         --out "$out/physics_opts.json"
     # The renderer in chunks of 32 environments first: a small program, so a sure figure
@@ -110,7 +111,7 @@ case "$part" in
         --profile "$logs/profile" --out "$out/train_profile.json"
     run 20 train_kernels python3 bench/trace_summary.py "$logs/profile" --steps 5 \
         --out "$out/train_kernels.json"
-    run 45 physics_profile python3 bench/bench_physics.py --batches 4096 --steps 4 \
+    run 90 physics_profile python3 bench/bench_physics.py --batches 4096 --steps 4 \
         --profile "$logs/physics_profile"
     run 15 physics_kernels python3 bench/trace_summary.py "$logs/physics_profile" --steps 12 \
         --out "$out/physics_kernels.json"
