@@ -115,6 +115,15 @@ def parse_variant(spec: str) -> tuple[str, dict]:
   return name, opts
 
 
+def _named_geoms(m, key: str, val) -> list[int]:
+  """Ids of the geoms whose names contain the PART of a `KEY@PART` option."""
+  part = key.partition("@")[2]
+  ids = [i for i in range(m.ngeom) if part in (m.geom(i).name or "")]
+  if not ids:
+    raise SystemExit(f"--opt {key}={val}: no geom name contains {part!r}")
+  return ids
+
+
 def with_options(env, opts: dict):
   """A shallow copy of `env` whose MuJoCo and MJX models have `opts` applied; `env` if none."""
   if not opts:
@@ -125,11 +134,7 @@ def with_options(env, opts: dict):
       m.geom_condim[:] = np.minimum(m.geom_condim, val)
       m.pair_dim[:] = np.minimum(m.pair_dim, val)
     elif key.startswith("condim@"):
-      part = key[len("condim@"):]
-      ids = [i for i in range(m.ngeom) if part in (m.geom(i).name or "")]
-      if not ids:
-        raise SystemExit(f"--opt {key}={val}: no geom name contains {part!r}")
-      m.geom_condim[ids] = val
+      m.geom_condim[_named_geoms(m, key, val)] = val
     elif key.startswith("angdamp@"):
       part = key[len("angdamp@"):]
       free = [j for j in range(m.njnt) if m.jnt_type[j] == mujoco.mjtJoint.mjJNT_FREE
@@ -144,10 +149,7 @@ def with_options(env, opts: dict):
         raise SystemExit(f"--opt {key}={val}: the scene has no numeric {key!r}")
       m.numeric_data[m.numeric_adr[i]] = val
     elif key.startswith("nocollide@"):
-      part = key[len("nocollide@"):]
-      ids = [i for i in range(m.ngeom) if part in (m.geom(i).name or "")]
-      if not ids:
-        raise SystemExit(f"--opt {key}={val}: no geom name contains {part!r}")
+      ids = _named_geoms(m, key, val)
       m.geom_contype[ids] = 0
       m.geom_conaffinity[ids] = 0
     else:

@@ -70,9 +70,7 @@ def grocery_bodies() -> list[ET.Element]:
 def keep_stacked_contacts(root: ET.Element) -> None:
   """Three packs stacked in a bag touch each other, the walls and the flap at once: keep more of
   the nearest box-box pairs than the rig's default 6, or resting contacts would be culled."""
-  for n in root.find("custom"):
-    if n.get("name") == "max_geom_pairs":
-      n.set("data", "10")
+  scene.set_max_geom_pairs(root, 10)
 
 
 def groceries_xml() -> str:

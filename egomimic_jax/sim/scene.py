@@ -55,6 +55,13 @@ def rig_xml(extra_bodies: list[ET.Element] = ()) -> str:
   return ET.tostring(root, encoding="unicode")
 
 
+def set_max_geom_pairs(root: ET.Element, n: int) -> ET.Element:
+  """Sets how many candidate pairs of each collision function MJX's broad phase keeps (the rig's
+  custom numeric `max_geom_pairs`) in an MJCF tree, in place; returns `root`."""
+  root.find("custom/numeric[@name='max_geom_pairs']").set("data", str(n))
+  return root
+
+
 def bowl_scene_contacts(root: ET.Element) -> ET.Element:
   """The bowl scenes' contact settings on an MJCF tree (robot or human rig), in place: every
   finger pad (geoms named `*_pad`) at `objects.BOWL_SCENE_CONDIM` and the collision broad phase
@@ -62,9 +69,7 @@ def bowl_scene_contacts(root: ET.Element) -> ET.Element:
   for g in root.iter("geom"):
     if g.get("name", "").endswith("_pad"):
       g.set("condim", str(objects.BOWL_SCENE_CONDIM))
-  numeric = root.find("custom/numeric[@name='max_geom_pairs']")
-  numeric.set("data", str(objects.BOWL_SCENE_MAX_GEOM_PAIRS))
-  return root
+  return set_max_geom_pairs(root, objects.BOWL_SCENE_MAX_GEOM_PAIRS)
 
 
 def bowl_xml(toy: int = 0, bowl: int = 0) -> str:
