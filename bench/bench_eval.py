@@ -80,7 +80,8 @@ def bench_batched(env, pols, conds, rcfg) -> dict:
   wall = time.perf_counter() - t0
   steps = P * E * env.cfg.episode_steps
   return dict(engine="mjx batched", devices=prog.devices, envs=E, policies=P,
-              episode_s=env.cfg.episode_s, first_episode_s=first, wall_s=wall,
+              episode_s=env.cfg.episode_s, render_chunk=rcfg.render_chunk,
+              first_episode_s=first, wall_s=wall,
               robot_s_per_wall_s=P * E * env.cfg.episode_s / wall, env_steps_per_s=steps / wall,
               inferences_per_s=P * E * prog.timing.infers / wall,
               blowups=int(np.sum(m["blowup"])))
@@ -174,13 +175,15 @@ def main(argv=None):
   p.add_argument("--policies", type=int, default=2)
   p.add_argument("--episode_s", type=float, default=4.0)
   p.add_argument("--cpu_episodes", type=int, default=1)
+  p.add_argument("--render_chunk", type=int, default=32,
+                 help="environments rendered at once per device (0: all)")
   p.add_argument("--out", default="")
   a = p.parse_args(argv)
   config = load_config(a.config)
   if a.method:
     config.method = a.method
   env = env_lib.make(env_lib.EnvConfig(episode_s=a.episode_s))
-  rcfg = rollout.RolloutConfig(segment_s=a.episode_s)
+  rcfg = rollout.RolloutConfig(segment_s=a.episode_s, render_chunk=a.render_chunk)
   pols = [policies.from_config(config, jax.random.key(i), name=f"init{i}")
           for i in range(a.policies)]
   conds = conditions.make(a.envs, seed=0)

@@ -17,7 +17,7 @@ from egomimic_jax.train import sharding
 assert jax.device_count() == 2, jax.devices()
 cfg = env_lib.EnvConfig(episode_s=1.0)
 conds = conditions.make(3)  # 3 episodes: padded to 4 on two devices
-rcfg = rollout.RolloutConfig()
+rcfg = rollout.RolloutConfig(render_chunk=1)  # cameras rendered one env per device at a time
 pol = replay.expert_policy(3, cfg.episode_steps)
 two, info = rollout.evaluate(cfg, [pol], conds, rcfg)
 assert info["groups"][0]["devices"] == 2 and info["groups"][0]["envs_per_dispatch"] == 4, info

@@ -47,7 +47,7 @@ from flax import struct
 from jax.sharding import NamedSharding, PartitionSpec as P
 
 from egomimic_jax.eval import conditions as cond_lib
-from egomimic_jax.eval import observation, policies, tasks
+from egomimic_jax.eval import env_map, observation, policies, tasks
 from egomimic_jax.sim import cameras
 from egomimic_jax.sim import env as env_lib
 from egomimic_jax.sim import worlds
@@ -64,6 +64,8 @@ class RolloutConfig:
   video_episodes: int = 0  # the first V episodes of every policy record a video
   video_every: int = 5  # control steps per video frame (10 fps at 50 Hz)
   video_hw: tuple = (240, 320)
+  # Environments whose cameras are rendered at once per device (eval/env_map.py; 0: all at once).
+  render_chunk: int = 32
 
   def __post_init__(self):
     object.__setattr__(self, "video_hw", tuple(int(x) for x in self.video_hw))
@@ -196,6 +198,11 @@ class Program:
       return jax.lax.with_sharding_constraint(x, NamedSharding(self.mesh, spec))
     return jax.tree.map(one, tree)
 
+  def _constrain_blocks(self, tree):
+    """(m, P, D, c, ...) blocks of env_map.map_envs: D on the data axis."""
+    spec = NamedSharding(self.mesh, P(None, None, sharding.DATA_AXIS))
+    return jax.tree.map(lambda x: jax.lax.with_sharding_constraint(x, spec), tree)
+
   def _init(self, params, states, episode, keys) -> Carry:
     """states: (E,) reset EnvStates (`reset_fn`) of the conditions' keys (E,) -> every policy's
     copy, empty chunk buffers (and the teleoperator, seeded with fold_in(key, 1))."""
@@ -216,7 +223,8 @@ class Program:
                            self.rcfg.ensemble, self.rcfg.ensemble_k)
 
   def _observe(self, carry: Carry) -> dict:
-    obs = jax.vmap(jax.vmap(self.sensors))(carry.state)
+    obs = env_map.map_envs(self.sensors, carry.state, self.rcfg.render_chunk, self.devices,
+                           self._constrain_blocks)
     obs["t"] = carry.state.t
     obs["episode"] = jnp.broadcast_to(carry.episode[None], carry.state.t.shape)
     return obs
