@@ -20,11 +20,10 @@
 #                                       tensorflow-datasets and OpenCV; about 8 minutes)
 #   bash bench/gpu_suite.sh OUT_DIR 5   the sim-default train step profiled (trace under LOG_DIR/profile)
 #                                       and with frozen-BN instead of GroupNorm (about 8 minutes)
-#   bash bench/gpu_suite.sh OUT_DIR 6   physics at 4096 with 6 pairs per collision function ("gp6")
-#                                       and with fewer solver iterations, renderer
-#                                       at batch 1024 in chunks of 32, the profiled train step and
-#                                       physics, renderer in chunks of 128 (about 10 minutes; one
-#                                       lease's worth)
+#   bash bench/gpu_suite.sh OUT_DIR 6   the physics step and the sim-default train step profiled,
+#                                       physics at 4096 with 6 pairs per collision function ("gp6"),
+#                                       renderer at batch 1024 in chunks of 32 at both resolutions
+#                                       (about 9 minutes; one lease's worth)
 #   bash bench/gpu_suite.sh OUT_DIR 7   part 6 without fewer iterations and renderer chunks of 128,
 #                                       physics profiled before the train step (for a nearly spent
 #                                       device budget: the first 5 minutes carry issue 2's figures;
@@ -100,23 +99,19 @@ case "$part" in
     run 20 train_kernels python3 bench/trace_summary.py "$logs/profile" --steps 5 \
         --out "$out/train_kernels.json"
     ;;
-  6)  # the most per lease when starts are scarce: scene variants, the renderer, both profiles
-    run 180 physics_opts python3 bench/bench_physics.py --batches 4096 --steps 20 \
-        --opt gp6:max_geom_pairs=6 --opt it4:iterations=4,ls_iterations=4 \
-        --out "$out/physics_opts.json"
-    # The renderer in chunks of 32 environments first: a small program, so a sure figure
-    run 70 render_c32 python3 bench/bench_render.py --batch 1024 --res 120x160 --iters 5 --chunk 32 \
-        --out "$out/render_c32.json"
-    run 190 train_profile python3 bench/bench_train.py --setting sim --steps 5 --warmup 2 \
-        --profile "$logs/profile" --out "$out/train_profile.json"
-    run 20 train_kernels python3 bench/trace_summary.py "$logs/profile" --steps 5 \
-        --out "$out/train_kernels.json"
+  6)  # the most per lease when starts are scarce: both profiles first, then scene and renderer
     run 90 physics_profile python3 bench/bench_physics.py --batches 4096 --steps 4 \
         --profile "$logs/physics_profile"
     run 15 physics_kernels python3 bench/trace_summary.py "$logs/physics_profile" --steps 12 \
         --out "$out/physics_kernels.json"
-    run 90 render_c128 python3 bench/bench_render.py --batch 1024 --res 120x160 --iters 5 --chunk 128 \
-        --out "$out/render_c128.json"
+    run 190 train_profile python3 bench/bench_train.py --setting sim --steps 5 --warmup 2 \
+        --profile "$logs/profile" --out "$out/train_profile.json"
+    run 20 train_kernels python3 bench/trace_summary.py "$logs/profile" --steps 5 \
+        --out "$out/train_kernels.json"
+    run 130 physics_opts python3 bench/bench_physics.py --batches 4096 --steps 20 \
+        --opt gp6:max_geom_pairs=6 --out "$out/physics_opts.json"
+    run 90 render_c32 python3 bench/bench_render.py --batch 1024 --res 120x160 240x320 --iters 5 \
+        --chunk 32 --out "$out/render_c32.json"
     ;;
-  *) echo "part $part: expected 0 to 6" >&2; exit 2 ;;
+  *) echo "part $part: expected 0 to 7" >&2; exit 2 ;;
 esac

@@ -152,6 +152,14 @@ def test_color_jitter_is_per_example_deterministic_and_uint8():
   np.testing.assert_allclose(np.asarray(g, np.int32), 128, atol=1)
 
 
+def test_color_jitter_elementwise_mixing_equals_matrix_products():
+  rng = np.random.default_rng(0)
+  x = jnp.asarray(rng.uniform(size=(3, 5, 6, 3)), jnp.float32)
+  m = jnp.asarray(rng.normal(size=(3, 3, 3)), jnp.float32)
+  np.testing.assert_allclose(augment._mix(x, m), np.einsum("bhwc,bdc->bhwd", x, m), atol=1e-6)
+  np.testing.assert_allclose(augment._gray(x), np.asarray(x) @ augment._GRAY, atol=1e-6)
+
+
 def test_mimicplay_trains_planner_then_lowlevel_end_to_end(tmp_path):
   c = train_setup.config("mimicplay", steps=4)
   out = loop.train(c, tmp_path)

@@ -41,6 +41,18 @@ class JitterConfig:
     return any((self.brightness, self.contrast, self.saturation, self.hue))
 
 
+def _gray(x):
+  """(B, H, W, 3) -> (B, H, W) luma, as a fused multiply-add (a dot over 3 channels would be a
+  matrix product of a tiny contraction: slow on a GPU)."""
+  return x[..., 0] * _GRAY[0] + x[..., 1] * _GRAY[1] + x[..., 2] * _GRAY[2]
+
+
+def _mix(x, m):
+  """(B, H, W, 3) pixels x per-example (B, 3, 3) colour matrices -> (B, H, W, 3), elementwise."""
+  m = m[:, None, None]  # (B, 1, 1, 3, 3)
+  return jnp.stack([sum(x[..., c] * m[..., d, c] for c in range(3)) for d in range(3)], -1)
+
+
 def color_jitter(key: jax.Array, images, config: JitterConfig = JitterConfig()):
   """(B, H, W, 3) uint8 -> (B, H, W, 3) uint8 with per-example random colour changes."""
   b = images.shape[0]
@@ -53,10 +65,10 @@ def color_jitter(key: jax.Array, images, config: JitterConfig = JitterConfig()):
   if config.brightness:
     x = x * factor(kb, config.brightness)
   if config.contrast:
-    mean = (x @ _GRAY).mean(axis=(1, 2))[:, None, None, None]
+    mean = _gray(x).mean(axis=(1, 2))[:, None, None, None]
     x = mean + (x - mean) * factor(kc, config.contrast)
   if config.saturation:
-    gray = (x @ _GRAY)[..., None]
+    gray = _gray(x)[..., None]
     x = gray + (x - gray) * factor(ks, config.saturation)
   if config.hue:
     theta = 2 * jnp.pi * jax.random.uniform(kh, (b,), minval=-config.hue, maxval=config.hue)
@@ -65,7 +77,7 @@ def color_jitter(key: jax.Array, images, config: JitterConfig = JitterConfig()):
     rot = jnp.stack([jnp.stack([one, zero, zero], -1), jnp.stack([zero, c, -s], -1),
                      jnp.stack([zero, s, c], -1)], -2)                      # (B, 3, 3) in YIQ
     m = _YIQ_INV @ rot @ _YIQ                                           # (B, 3, 3) in RGB
-    x = jnp.einsum("bhwc,bdc->bhwd", x, m)
+    x = _mix(x, m)
   return jnp.round(jnp.clip(x, 0.0, 1.0) * 255.0).astype(jnp.uint8)
 
 
