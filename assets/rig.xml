@@ -22,9 +22,12 @@
   <!-- MJX computes every candidate pair each step; keep only the 6 nearest (bounding spheres) pairs
        of each collision-function group (planes excluded), so the contact set stays small. Task
        scenes set their own: 4 in the bowl scenes (objects.BOWL_SCENE_MAX_GEOM_PAIRS, checked by
-       bench/contact_pairs.py), 10 for the Groceries bag with stacked packs. -->
+       bench/contact_pairs.py), 10 for the Groceries bag with stacked packs.
+       max_contact_points (-1: off) keeps only that many of the deepest contacts of each condim
+       group after the narrow phase. -->
   <custom>
     <numeric name="max_geom_pairs" data="6"/>
+    <numeric name="max_contact_points" data="-1"/>
   </custom>
   <visual>
     <global offwidth="640" offheight="480"/>

@@ -13,7 +13,8 @@ control step keeps its substeps. Keys that are not options: max_condim=N caps ev
 contact dimensionality at N, condim@PART=N sets it for the geoms whose names contain PART, and
 angdamp@PART=D gives the rotational dofs of the free joints whose names contain PART a damping of
 D N m s/rad; max_geom_pairs=N keeps the N nearest candidate pairs of each collision function
-(the scene's custom numeric), nocollide@PART=1 takes the geoms whose names contain PART out of
+(the scene's custom numeric), max_contact_points=N keeps the N deepest contacts of each condim
+group after the narrow phase (-1: all), nocollide@PART=1 takes the geoms whose names contain PART out of
 collisions. The bowl scenes have every contact at condim 3, the toy's rotation damped and 4 pairs
 per collision function (sim/objects.py); `prev:condim@toy=6,condim@pad=4,angdamp@toy=0,
 max_geom_pairs=6` (one argument) gives the contacts and constraint rows of the bowl scene as it was
@@ -101,7 +102,7 @@ def parse_variant(spec: str) -> tuple[str, dict]:
     if eq and key.startswith("angdamp@") and len(key) > 8:
       opts[key] = float(val)
       continue
-    if eq and key == "max_geom_pairs" and val.isdigit():
+    if eq and key in ("max_geom_pairs", "max_contact_points") and val.lstrip("-").isdigit():
       opts[key] = int(val)
       continue
     if eq and key.startswith("nocollide@") and len(key) > 10 and val == "1":
@@ -110,7 +111,7 @@ def parse_variant(spec: str) -> tuple[str, dict]:
     if not eq or not hasattr(probe, key) or key == "timestep":
       raise SystemExit(f"--opt {spec!r}: {item!r} is not KEY=VALUE with KEY a field of "
                        "mjModel.opt other than timestep, or max_condim=1|3|4|6, condim@PART=1|3|4|6, "
-                       "angdamp@PART=D, max_geom_pairs=N, nocollide@PART=1")
+                       "angdamp@PART=D, max_geom_pairs=N, max_contact_points=N, nocollide@PART=1")
     opts[key] = type(getattr(probe, key))(float(val))
   return name, opts
 
@@ -143,7 +144,7 @@ def with_options(env, opts: dict):
         raise SystemExit(f"--opt {key}={val}: no free joint's name contains {part!r}")
       for j in free:
         m.dof_damping[m.jnt_dofadr[j] + 3:m.jnt_dofadr[j] + 6] = val
-    elif key == "max_geom_pairs":
+    elif key in ("max_geom_pairs", "max_contact_points"):
       i = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_NUMERIC, key)
       if i < 0:
         raise SystemExit(f"--opt {key}={val}: the scene has no numeric {key!r}")

@@ -9,7 +9,9 @@ phase keeping --max_geom_pairs candidate pairs per collision function, and count
 step the touching contacts (distance < 0) of each function. A pair yields 1 (sphere-box), 2
 (capsule-box, plane-capsule) or 4 (box-box, plane-box) contacts, so touching pairs = contacts /
 that number; a function whose touching pairs never exceed K loses nothing real when K are kept
-(planes are never culled). Prints one line per function and writes --out (JSON) if given.
+(planes are never culled). It also counts, over all functions, the contacts touching and those
+within 2 mm at each step: the check behind a `max_contact_points` cap, which keeps only the deepest
+contacts of each condim group (the bowl scenes have one, condim 3). Prints one line per function and writes --out (JSON) if given.
 """
 
 from __future__ import annotations
@@ -27,6 +29,9 @@ from egomimic_jax.sim import env as env_lib
 from egomimic_jax.sim import human_env, human_expert, robot_expert
 
 import bench_physics  # bench/ is sys.path[0] when this script runs
+
+
+NEAR_M = 0.002  # a contact this close may touch within the next few substeps
 
 
 def _type_name(t: int) -> str:
@@ -69,25 +74,34 @@ def main():
       s, x = c
       x, a = ex.act(x, s)[:2]
       s = env.step(s, a)
-      return (s, x), masks @ (s.data._impl.contact.dist < 0).astype(jnp.float32)
+      dist = s.data._impl.contact.dist
+      touching = (dist < 0).astype(jnp.float32)
+      totals = jnp.stack([touching.sum(), (dist < NEAR_M).sum().astype(jnp.float32)])
+      return (s, x), jnp.concatenate([masks @ touching, totals])
 
     return jax.lax.scan(body, (s, x), None, length=env.cfg.episode_steps)[1]
 
   keys = jax.random.split(jax.random.key(a.seed), a.n)
-  counts = np.asarray(jax.jit(jax.vmap(rollout))(keys)).astype(int)  # (n, T, F)
+  counts = np.asarray(jax.jit(jax.vmap(rollout))(keys)).astype(int)  # (n, T, F + 2)
+  hist = lambda c: {int(k): int(v) for k, v in sorted(collections.Counter(c.ravel().tolist()).items())}
+  totals = {}
+  for j, name in enumerate(("touching", f"within_{NEAR_M * 1e3:g}_mm")):
+    c = counts[:, :, len(funcs) + j]
+    totals[name] = dict(max=int(c.max()), p99=float(np.percentile(c, 99)), histogram=hist(c))
+    print(f"all functions, {name}: max {c.max()}, 99th percentile {np.percentile(c, 99):g}, "
+          f"histogram {totals[name]['histogram']}")
   rows = []
   for i, f in enumerate(funcs):
     c = counts[:, :, i]
     rows.append(dict(function="-".join(_type_name(t) for t in f), slots=int(masks[i].sum()),
-                     max_touching_contacts=int(c.max()),
-                     histogram={int(k): int(v) for k, v in sorted(collections.Counter(c.ravel().tolist()).items())}))
+                     max_touching_contacts=int(c.max()), histogram=hist(c)))
     print(f"{rows[-1]['function']:16s} slots {rows[-1]['slots']:3d}  max touching contacts "
           f"{rows[-1]['max_touching_contacts']:3d}  histogram {rows[-1]['histogram']}")
   if a.out:
     with open(a.out, "w") as fh:
       json.dump(dict(embodiment=a.embodiment, n=a.n, seed=a.seed, max_geom_pairs=a.max_geom_pairs,
                      steps_per_episode=env.cfg.episode_steps, device=str(jax.devices()[0]),
-                     functions=rows), fh, indent=1)
+                     ncon=len(types), functions=rows, totals=totals), fh, indent=1)
 
 
 if __name__ == "__main__":

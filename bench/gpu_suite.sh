@@ -20,10 +20,11 @@
 #                                       tensorflow-datasets and OpenCV; about 8 minutes)
 #   bash bench/gpu_suite.sh OUT_DIR 5   the sim-default train step profiled (trace under LOG_DIR/profile)
 #                                       and with frozen-BN instead of GroupNorm (about 8 minutes)
-#   bash bench/gpu_suite.sh OUT_DIR 6   the physics step and the sim-default train step profiled,
-#                                       physics at 4096 with 6 pairs per collision function ("gp6"),
-#                                       renderer at batch 1024 in chunks of 32 at both resolutions
-#                                       (about 9 minutes; one lease's worth)
+#   bash bench/gpu_suite.sh OUT_DIR 6   physics at 4096 with the 24 deepest contacts kept ("mcp24")
+#                                       and with 6 pairs per collision function ("gp6"), the physics
+#                                       step and the sim-default train step profiled, renderer at
+#                                       batch 1024 in chunks of 32 at both resolutions (about 10
+#                                       minutes; one lease's worth)
 #   bash bench/gpu_suite.sh OUT_DIR 7   part 6 without fewer iterations and renderer chunks of 128,
 #                                       physics profiled before the train step (for a nearly spent
 #                                       device budget: the first 5 minutes carry issue 2's figures;
@@ -47,7 +48,7 @@ case "$part" in
     run 190 physics python3 bench/bench_physics.py --batches 4096,1024,16384 --steps 20 \
         --out "$out/physics.json"
     run 130 physics_opts python3 bench/bench_physics.py --batches 4096 --steps 20 \
-        --opt gp6:max_geom_pairs=6 --opt it4:iterations=4,ls_iterations=4 --out "$out/physics_opts.json"
+        --opt mcp24:max_contact_points=24 --opt gp6:max_geom_pairs=6 --out "$out/physics_opts.json"
     run 90 physics_profile python3 bench/bench_physics.py --batches 4096 --steps 4 \
         --profile "$logs/physics_profile"
     run 30 physics_kernels python3 bench/trace_summary.py "$logs/physics_profile" --steps 12 \
@@ -99,7 +100,9 @@ case "$part" in
     run 20 train_kernels python3 bench/trace_summary.py "$logs/profile" --steps 5 \
         --out "$out/train_kernels.json"
     ;;
-  6)  # the most per lease when starts are scarce: both profiles first, then scene and renderer
+  6)  # the most per lease when starts are scarce: scene variants, both profiles, the renderer
+    run 170 physics_opts python3 bench/bench_physics.py --batches 4096 --steps 20 \
+        --opt mcp24:max_contact_points=24 --opt gp6:max_geom_pairs=6 --out "$out/physics_opts.json"
     run 90 physics_profile python3 bench/bench_physics.py --batches 4096 --steps 4 \
         --profile "$logs/physics_profile"
     run 15 physics_kernels python3 bench/trace_summary.py "$logs/physics_profile" --steps 12 \
@@ -108,8 +111,6 @@ case "$part" in
         --profile "$logs/profile" --out "$out/train_profile.json"
     run 20 train_kernels python3 bench/trace_summary.py "$logs/profile" --steps 5 \
         --out "$out/train_kernels.json"
-    run 130 physics_opts python3 bench/bench_physics.py --batches 4096 --steps 20 \
-        --opt gp6:max_geom_pairs=6 --out "$out/physics_opts.json"
     run 90 render_c32 python3 bench/bench_render.py --batch 1024 --res 120x160 240x320 --iters 5 \
         --chunk 32 --out "$out/render_c32.json"
     ;;
