@@ -18,8 +18,9 @@
 #                                       co-training run (about 9 minutes)
 #   bash bench/gpu_suite.sh OUT_DIR 4   the dataset loader on a fresh collection (needs
 #                                       tensorflow-datasets and OpenCV; about 8 minutes)
-#   bash bench/gpu_suite.sh OUT_DIR 5   the sim-default train step profiled (trace under LOG_DIR/profile)
-#                                       and with frozen-BN instead of GroupNorm (about 8 minutes)
+#   bash bench/gpu_suite.sh OUT_DIR 5   the sim-default train step profiled (trace under LOG_DIR/profile),
+#                                       with flax's GroupNorm, and with frozen-BN instead of GroupNorm
+#                                       (about 9 minutes)
 #   bash bench/gpu_suite.sh OUT_DIR 6   physics at 4096 with the 24 deepest contacts kept ("mcp24")
 #                                       and with 6 pairs per collision function ("gp6"), the physics
 #                                       step and the sim-default train step profiled, renderer at
@@ -78,12 +79,14 @@ case "$part" in
     run 150 loader python3 bench/bench_loader.py --robot /tmp/bench_loader_raw --batch 64 --steps 30 \
         --out "$out/loader.json"
     ;;
-  5)  # where the sim-default train step's time goes: a profiled step, and one without GroupNorm
-    run 240 train_profile python3 bench/bench_train.py --setting sim --steps 5 --warmup 2 \
+  5)  # where the sim-default train step's time goes: a profiled step, flax's GroupNorm, no GroupNorm
+    run 200 train_profile python3 bench/bench_train.py --setting sim --steps 5 --warmup 2 \
         --profile "$logs/profile" --out "$out/train_profile.json"
-    run 30 train_kernels python3 bench/trace_summary.py "$logs/profile" --steps 5 \
+    run 20 train_kernels python3 bench/trace_summary.py "$logs/profile" --steps 5 \
         --out "$out/train_kernels.json"
-    run 240 train_frozen_bn python3 bench/bench_train.py --setting sim --steps 5 --warmup 2 \
+    run 170 train_group_flax python3 bench/bench_train.py --setting sim --steps 5 --warmup 2 \
+        --set model.backbone_norm=group_flax --out "$out/train_group_flax.json"
+    run 170 train_frozen_bn python3 bench/bench_train.py --setting sim --steps 5 --warmup 2 \
         --set model.backbone_norm=frozen_bn --out "$out/train_frozen_bn.json"
     ;;
   7)  # what is left of a nearly spent device budget: part 6's physics and renderer first

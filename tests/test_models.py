@@ -56,6 +56,31 @@ def test_resnet18_matches_torchvision_size_and_stride():
   assert jax.eval_shape(m.apply, variables, images).shape == (1, 15, 20, 512)
 
 
+@pytest.mark.parametrize("dtype", [jnp.float32, jnp.bfloat16])
+def test_channel_group_norm_equals_flax_group_norm(dtype):
+  """Same parameters, outputs and gradients as nn.GroupNorm (float64 reference for float32)."""
+  rng = np.random.default_rng(0)
+  x = jnp.asarray(rng.normal(1.5, 2.0, (3, 5, 7, 64)), dtype)
+  ours, ref = resnet.ChannelGroupNorm(32, dtype=dtype), flax.linen.GroupNorm(32, dtype=dtype)
+  v = ours.init(jax.random.key(0), x)
+  assert jax.tree.map(jnp.shape, v) == jax.tree.map(jnp.shape, ref.init(jax.random.key(0), x))
+  p = {"params": {"scale": jnp.linspace(0.5, 2, 64), "bias": jnp.linspace(-1, 1, 64)}}
+  tol = 1e-5 if dtype == jnp.float32 else 3e-2
+  y = np.asarray(ours.apply(p, x), np.float64)
+  np.testing.assert_allclose(y, np.asarray(ref.apply(p, x), np.float64), atol=tol)
+  # float64 reference of the formula: (x - mean) / sqrt(var + eps) * scale + bias per group
+  xg = np.asarray(x, np.float64).reshape(3, 5, 7, 32, 2)
+  z = (xg - xg.mean((1, 2, 4), keepdims=True)) / np.sqrt(xg.var((1, 2, 4), keepdims=True) + 1e-5)
+  want = z.reshape(3, 5, 7, 64) * np.linspace(0.5, 2, 64) + np.linspace(-1, 1, 64)
+  np.testing.assert_allclose(y, want, atol=tol)
+  loss = lambda m: lambda p, x: jnp.sum(jnp.sin(m.apply(p, x).astype(jnp.float32)))
+  g_ours = jax.grad(loss(ours), argnums=(0, 1))(p, x)
+  g_ref = jax.grad(loss(ref), argnums=(0, 1))(p, x)
+  jax.tree.map(lambda a, b: np.testing.assert_allclose(np.asarray(a, np.float64),
+                                                       np.asarray(b, np.float64),
+                                                       atol=50 * tol, rtol=tol), g_ours, g_ref)
+
+
 def test_imagenet_normalize():
   mean_color = np.round(np.array(resnet.IMAGENET_MEAN) * 255).astype(np.uint8)
   x = resnet.imagenet_normalize(jnp.broadcast_to(mean_color, (1, 2, 2, 3)))

@@ -4,8 +4,12 @@ ACT/EgoMimic use the layer4 map (B, H/32, W/32, 512), not the pooled vector: eve
 transformer token after a 1x1 projection. Layout and submodule names follow torchvision's resnet18
 (`conv1`, `bn1`, `layer{i}_{j}/conv1`, `.../downsample_0`) so `torch_import` maps weights by name.
 
-Two normalizations:
-  "group"      GroupNorm, trainable: for training from scratch at any batch size.
+Normalizations:
+  "group"      GroupNorm, trainable: for training from scratch at any batch size. Statistics come
+               from per-channel sums (`ChannelGroupNorm`), which XLA reduces along the contiguous
+               channel axis; the parameters and the result are those of flax's nn.GroupNorm.
+  "group_flax" flax's nn.GroupNorm itself (same parameters): the reference, and a benchmark
+               variant (it reduces over (H, W, C / G) with the G groups kept in between).
   "frozen_bn"  batch norm with fixed statistics folded into a per-channel affine (DETR's
                FrozenBatchNorm2d): for ImageNet weights. The affine lives in the `frozen` collection,
                not `params`, so optimizers (and decoupled weight decay) never move it; pass it to
@@ -18,12 +22,13 @@ import math
 from typing import Any, Sequence
 
 import flax.linen as nn
+import jax
 import jax.numpy as jnp
 
 FROZEN = "frozen"
 IMAGENET_MEAN = (0.485, 0.456, 0.406)
 IMAGENET_STD = (0.229, 0.224, 0.225)
-NORMS = ("group", "frozen_bn")
+NORMS = ("group", "group_flax", "frozen_bn")
 # torchvision initializes convs with kaiming_normal_(mode="fan_out", nonlinearity="relu").
 _conv_init = nn.initializers.variance_scaling(2.0, "fan_out", "normal")
 
@@ -33,6 +38,39 @@ def imagenet_normalize(images, dtype=jnp.float32):
   x = images.astype(jnp.float32) / 255.0
   x = (x - jnp.asarray(IMAGENET_MEAN)) / jnp.asarray(IMAGENET_STD)
   return x.astype(dtype)
+
+
+class ChannelGroupNorm(nn.Module):
+  """GroupNorm over (..., C) from per-channel sums: x (B, ..., C) -> same shape, `dtype`.
+
+  Per example, the sums of x and x^2 over the spatial axes are taken per channel (a reduction
+  along the contiguous channel axis, one fused pass over x), then summed over each group's
+  C / G channels; y = x * a + b with per-(example, channel) a = scale / sqrt(var + eps) and
+  b = bias - mean * a. Statistics in float32 (var = E[x^2] - E[x]^2, clipped at 0, as flax's
+  fast variance). Parameters `scale` and `bias` (C,) float32, as nn.GroupNorm's.
+  """
+  num_groups: int
+  epsilon: float = 1e-5
+  dtype: Any = jnp.float32
+
+  @nn.compact
+  def __call__(self, x):
+    c, g = x.shape[-1], self.num_groups
+    if c % g:
+      raise ValueError(f"GroupNorm: {c} channels do not split into {g} groups")
+    scale = self.param("scale", nn.initializers.ones, (c,), jnp.float32)
+    bias = self.param("bias", nn.initializers.zeros, (c,), jnp.float32)
+    b, axes = x.shape[0], tuple(range(1, x.ndim - 1))
+    xf = x.astype(jnp.float32)
+    n = math.prod(x.shape[1:-1]) * (c // g)
+    s1 = jnp.sum(xf, axes).reshape(b, g, c // g).sum(-1)       # (B, G)
+    s2 = jnp.sum(xf * xf, axes).reshape(b, g, c // g).sum(-1)  # (B, G)
+    mean = s1 / n
+    inv = jax.lax.rsqrt(jnp.maximum(s2 / n - mean * mean, 0.0) + self.epsilon)
+    a = jnp.repeat(inv, c // g, axis=-1) * scale                 # (B, C)
+    shift = bias - jnp.repeat(mean, c // g, axis=-1) * a
+    bshape = (b,) + (1,) * len(axes) + (c,)
+    return (xf * a.reshape(bshape) + shift.reshape(bshape)).astype(self.dtype)
 
 
 class FrozenAffine(nn.Module):
@@ -48,8 +86,11 @@ class FrozenAffine(nn.Module):
 
 
 def _norm(kind: str, groups: int, features: int, dtype, name: str) -> nn.Module:
+  # gcd keeps GroupNorm valid at the narrow widths tests use (e.g. 8 channels -> 8 groups).
   if kind == "group":
-    # gcd keeps GroupNorm valid at the narrow widths tests use (e.g. 8 channels -> 8 groups).
+    return ChannelGroupNorm(num_groups=math.gcd(groups, features), epsilon=1e-5, dtype=dtype,
+                            name=name)
+  if kind == "group_flax":
     return nn.GroupNorm(num_groups=math.gcd(groups, features), epsilon=1e-5, dtype=dtype, name=name)
   if kind == "frozen_bn":
     return FrozenAffine(dtype=dtype, name=name)
