@@ -17,7 +17,7 @@ D N m s/rad; max_geom_pairs=N keeps the N nearest candidate pairs of each collis
 group after the narrow phase (-1: all), nocollide@PART=1 takes the geoms whose names contain PART out of
 collisions. The bowl scenes have every contact at condim 3, the toy's rotation damped and 4 pairs
 per collision function (sim/objects.py); `prev:condim@toy=6,condim@pad=4,angdamp@toy=0,
-max_geom_pairs=6` (one argument) gives the contacts and constraint rows of the bowl scene as it was
+max_geom_pairs=6,max_contact_points=-1` (one argument) gives the contacts and constraint rows of the bowl scene as it was
 before (rolling friction on the toy, torsional on the pads). A variant is a speed probe: the
 experts are tuned on the default.
 

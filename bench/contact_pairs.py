@@ -44,9 +44,11 @@ def main():
   ap.add_argument("--n", type=int, default=24)
   ap.add_argument("--seed", type=int, default=0)
   ap.add_argument("--max_geom_pairs", type=int, default=6)
+  ap.add_argument("--max_contact_points", type=int, default=-1,
+                  help="contacts kept after the narrow phase (-1: all, to see what a cap drops)")
   ap.add_argument("--out", default="")
   a = ap.parse_args()
-  opts = {"max_geom_pairs": a.max_geom_pairs}
+  opts = {"max_geom_pairs": a.max_geom_pairs, "max_contact_points": a.max_contact_points}
   if a.embodiment == "robot":
     env = bench_physics.with_options(env_lib.make(), opts)
     ex = robot_expert.BowlExpert(env)
@@ -100,6 +102,7 @@ def main():
   if a.out:
     with open(a.out, "w") as fh:
       json.dump(dict(embodiment=a.embodiment, n=a.n, seed=a.seed, max_geom_pairs=a.max_geom_pairs,
+                     max_contact_points=a.max_contact_points,
                      steps_per_episode=env.cfg.episode_steps, device=str(jax.devices()[0]),
                      ncon=len(types), functions=rows, totals=totals), fh, indent=1)
 

@@ -21,8 +21,8 @@
 #   bash bench/gpu_suite.sh OUT_DIR 5   the sim-default train step profiled (trace under LOG_DIR/profile),
 #                                       with flax's GroupNorm, and with frozen-BN instead of GroupNorm
 #                                       (about 9 minutes)
-#   bash bench/gpu_suite.sh OUT_DIR 6   physics at 4096 with the 24 deepest contacts kept ("mcp24")
-#                                       and with 6 pairs per collision function ("gp6"), the physics
+#   bash bench/gpu_suite.sh OUT_DIR 6   physics at 4096 with every contact kept ("nocap") and with
+#                                       the 28 deepest ("mcp28") instead of 24, the physics
 #                                       step and the sim-default train step profiled, renderer at
 #                                       batch 1024 in chunks of 32 at both resolutions (about 10
 #                                       minutes; one lease's worth)
@@ -49,7 +49,7 @@ case "$part" in
     run 190 physics python3 bench/bench_physics.py --batches 4096,1024,16384 --steps 20 \
         --out "$out/physics.json"
     run 130 physics_opts python3 bench/bench_physics.py --batches 4096 --steps 20 \
-        --opt mcp24:max_contact_points=24 --opt gp6:max_geom_pairs=6 --out "$out/physics_opts.json"
+        --opt nocap:max_contact_points=-1 --opt mcp28:max_contact_points=28 --out "$out/physics_opts.json"
     run 90 physics_profile python3 bench/bench_physics.py --batches 4096 --steps 4 \
         --profile "$logs/physics_profile"
     run 30 physics_kernels python3 bench/trace_summary.py "$logs/physics_profile" --steps 12 \
@@ -105,7 +105,7 @@ case "$part" in
     ;;
   6)  # the most per lease when starts are scarce: scene variants, both profiles, the renderer
     run 170 physics_opts python3 bench/bench_physics.py --batches 4096 --steps 20 \
-        --opt mcp24:max_contact_points=24 --opt gp6:max_geom_pairs=6 --out "$out/physics_opts.json"
+        --opt nocap:max_contact_points=-1 --opt mcp28:max_contact_points=28 --out "$out/physics_opts.json"
     run 90 physics_profile python3 bench/bench_physics.py --batches 4096 --steps 4 \
         --profile "$logs/physics_profile"
     run 15 physics_kernels python3 bench/trace_summary.py "$logs/physics_profile" --steps 12 \

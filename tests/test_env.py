@@ -4,6 +4,7 @@ import chex
 import jax
 import jax.numpy as jnp
 import mujoco
+from mujoco import mjx
 import numpy as np
 import pytest
 
@@ -112,11 +113,12 @@ def _colliding_condims(m):
 
 def test_bowl_scenes_have_sliding_friction_contacts_only():
   """Robot and human bowl scenes: every contact at condim 3 (4 pyramidal rows each), the toy's
-  free joint damped, 4 pairs per collision function; the Groceries rigs keep the pads' torsional
+  free joint damped, 4 pairs per collision function, the deepest contacts kept; the Groceries rigs keep the pads' torsional
   friction (condim 4) and their own broad phase."""
   from egomimic_jax.sim import groceries_env, human_groceries_env, human_scene, scene
   for name, m in (("robot", scene.bowl_model(2, 1)), ("human", human_scene.human_model(2, 1))):
     assert m.numeric("max_geom_pairs").data[0] == objects.BOWL_SCENE_MAX_GEOM_PAIRS, name
+    assert m.numeric("max_contact_points").data[0] == objects.BOWL_SCENE_MAX_CONTACT_POINTS, name
     dims = _colliding_condims(m)
     assert set(dims.values()) == {objects.BOWL_SCENE_CONDIM}, (name, dims)
     assert any(k.endswith("_pad") for k in dims), name
@@ -130,8 +132,11 @@ def test_bowl_scenes_have_sliding_friction_contacts_only():
     assert d.ncon > 0 and set(d.contact.dim[:d.ncon].tolist()) == {3}, name
     rows = d.efc_type[:d.nefc] == mujoco.mjtConstraint.mjCNSTR_CONTACT_PYRAMIDAL
     assert rows.sum() == 4 * d.ncon, name
+    # MJX sizes its contact arrays by the cap (the narrow phase's candidates are more).
+    assert mjx.make_data(m).contact.dist.shape[0] == objects.BOWL_SCENE_MAX_CONTACT_POINTS, name
   for name, m in (("groceries", groceries_env.groceries_model()),
                   ("human groceries", human_groceries_env.human_groceries_model())):
     pads = {k: v for k, v in _colliding_condims(m).items() if k.endswith("_pad")}
     assert pads and set(pads.values()) == {4}, (name, pads)
     assert m.numeric("max_geom_pairs").data[0] == 10, name
+    assert m.numeric("max_contact_points").data[0] == -1, name

@@ -104,6 +104,13 @@ TOY_ROLL_DAMPING = 3e-4
 # instead of 69, 1.23x the physics on the CPU, the demonstrators' points unchanged
 # (docs/PERFORMANCE.md).
 BOWL_SCENE_MAX_GEOM_PAIRS = 4
+# Of those 55 contacts (all condim 3: one group), the solver gets the 24 deepest. In demonstrator
+# episodes (bench/contact_pairs.py, 16 each, every control step) at most 22 (teleoperator) and 23
+# (person) touched at once. Every contact row costs the solver: 24 kept run 1.56x the physics of
+# all 55 on the CPU (28 kept: 1.35x). Where more would touch, the shallowest wait a substep
+# (the deepest are always kept), so a cap that binds costs a little penetration, not a contact
+# lost for good (docs/PERFORMANCE.md).
+BOWL_SCENE_MAX_CONTACT_POINTS = 24
 
 
 def _fmt(v) -> str:

@@ -62,13 +62,22 @@ def set_max_geom_pairs(root: ET.Element, n: int) -> ET.Element:
   return root
 
 
+def set_max_contact_points(root: ET.Element, n: int) -> ET.Element:
+  """Sets how many of the deepest contacts of each condim group MJX keeps after the narrow phase
+  (the rig's custom numeric `max_contact_points`, -1: all) in an MJCF tree, in place."""
+  root.find("custom/numeric[@name='max_contact_points']").set("data", str(n))
+  return root
+
+
 def bowl_scene_contacts(root: ET.Element) -> ET.Element:
   """The bowl scenes' contact settings on an MJCF tree (robot or human rig), in place: every
-  finger pad (geoms named `*_pad`) at `objects.BOWL_SCENE_CONDIM` and the collision broad phase
-  keeping `objects.BOWL_SCENE_MAX_GEOM_PAIRS` pairs per collision function. Returns `root`."""
+  finger pad (geoms named `*_pad`) at `objects.BOWL_SCENE_CONDIM`, the collision broad phase
+  keeping `objects.BOWL_SCENE_MAX_GEOM_PAIRS` pairs per collision function and the solver the
+  `objects.BOWL_SCENE_MAX_CONTACT_POINTS` deepest contacts. Returns `root`."""
   for g in root.iter("geom"):
     if g.get("name", "").endswith("_pad"):
       g.set("condim", str(objects.BOWL_SCENE_CONDIM))
+  set_max_contact_points(root, objects.BOWL_SCENE_MAX_CONTACT_POINTS)
   return set_max_geom_pairs(root, objects.BOWL_SCENE_MAX_GEOM_PAIRS)
 
 
