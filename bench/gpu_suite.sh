@@ -104,7 +104,7 @@ case "$part" in
         --out "$out/train_kernels.json"
     ;;
   6)  # the most per lease when starts are scarce: scene variants, both profiles, the renderer
-    run 170 physics_opts python3 bench/bench_physics.py --batches 4096 --steps 20 \
+    run 180 physics_opts python3 bench/bench_physics.py --batches 4096 --steps 20 \
         --opt nocap:max_contact_points=-1 --opt mcp28:max_contact_points=28 --out "$out/physics_opts.json"
     run 90 physics_profile python3 bench/bench_physics.py --batches 4096 --steps 4 \
         --profile "$logs/physics_profile"
@@ -114,7 +114,7 @@ case "$part" in
         --profile "$logs/profile" --out "$out/train_profile.json"
     run 20 train_kernels python3 bench/trace_summary.py "$logs/profile" --steps 5 \
         --out "$out/train_kernels.json"
-    run 90 render_c32 python3 bench/bench_render.py --batch 1024 --res 120x160 240x320 --iters 5 \
+    run 80 render_c32 python3 bench/bench_render.py --batch 1024 --res 120x160 240x320 --iters 5 \
         --chunk 32 --out "$out/render_c32.json"
     ;;
   *) echo "part $part: expected 0 to 7" >&2; exit 2 ;;
