@@ -110,8 +110,9 @@ class OneEnv:
 
     self.infer = infer
 
-  def run(self, state: env_lib.EnvState) -> float:
-    """Simulates one episode from an MJX reset state -> wall seconds."""
+  def run(self, state: env_lib.EnvState) -> tuple[float, dict]:
+    """Simulates one episode from an MJX reset state -> wall seconds, seconds per part
+    (physics: MuJoCo C steps; render: OpenGL frames; policy: the jitted overlay + policy call)."""
     env, spec = self.env, self.spec
     m = scene.bowl_model(int(state.toy), int(state.bowl))
     d = mujoco.MjData(m)
@@ -123,9 +124,11 @@ class OneEnv:
     lo, hi = m.actuator_ctrlrange[:, 0], m.actuator_ctrlrange[:, 1]
     wrist_imgs = np.zeros((2, 8, 8, 3), np.uint8)
     n = self.timing.infer_steps
+    parts = dict(physics=0.0, render=0.0, policy=0.0)
     t0 = time.perf_counter()
     for t in range(env.cfg.episode_steps):
       if t % n == 0:
+        tr = time.perf_counter()
         head.update_scene(d, camera=cameras.HEAD)
         h_img = head.render()
         if wrist is not None:
@@ -134,19 +137,24 @@ class OneEnv:
             wrist.update_scene(d, camera=cam)
             imgs.append(wrist.render())
           wrist_imgs = np.stack(imgs)
+        tp = time.perf_counter()
         chunk = np.asarray(self.infer(self.params, h_img, wrist_imgs,
                                       d.qpos[env.qadr14].astype(np.float32), jnp.int32(t)))
+        parts["render"] += tp - tr
+        parts["policy"] += time.perf_counter() - tp
         # The next n targets at once (the batched program interpolates the same way).
         a = np.stack([np.interp(np.arange(n), self.offsets, chunk[:, j]) for j in range(14)], -1)
         ctrl = np.clip(np.concatenate([a[:, :7], a[:, 6:7], a[:, 7:], a[:, 13:14]], -1), lo, hi)
       d.ctrl[:] = ctrl[t % n]
+      ts = time.perf_counter()
       for _ in range(env.substeps):
         mujoco.mj_step(m, d)
+      parts["physics"] += time.perf_counter() - ts
     wall = time.perf_counter() - t0
     head.close()
     if wrist is not None:
       wrist.close()
-    return wall
+    return wall, parts
 
 
 def bench_one_at_a_time(env, pol, conds, rcfg, episodes: int) -> dict:
@@ -157,13 +165,14 @@ def bench_one_at_a_time(env, pol, conds, rcfg, episodes: int) -> dict:
   t0 = time.perf_counter()
   one.run(first)  # compiles the policy call, warms the renderer
   warm = time.perf_counter() - t0
-  walls = [one.run(jax.tree.map(lambda x, i=i: x[i], states)) for i in range(episodes)]
-  wall = float(np.sum(walls))
+  runs = [one.run(jax.tree.map(lambda x, i=i: x[i], states)) for i in range(episodes)]
+  wall = float(np.sum([w for w, _ in runs]))
+  parts = {f"{k}_s": float(np.sum([p[k] for _, p in runs])) for k in runs[0][1]}
   return dict(engine="mujoco-c + OpenGL, one env at a time", devices=1, envs=1, policies=1,
               episodes=episodes, episode_s=env.cfg.episode_s, first_episode_s=warm, wall_s=wall,
               robot_s_per_wall_s=episodes * env.cfg.episode_s / wall,
               env_steps_per_s=episodes * env.cfg.episode_steps / wall,
-              inferences_per_s=episodes * one.timing.infers / wall)
+              inferences_per_s=episodes * one.timing.infers / wall, **parts)
 
 
 def main(argv=None):
