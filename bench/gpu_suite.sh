@@ -7,8 +7,8 @@
 # H200 (later that day): each physics row at 4096 took about 55 s on a fresh machine (26 s of
 # compile), the profiled physics run more than 45 s, the renderer in chunks of 32 compiled in 7 s.
 # bench_physics.py rewrites its JSON after every row, so a box that ends keeps the rows it reached.
-#   bash bench/gpu_suite.sh OUT_DIR 0   physics at 4096, 1024 and 16384 environments, with 6 pairs
-#                                       and fewer solver iterations, its kernels profiled, renderer
+#   bash bench/gpu_suite.sh OUT_DIR 0   physics at 4096, 1024 and 16384 environments, with every
+#                                       contact kept and with 28, its kernels profiled, renderer
 #                                       at batch 1024 and 256, 120x160 and 240x320, in chunks of 32
 #                                       (about 10 minutes: issue 2's headline figures on an H100)
 #   bash bench/gpu_suite.sh OUT_DIR 3   train step, sim-default and paper settings (about 7 minutes)
@@ -26,10 +26,10 @@
 #                                       step and the sim-default train step profiled, renderer at
 #                                       batch 1024 in chunks of 32 at both resolutions (about 10
 #                                       minutes; one lease's worth)
-#   bash bench/gpu_suite.sh OUT_DIR 7   part 6 without fewer iterations and renderer chunks of 128,
+#   bash bench/gpu_suite.sh OUT_DIR 7   physics with every contact kept, the renderer at 120x160,
 #                                       physics profiled before the train step (for a nearly spent
 #                                       device budget: the first 5 minutes carry issue 2's figures;
-#                                       the H200 figures of 2026-12-15 came from it)
+#                                       the H200 figures of 2026-12-15 came from its earlier form)
 #   bash bench/gpu_suite.sh OUT_DIR 8   physics at 4096 with the contact cap and without, the
 #                                       sim-default train step and the physics step profiled (about
 #                                       7 minutes, for a device budget near its end)
@@ -94,7 +94,7 @@ case "$part" in
     ;;
   7)  # what is left of a nearly spent device budget: part 6's physics and renderer first
     run 130 physics_opts python3 bench/bench_physics.py --batches 4096 --steps 20 \
-        --opt gp6:max_geom_pairs=6 --out "$out/physics_opts.json"
+        --opt nocap:max_contact_points=-1 --out "$out/physics_opts.json"
     run 70 render_c32 python3 bench/bench_render.py --batch 1024 --res 120x160 --iters 5 --chunk 32 \
         --out "$out/render_c32.json"
     run 90 physics_profile python3 bench/bench_physics.py --batches 4096 --steps 4 \
