@@ -115,7 +115,7 @@ class RobotCollector:
                          left_wrist=steps["left_wrist"][b], right_wrist=steps["right_wrist"][b])
           w.append_head(head["rgb"][b], head["t"][b].astype(np.int64) * dt_ns)
         if bar is not None:  # fractional progress; rounded so the bar ends exactly at its total
-          bar.n = round(bar.n + n_real / n_chunks, 6)
+          bar.n = min(bar.total, round(bar.n + n_real / n_chunks, 6))
           bar.refresh()
       s, x = jax.device_get(carry)
     except BaseException:

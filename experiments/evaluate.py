@@ -143,7 +143,7 @@ def run(checkpoints, out, *, task: str = "bowl", names=None, episodes: int | Non
   t0 = time.perf_counter()
   with tqdm(total=len(pols) * episodes, unit="ep", dynamic_ncols=True, bar_format=_BAR) as bar:
     def progress(k):
-      bar.n = round(bar.n + k, 6)
+      bar.n = min(bar.total, round(bar.n + k, 6))
       el = time.perf_counter() - t0
       bar.set_postfix(robot_s_per_s=f"{bar.n * episode_s / max(el, 1e-9):.1f}")
     results, info = rollout.evaluate(env_cfg, pols, conds, rcfg, batch_envs=batch_envs or None,

@@ -162,7 +162,7 @@ class HumanCollector:
           tr["T_world_wrist"].append(rec["T_world_wrist"][b])
           tr["frame_step"].append(rec["t"][b])
         if bar is not None:
-          bar.n = round(bar.n + n_real / n_chunks, 6)
+          bar.n = min(bar.total, round(bar.n + n_real / n_chunks, 6))
           bar.refresh()
       for w in writers:
         w.__exit__(None, None, None)
