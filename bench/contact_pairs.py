@@ -13,7 +13,8 @@ that number; a function whose touching pairs never exceed K loses nothing real w
 (planes are never culled). It also counts, over all functions, the contacts touching and those
 within 2 mm at each step: the check behind a `max_contact_points` cap, which keeps only the deepest
 contacts of each condim group (the bowl scenes have one, condim 3; Groceries two, its pads at 4),
-so those counts are per condim group where a scene has several. Prints one line per function and writes --out (JSON) if given.
+so those counts are per condim group where a scene has several. Prints one line per function and
+writes --out (JSON) if given.
 """
 
 from __future__ import annotations
@@ -80,12 +81,12 @@ def main():
   m = env.mj_model
   # Each contact slot belongs to one collision function for good (its geoms may change with the
   # culling, their types do not): read the types off a state after a collision pass.
-  geom = np.asarray(jax.jit(lambda k: start(k)[0])(jax.random.key(0)).data._impl.contact.geom)
+  contact = jax.jit(lambda k: start(k)[0].data._impl.contact)(jax.random.key(0))
+  geom, dims = np.asarray(contact.geom), np.asarray(contact.dim)
   types = [tuple(sorted((int(m.geom_type[g1]), int(m.geom_type[g2])))) for g1, g2 in geom]
   funcs = sorted(set(types))
   masks = jnp.asarray([[t == f for t in types] for f in funcs], jnp.float32)  # (F, ncon)
   # max_contact_points caps each condim group on its own: count the touching contacts per group.
-  dims = np.asarray(jax.jit(lambda k: start(k)[0])(jax.random.key(0)).data._impl.contact.dim)
   groups = sorted(set(dims.tolist()))
   gmasks = jnp.asarray([dims == g for g in groups], jnp.float32)  # (G, ncon)
 
@@ -106,14 +107,18 @@ def main():
 
   keys = jax.random.split(jax.random.key(a.seed), a.n)
   counts = np.asarray(jax.jit(jax.vmap(rollout))(keys)).astype(int)  # (n, T, F + 2 G)
-  hist = lambda c: {int(k): int(v) for k, v in sorted(collections.Counter(c.ravel().tolist()).items())}
+
+  def hist(c):
+    return {int(k): int(v) for k, v in sorted(collections.Counter(c.ravel().tolist()).items())}
+
   totals = {}
   names = [f"condim{g}_{kind}" if len(groups) > 1 else kind
            for kind in ("touching", f"within_{NEAR_M * 1e3:g}_mm") for g in groups]
   for j, name in enumerate(names):
     c = counts[:, :, len(funcs) + j]
     totals[name] = dict(max=int(c.max()), p99=float(np.percentile(c, 99)), histogram=hist(c))
-    print(f"{name} (of {int(np.sum(dims == groups[j % len(groups)]))} slots): max {c.max()}, 99th percentile {np.percentile(c, 99):g}, "
+    slots = int(np.sum(dims == groups[j % len(groups)]))
+    print(f"{name} (of {slots} slots): max {c.max()}, 99th percentile {np.percentile(c, 99):g}, "
           f"histogram {totals[name]['histogram']}")
   rows = []
   for i, f in enumerate(funcs):
@@ -124,7 +129,8 @@ def main():
           f"{rows[-1]['max_touching_contacts']:3d}  histogram {rows[-1]['histogram']}")
   if a.out:
     with open(a.out, "w") as fh:
-      json.dump(dict(task=a.task, embodiment=a.embodiment, n=a.n, seed=a.seed, max_geom_pairs=int(m.numeric("max_geom_pairs").data[0]),
+      json.dump(dict(task=a.task, embodiment=a.embodiment, n=a.n, seed=a.seed,
+                     max_geom_pairs=int(m.numeric("max_geom_pairs").data[0]),
                      max_contact_points=a.max_contact_points,
                      steps_per_episode=env.cfg.episode_steps, device=str(jax.devices()[0]),
                      ncon=len(types), functions=rows, totals=totals), fh, indent=1)

@@ -26,13 +26,10 @@
 #                                       step and the sim-default train step profiled, renderer at
 #                                       batch 1024 in chunks of 32 at both resolutions (about 10
 #                                       minutes; one lease's worth)
-#   bash bench/gpu_suite.sh OUT_DIR 7   physics with every contact kept, the renderer at 120x160,
-#                                       physics profiled before the train step (for a nearly spent
-#                                       device budget: the first 5 minutes carry issue 2's figures;
-#                                       the H200 figures of 2026-12-15 came from its earlier form)
-#   bash bench/gpu_suite.sh OUT_DIR 8   physics at 4096 with the contact cap and without, the
+#   bash bench/gpu_suite.sh OUT_DIR 7   physics at 4096 with the contact cap and without, the
 #                                       sim-default train step and the physics step profiled (about
-#                                       7 minutes, for a device budget near its end)
+#                                       7 minutes, for a device budget near its end; the H200
+#                                       figures of 2026-12-15 came from an earlier short part)
 set -uo pipefail
 out="${1:-bench_out}"
 part="${2:-1}"
@@ -92,35 +89,7 @@ case "$part" in
     run 170 train_frozen_bn python3 bench/bench_train.py --setting sim --steps 5 --warmup 2 \
         --set model.backbone_norm=frozen_bn --out "$out/train_frozen_bn.json"
     ;;
-  7)  # what is left of a nearly spent device budget: part 6's physics and renderer first
-    run 130 physics_opts python3 bench/bench_physics.py --batches 4096 --steps 20 \
-        --opt nocap:max_contact_points=-1 --out "$out/physics_opts.json"
-    run 70 render_c32 python3 bench/bench_render.py --batch 1024 --res 120x160 --iters 5 --chunk 32 \
-        --out "$out/render_c32.json"
-    run 90 physics_profile python3 bench/bench_physics.py --batches 4096 --steps 4 \
-        --profile "$logs/physics_profile"
-    run 15 physics_kernels python3 bench/trace_summary.py "$logs/physics_profile" --steps 12 \
-        --out "$out/physics_kernels.json"
-    run 190 train_profile python3 bench/bench_train.py --setting sim --steps 5 --warmup 2 \
-        --profile "$logs/profile" --out "$out/train_profile.json"
-    run 20 train_kernels python3 bench/trace_summary.py "$logs/profile" --steps 5 \
-        --out "$out/train_kernels.json"
-    ;;
-  6)  # the most per lease when starts are scarce: scene variants, both profiles, the renderer
-    run 180 physics_opts python3 bench/bench_physics.py --batches 4096 --steps 20 \
-        --opt nocap:max_contact_points=-1 --opt mcp28:max_contact_points=28 --out "$out/physics_opts.json"
-    run 90 physics_profile python3 bench/bench_physics.py --batches 4096 --steps 4 \
-        --profile "$logs/physics_profile"
-    run 15 physics_kernels python3 bench/trace_summary.py "$logs/physics_profile" --steps 12 \
-        --out "$out/physics_kernels.json"
-    run 190 train_profile python3 bench/bench_train.py --setting sim --steps 5 --warmup 2 \
-        --profile "$logs/profile" --out "$out/train_profile.json"
-    run 20 train_kernels python3 bench/trace_summary.py "$logs/profile" --steps 5 \
-        --out "$out/train_kernels.json"
-    run 80 render_c32 python3 bench/bench_render.py --batch 1024 --res 120x160 240x320 --iters 5 \
-        --chunk 32 --out "$out/render_c32.json"
-    ;;
-  8)  # about 7 minutes: the capped scene against all contacts, the train step's and physics' profiles
+  7)  # about 7 minutes: the capped scene against all contacts, the train step's and physics' profiles
     run 120 physics_opts python3 bench/bench_physics.py --batches 4096 --steps 20 \
         --opt nocap:max_contact_points=-1 --out "$out/physics_opts.json"
     run 190 train_profile python3 bench/bench_train.py --setting sim --steps 5 --warmup 2 \
@@ -132,5 +101,5 @@ case "$part" in
     run 15 physics_kernels python3 bench/trace_summary.py "$logs/physics_profile" --steps 12 \
         --out "$out/physics_kernels.json"
     ;;
-  *) echo "part $part: expected 0 to 8" >&2; exit 2 ;;
+  *) echo "part $part: expected 0 to 7" >&2; exit 2 ;;
 esac

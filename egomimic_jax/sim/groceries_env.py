@@ -70,7 +70,7 @@ def grocery_bodies() -> list[ET.Element]:
 def keep_stacked_contacts(root: ET.Element) -> None:
   """Three packs stacked in a bag touch each other, the walls and the flap at once: keep more of
   the nearest box-box pairs than the rig's default 6, or resting contacts would be culled."""
-  scene.set_max_geom_pairs(root, 10)
+  scene.set_contact_limits(root, max_geom_pairs=10)
 
 
 def groceries_xml() -> str:

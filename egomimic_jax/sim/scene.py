@@ -55,17 +55,15 @@ def rig_xml(extra_bodies: list[ET.Element] = ()) -> str:
   return ET.tostring(root, encoding="unicode")
 
 
-def set_max_geom_pairs(root: ET.Element, n: int) -> ET.Element:
-  """Sets how many candidate pairs of each collision function MJX's broad phase keeps (the rig's
-  custom numeric `max_geom_pairs`) in an MJCF tree, in place; returns `root`."""
-  root.find("custom/numeric[@name='max_geom_pairs']").set("data", str(n))
-  return root
-
-
-def set_max_contact_points(root: ET.Element, n: int) -> ET.Element:
-  """Sets how many of the deepest contacts of each condim group MJX keeps after the narrow phase
-  (the rig's custom numeric `max_contact_points`, -1: all) in an MJCF tree, in place."""
-  root.find("custom/numeric[@name='max_contact_points']").set("data", str(n))
+def set_contact_limits(root: ET.Element, max_geom_pairs: int | None = None,
+                       max_contact_points: int | None = None) -> ET.Element:
+  """Sets the rig's MJX contact limits (its custom numerics) in an MJCF tree, in place:
+  `max_geom_pairs` candidate pairs of each collision function kept by the broad phase,
+  `max_contact_points` deepest contacts of each condim group kept after the narrow phase (-1:
+  all). None leaves a limit as it is. Returns `root`."""
+  for name, n in (("max_geom_pairs", max_geom_pairs), ("max_contact_points", max_contact_points)):
+    if n is not None:
+      root.find(f"custom/numeric[@name='{name}']").set("data", str(n))
   return root
 
 
@@ -77,8 +75,8 @@ def bowl_scene_contacts(root: ET.Element) -> ET.Element:
   for g in root.iter("geom"):
     if g.get("name", "").endswith("_pad"):
       g.set("condim", str(objects.BOWL_SCENE_CONDIM))
-  set_max_contact_points(root, objects.BOWL_SCENE_MAX_CONTACT_POINTS)
-  return set_max_geom_pairs(root, objects.BOWL_SCENE_MAX_GEOM_PAIRS)
+  return set_contact_limits(root, objects.BOWL_SCENE_MAX_GEOM_PAIRS,
+                            objects.BOWL_SCENE_MAX_CONTACT_POINTS)
 
 
 def bowl_xml(toy: int = 0, bowl: int = 0) -> str:
