@@ -4,6 +4,7 @@ the check behind the bowl scenes' `max_geom_pairs` (sim/objects.py, BOWL_SCENE_M
   python bench/contact_pairs.py --embodiment robot --n 24 --seed 0 --max_geom_pairs 6
   python bench/contact_pairs.py --embodiment hand --n 24 --seed 1 --max_geom_pairs 6
   python bench/contact_pairs.py --task groceries --n 10      # its teleoperator, the scene's pairs
+  python bench/contact_pairs.py --task groceries --embodiment hand --n 10   # the simulated person
 
 Runs N seeded episodes of the teleoperator (robot) or the simulated person (hand) with the broad
 phase keeping --max_geom_pairs candidate pairs per collision function, and counts at every control
@@ -29,7 +30,8 @@ import mujoco
 import numpy as np
 
 from egomimic_jax.sim import env as env_lib
-from egomimic_jax.sim import groceries_env, groceries_expert, human_env, human_expert, robot_expert
+from egomimic_jax.sim import (groceries_env, groceries_expert, human_env, human_expert,
+                              human_groceries_env, human_groceries_expert, robot_expert)
 
 import bench_physics  # bench/ is sys.path[0] when this script runs
 
@@ -57,10 +59,12 @@ def main():
   if a.max_geom_pairs is not None:
     opts["max_geom_pairs"] = a.max_geom_pairs
   if a.task == "groceries":
-    if a.embodiment != "robot":
-      raise SystemExit("--task groceries: the teleoperator only (--embodiment robot)")
-    env = bench_physics.with_options(groceries_env.make(), opts)
-    ex = groceries_expert.GroceriesExpert(env)
+    if a.embodiment == "robot":
+      env = bench_physics.with_options(groceries_env.make(), opts)
+      ex = groceries_expert.GroceriesExpert(env)
+    else:
+      env = bench_physics.with_options(human_groceries_env.make(), opts)
+      ex = human_groceries_expert.HumanGroceriesExpert(env)
 
     def start(rng):  # the bag at a random one of its 10 positions
       k_env, k_expert, k_pos = jax.random.split(rng, 3)

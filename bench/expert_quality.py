@@ -148,7 +148,7 @@ def run_groceries(n: int, seed: int = 0, steps: int | None = None, batch: int | 
     env = bench_physics.with_options(groceries_env.make(), opts)
     ex = groceries_expert.GroceriesExpert(env)
   else:
-    env = human_groceries_env.make()
+    env = bench_physics.with_options(human_groceries_env.make(), opts)
     ex = human_groceries_expert.HumanGroceriesExpert(env)
   steps = steps or env.cfg.episode_steps
   batch = batch or n
@@ -236,13 +236,12 @@ def main():
   ap.add_argument("--batch", type=int, default=None, help="episodes per compiled batch")
   ap.add_argument("--task", default="bowl", choices=["bowl", "laundry", "groceries"])
   ap.add_argument("--opt", default="", help="NAME:KEY=VALUE,... a physics variant as "
-                  "bench_physics.py --opt (bowl task, Groceries robot)")
+                  "bench_physics.py --opt (bowl task, Groceries)")
   ap.add_argument("--out", default="expert_quality.json")
   a = ap.parse_args()
   opts = bench_physics.parse_variant(a.opt)[1] if a.opt else None
-  if opts and not (a.task == "bowl" or a.task == "groceries" and a.embodiment == "robot"):
-    raise SystemExit("--opt: the bowl task's demonstrators and the Groceries teleoperator take "
-                     "physics variants")
+  if opts and a.task == "laundry":
+    raise SystemExit("--opt: the bowl task's and Groceries' demonstrators take physics variants")
   if a.task == "groceries":
     r = run_groceries(a.n, a.seed, a.steps, a.batch, partial_out=a.out, embodiment=a.embodiment,
                       opts=opts)
