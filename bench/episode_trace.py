@@ -63,7 +63,7 @@ def trace(opts: dict, keys, pos, chunk: int = 50, substeps: bool = False) -> dic
     model = variants.apply(env.model, s.fields)
     d = s.data.replace(ctrl=jnp.clip(env.action_to_ctrl(a), env.ctrl_lo, env.ctrl_hi))
     r = jax.lax.scan(lambda d, _: (mjx.step(model, d),) * 2, d, None, length=env.substeps)[1]
-    r = stats(r)
+    r = jax.vmap(stats)(r)
     k = jnp.argmax(r["qvel_max"])
     return dict(sub_qvel_max=r["qvel_max"][k], sub_qvel_dof=r["qvel_dof"][k],
                 sub_touching=jnp.max(r["touching"], 0), sub_min_dist=jnp.min(r["min_dist"]))

@@ -14,8 +14,9 @@
 #   bash bench/gpu_suite.sh OUT_DIR 3   train step, sim-default and paper settings (about 7 minutes)
 #   bash bench/gpu_suite.sh OUT_DIR 1   batched evaluation vs one env at a time (MuJoCo C + OpenGL:
 #                                       needs MUJOCO_GL=egl), then robot collection (about 9 minutes)
-#   bash bench/gpu_suite.sh OUT_DIR 2   physics of the Laundry and Groceries scenes, a sim-default
-#                                       co-training run (about 9 minutes)
+#   bash bench/gpu_suite.sh OUT_DIR 2   physics of the Laundry and Groceries scenes (Groceries at
+#                                       4096 also with every contact kept), a sim-default
+#                                       co-training run (about 10 minutes)
 #   bash bench/gpu_suite.sh OUT_DIR 4   the dataset loader on a fresh collection (needs
 #                                       tensorflow-datasets and OpenCV; about 8 minutes)
 #   bash bench/gpu_suite.sh OUT_DIR 5   the sim-default train step profiled (trace under LOG_DIR/profile),
@@ -69,7 +70,9 @@ case "$part" in
   2)  # the two bimanual scenes' physics, a sim-default co-training run
     run 200 physics_tasks python3 bench/bench_physics.py --scenes laundry,groceries --batches 1,1024,4096 \
         --steps 20 --out "$out/physics_tasks.json"
-    run 330 cotrain python3 -m experiments.cotrain --config=bowl.py --workdir=/tmp/bench_cotrain \
+    run 80 physics_groceries_nocap python3 bench/bench_physics.py --scenes groceries --batches 4096 \
+        --steps 20 --opt nocap:max_contact_points=-1 --out "$out/physics_groceries_nocap.json"
+    run 280 cotrain python3 -m experiments.cotrain --config=bowl.py --workdir=/tmp/bench_cotrain \
         --config.train.steps=3000 --config.train.checkpoint_every=1000
     cp /tmp/bench_cotrain/metrics.jsonl "$out/cotrain_metrics.jsonl" 2>/dev/null || true
     ;;

@@ -114,8 +114,9 @@ def _colliding_condims(m):
 def test_bowl_scenes_have_sliding_friction_contacts_only():
   """Robot and human bowl scenes: every contact at condim 3 (4 pyramidal rows each), the toy's
   free joint damped, 4 pairs per collision function, the deepest contacts kept; the Groceries rigs keep the pads' torsional
-  friction (condim 4) and their own broad phase."""
+  friction (condim 4), their own broad phase and their own cap per condim group."""
   from egomimic_jax.sim import groceries_env, human_groceries_env, human_scene, scene
+  from egomimic_jax.sim import grocery_objects as go
   for name, m in (("robot", scene.bowl_model(2, 1)), ("human", human_scene.human_model(2, 1))):
     assert m.numeric("max_geom_pairs").data[0] == objects.BOWL_SCENE_MAX_GEOM_PAIRS, name
     assert m.numeric("max_contact_points").data[0] == objects.BOWL_SCENE_MAX_CONTACT_POINTS, name
@@ -139,4 +140,7 @@ def test_bowl_scenes_have_sliding_friction_contacts_only():
     pads = {k: v for k, v in _colliding_condims(m).items() if k.endswith("_pad")}
     assert pads and set(pads.values()) == {4}, (name, pads)
     assert m.numeric("max_geom_pairs").data[0] == 10, name
-    assert m.numeric("max_contact_points").data[0] == -1, name
+    assert m.numeric("max_contact_points").data[0] == go.GROCERIES_MAX_CONTACT_POINTS, name
+    # Two condim groups, each capped: 32 of the 58 condim-3 slots and 32 of the 64 pads'.
+    dims = np.asarray(mjx.make_data(m).contact.dim)
+    assert {g: int(np.sum(dims == g)) for g in (3, 4)} == {3: 32, 4: 32}, name

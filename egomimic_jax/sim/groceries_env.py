@@ -69,8 +69,10 @@ def grocery_bodies() -> list[ET.Element]:
 
 def keep_stacked_contacts(root: ET.Element) -> None:
   """Three packs stacked in a bag touch each other, the walls and the flap at once: keep more of
-  the nearest box-box pairs than the rig's default 6, or resting contacts would be culled."""
-  scene.set_contact_limits(root, max_geom_pairs=10)
+  the nearest box-box pairs than the rig's default 6, or resting contacts would be culled; the
+  solver gets the `go.GROCERIES_MAX_CONTACT_POINTS` deepest contacts of each condim group."""
+  scene.set_contact_limits(root, max_geom_pairs=10,
+                           max_contact_points=go.GROCERIES_MAX_CONTACT_POINTS)
 
 
 def groceries_xml() -> str:

@@ -91,6 +91,12 @@ PACK_RGBA = ((0.95, 0.80, 0.15, 1), (0.85, 0.20, 0.20, 1), (0.20, 0.50, 0.85, 1)
 # Plastic film: slides more easily than the toys; table and finger pads keep their larger
 # coefficients in contact with it (MuJoCo uses the larger of the pair).
 PACK_FRICTION = "0.6 0.01 0.001"
+# The Groceries scenes have 122 contact slots after the broad phase: 58 at condim 3 and 64 at
+# condim 4 (the finger pads), which MJX's `max_contact_points` caps as two groups, keeping the
+# deepest of each. In demonstrator episodes (bench/contact_pairs.py, 10 each, every control step)
+# at most 26 and 16 touched at once (teleoperator), 20 and 14 (person). 32 per group run 1.37x
+# the physics of all 122 on the CPU (docs/PERFORMANCE.md, "Physics (laundry and groceries ...)").
+GROCERIES_MAX_CONTACT_POINTS = 32
 
 
 def _fmt(v) -> str:
