@@ -1,0 +1,111 @@
+"""Where a scripted teleoperator's control step goes: the expert's `act` against the physics.
+
+  python bench/bench_expert.py --tasks bowl,laundry,groceries --batch 20 --steps 20 --out expert.json
+
+For each task, B seeded episodes are reset and three compiled programs of `--steps` control steps
+(a scan, vmapped over the batch) are timed: the expert's `act` alone (the scene held still), the
+environment's `step` alone (a fixed action per environment), and both (a demonstration's
+rollout). Each row gives the first call (mostly compilation) and ms per episode-step, i.e. wall
+time / (batch x steps). The experts decide their next phase's waypoints (grasp candidates and
+their IK) inside `act` at every step and keep them only where the phase ends, since vmap runs
+both sides of a per-environment switch: this benchmark is what that costs.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import time
+
+import jax
+
+from egomimic_jax.sim import env as env_lib
+from egomimic_jax.sim import (groceries_env, groceries_expert, laundry_env, laundry_expert,
+                              robot_expert)
+
+
+def _task(name: str):
+  """(env, expert, init(rng) -> (env state, expert state)) of a task's teleoperator."""
+  if name == "bowl":
+    env = env_lib.make()
+    ex = robot_expert.BowlExpert(env)
+  elif name == "laundry":
+    env = laundry_env.make()
+    ex = laundry_expert.LaundryExpert(env)
+  elif name == "groceries":
+    env = groceries_env.make()
+    ex = groceries_expert.GroceriesExpert(env)
+  else:
+    raise SystemExit(f"--tasks: {name!r} is not bowl, laundry or groceries")
+
+  def init(rng):
+    k_env, k_expert = jax.random.split(rng)
+    s = env.reset(k_env)
+    return s, ex.init(s, k_expert)
+  return env, ex, init
+
+
+def _time(f, args, repeats: int) -> tuple[float, float]:
+  t = time.perf_counter()
+  jax.block_until_ready(f(*args))
+  first = time.perf_counter() - t
+  t = time.perf_counter()
+  for _ in range(repeats):
+    jax.block_until_ready(f(*args))
+  return first, (time.perf_counter() - t) / repeats
+
+
+def bench(name: str, batch: int, steps: int, repeats: int = 3) -> list[dict]:
+  env, ex, init = _task(name)
+
+  def both(c):
+    def body(c, _):
+      s, x = c
+      x, a = ex.act(x, s)[:2]
+      return (env.step(s, a), x), None
+    return jax.lax.scan(body, c, None, length=steps)[0]
+
+  def act_only(c):
+    def body(c, _):
+      s, x = c
+      x, a = ex.act(x, s)[:2]
+      return (s, x), a
+    return jax.lax.scan(body, c, None, length=steps)
+
+  def physics_only(s, a):
+    return jax.lax.scan(lambda s, _: (env.step(s, a), None), s, None, length=steps)[0]
+
+  c = jax.jit(jax.vmap(init))(jax.random.split(jax.random.key(0), batch))
+  f_act, f_phys, f_both = (jax.jit(jax.vmap(f)) for f in (act_only, physics_only, both))
+  rows = []
+  for part, f in (("act", f_act), ("physics", f_phys), ("both", f_both)):
+    # physics holds each environment's first action of the expert (act runs first)
+    args = (c[0], f_act(c)[1][:, 0]) if part == "physics" else (c,)
+    first, dt = _time(f, args, repeats)
+    rows.append(dict(task=name, part=part, batch=batch, steps=steps, first_call_s=first,
+                     ms_per_episode_step=1e3 * dt / (batch * steps)))
+    print(f"{name:10s} {part:8s} batch {batch:5d}  first call {first:6.1f} s  "
+          f"{rows[-1]['ms_per_episode_step']:8.3f} ms per episode-step", flush=True)
+  return rows
+
+
+def main():
+  ap = argparse.ArgumentParser()
+  ap.add_argument("--tasks", default="bowl,laundry,groceries")
+  ap.add_argument("--batch", type=int, default=20)
+  ap.add_argument("--steps", type=int, default=20)
+  ap.add_argument("--out", default="")
+  a = ap.parse_args()
+  meta = dict(device=str(jax.devices()[0].device_kind), host=platform.node(), jax=jax.__version__,
+              date=time.strftime("%Y-%m-%d"))
+  rows = []
+  for name in a.tasks.split(","):
+    rows += bench(name, a.batch, a.steps)
+    if a.out:
+      with open(a.out, "w") as fh:
+        json.dump(dict(meta=meta, rows=rows), fh, indent=1)
+
+
+if __name__ == "__main__":
+  main()
