@@ -60,11 +60,7 @@ def bench(name: str, batch: int, steps: int, repeats: int = 3) -> list[dict]:
   env, ex, init = _task(name)
 
   def both(c):
-    def body(c, _):
-      s, x = c
-      x, a = ex.act(x, s)[:2]
-      return (env.step(s, a), x), None
-    return jax.lax.scan(body, c, None, length=steps)[0]
+    return robot_expert.rollout(env, ex, c, steps)
 
   def act_only(c):
     def body(c, _):

@@ -163,11 +163,7 @@ def run_groceries(n: int, seed: int = 0, steps: int | None = None, batch: int | 
     return s, ex.init(s, k_expert)
 
   def advance(c):
-    def body(c, _):
-      s, x = c
-      x, a = ex.act(x, s)[:2]
-      return (env.step(s, a), x), None
-    return jax.lax.scan(body, c, None, length=chunk)[0]
+    return robot_expert.rollout(env, ex, c, chunk)
 
   def summary(c, pos, success_t):
     s, x = c

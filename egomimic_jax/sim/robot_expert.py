@@ -431,12 +431,16 @@ def episode(env, expert, rng, steps: int, layout=None):
   BowlExpert's. Returns the final (env state, expert state)."""
   k_env, k_expert = jax.random.split(rng)
   s = env.reset(k_env, layout)
-  x = expert.init(s, k_expert)
+  return rollout(env, expert, (s, expert.init(s, k_expert)), steps)
 
+
+def rollout(env, expert, carry, steps: int):
+  """`steps` control steps of an expert from carry = (env state, expert state), as one scan
+  (jit/vmap over the carry); an `act` may return more than (expert state, action), the rest is
+  dropped. Returns the final (env state, expert state)."""
   def body(c, _):
     s, x = c
-    x, a = expert.act(x, s)
+    x, a = expert.act(x, s)[:2]
     return (env.step(s, a), x), None
 
-  (s, x), _ = jax.lax.scan(body, (s, x), None, length=steps)
-  return s, x
+  return jax.lax.scan(body, carry, None, length=steps)[0]
