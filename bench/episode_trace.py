@@ -148,15 +148,30 @@ def main():
   w = slice(max(min(first) - 10, 0), min(first) + 2) if first else None
   report = dict(n=a.n, seed=a.seed, batch=a.batch, index=a.index, variants={})
   fig, ax = plt.subplots(3, 1, figsize=(10, 8), sharex=True)
-  for name, r in runs.items():
+  for c, (name, r) in enumerate(runs.items()):
     v = report["variants"][name] = r["summary"]
     if w is not None:
       v["window"] = _window(r, j, w)
+    color = f"C{c}"
     t = np.arange(r["qvel_max"].shape[1]) / r["control_hz"]
-    ax[0].semilogy(t, r["qvel_max"][j], label=name, lw=0.8)
+    # After a blow-up the guard holds the state and the series stop meaning anything.
+    live = np.arange(len(t)) <= v["blowup_step"] if v["blowup_step"] >= 0 else np.ones(len(t), bool)
+    r = {k: np.where(live.reshape((1, -1) + (1,) * (r[k].ndim - 2)), r[k], np.nan)
+         if isinstance(r[k], np.ndarray) and r[k].ndim >= 2 and r[k].dtype.kind == "f" else r[k]
+         for k in r}
+    ax[0].semilogy(t, r["qvel_max"][j], color=color, label=name, lw=0.8)
+    if "sub_qvel_max" in r:
+      ax[0].semilogy(t, r["sub_qvel_max"][j], color=color, ls=":", lw=0.8,
+                     label=f"{name}, fastest substep")
     for k, g in enumerate(r["groups"]):
-      ax[1].plot(t, r["touching"][j, :, k], lw=0.8, label=f"{name} condim {g}")
-    ax[2].plot(t, r["min_dist"][j] * 1e3, label=name, lw=0.8)
+      ax[1].plot(t, r["touching"][j, :, k], color=color, ls=("-", "--", ":")[k % 3], lw=0.8,
+                 label=f"{name} condim {g}")
+    ax[2].plot(t, r["min_dist"][j] * 1e3, color=color, label=name, lw=0.8)
+    if v["blowup_step"] >= 0:  # the guard freezes the state from here on
+      for x in ax:
+        x.axvline(v["blowup_step"] / r["control_hz"], color=color, lw=0.6, alpha=0.6)
+      ax[0].annotate(f"{name}: blow-up guard", (v["blowup_step"] / r["control_hz"], 1e2),
+                     color=color, fontsize=7, xytext=(4, 0), textcoords="offset points")
   ax[0].set_ylabel("fastest dof |qvel|")
   ax[1].set_ylabel("touching contacts")
   ax[2].set_ylabel("deepest contact (mm)")
