@@ -153,20 +153,17 @@ def main():
     if w is not None:
       v["window"] = _window(r, j, w)
     color = f"C{c}"
-    t = np.arange(r["qvel_max"].shape[1]) / r["control_hz"]
-    # After a blow-up the guard holds the state and the series stop meaning anything.
-    live = np.arange(len(t)) <= v["blowup_step"] if v["blowup_step"] >= 0 else np.ones(len(t), bool)
-    r = {k: np.where(live.reshape((1, -1) + (1,) * (r[k].ndim - 2)), r[k], np.nan)
-         if isinstance(r[k], np.ndarray) and r[k].ndim >= 2 and r[k].dtype.kind == "f" else r[k]
-         for k in r}
-    ax[0].semilogy(t, r["qvel_max"][j], color=color, label=name, lw=0.8)
+    # Plotted up to the blow-up: after it the guard holds the state and the series mean nothing.
+    n = v["blowup_step"] + 1 if v["blowup_step"] >= 0 else r["qvel_max"].shape[1]
+    t = np.arange(n) / r["control_hz"]
+    ax[0].semilogy(t, r["qvel_max"][j, :n], color=color, label=name, lw=0.8)
     if "sub_qvel_max" in r:
-      ax[0].semilogy(t, r["sub_qvel_max"][j], color=color, ls=":", lw=0.8,
+      ax[0].semilogy(t, r["sub_qvel_max"][j, :n], color=color, ls=":", lw=0.8,
                      label=f"{name}, fastest substep")
     for k, g in enumerate(r["groups"]):
-      ax[1].plot(t, r["touching"][j, :, k], color=color, ls=("-", "--", ":")[k % 3], lw=0.8,
+      ax[1].plot(t, r["touching"][j, :n, k], color=color, ls=("-", "--", ":")[k % 3], lw=0.8,
                  label=f"{name} condim {g}")
-    ax[2].plot(t, r["min_dist"][j] * 1e3, color=color, label=name, lw=0.8)
+    ax[2].plot(t, r["min_dist"][j, :n] * 1e3, color=color, label=name, lw=0.8)
     if v["blowup_step"] >= 0:  # the guard freezes the state from here on
       for x in ax:
         x.axvline(v["blowup_step"] / r["control_hz"], color=color, lw=0.6, alpha=0.6)
