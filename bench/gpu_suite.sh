@@ -31,6 +31,8 @@
 #                                       sim-default train step and the physics step profiled (about
 #                                       7 minutes, for a device budget near its end; the H200
 #                                       figures of 2026-12-15 came from an earlier short part)
+#   bash bench/gpu_suite.sh OUT_DIR 8   the experts' act against the physics at batch 4096 over
+#                                       500 control steps, bowl, Laundry, Groceries (about 8 minutes)
 set -uo pipefail
 out="${1:-bench_out}"
 part="${2:-1}"
@@ -104,5 +106,13 @@ case "$part" in
     run 15 physics_kernels python3 bench/trace_summary.py "$logs/physics_profile" --steps 12 \
         --out "$out/physics_kernels.json"
     ;;
-  *) echo "part $part: expected 0 to 7" >&2; exit 2 ;;
+  8)  # the experts' share of a demonstration at GPU batch sizes (about 8 minutes)
+    run 200 expert_bowl python3 bench/bench_expert.py --tasks bowl --batch 4096 --steps 500 \
+        --repeats 1 --out "$out/expert_bowl.json"
+    run 160 expert_laundry python3 bench/bench_expert.py --tasks laundry --batch 4096 --steps 500 \
+        --repeats 1 --parts act,both --out "$out/expert_laundry.json"
+    run 160 expert_groceries python3 bench/bench_expert.py --tasks groceries --batch 4096 \
+        --steps 500 --repeats 1 --parts act,both --out "$out/expert_groceries.json"
+    ;;
+  *) echo "part $part: expected 0 to 8" >&2; exit 2 ;;
 esac

@@ -40,7 +40,7 @@ from egomimic_jax.robots import ik as ik_lib
 from egomimic_jax.robots import viperx
 from egomimic_jax.sim import grocery_objects as go
 from egomimic_jax.sim import groceries_env as genv
-from egomimic_jax.sim import groceries_task, robot_expert, scene
+from egomimic_jax.sim import batch_switch, groceries_task, robot_expert, scene
 from egomimic_jax.sim.robot_expert import CLOSED, OPEN, _horizontal, _min_jerk, _slerp_R
 
 HOLD_S = 1e3  # duration of a phase that lasts until the episode ends, s
@@ -366,9 +366,9 @@ class GroceriesExpert:
     slipped = slipped | ((left.phase == LEFT["flap_hold"]) & (flap < cfg.regrasp_angle))
     done_l = done_l | ((left.phase == LEFT["flap_hold"]) & slipped)
     nxt_l = jnp.where(slipped, LEFT["handle_above"], jnp.minimum(left.phase + 1, len(LEFT_PHASES) - 1))
-    x_l = self._next(x, es1, "left", nxt_l)
-    x_l = x_l.replace(regrasps=x.regrasps + slipped.astype(jnp.int32))
-    x = jax.tree.map(lambda a, b: jnp.where(done_l, a, b), x_l, x)
+    # Each arm's next waypoints and IK run only on the steps where some environment's phase ends.
+    x = batch_switch.when(done_l, lambda a: self._next(a[0], a[1], "left", a[2]).replace(
+        regrasps=a[0].regrasps + a[3].astype(jnp.int32)), (x, es1, nxt_l, slipped), x)
 
     # Right: the next phase; a pack that did not come up is approached again; the pack is lowered
     # only into an open bag; after a drop, the next pack, or rest when all are in.
@@ -395,9 +395,8 @@ class GroceriesExpert:
     all_in = jnp.all(self._packs_done(es))
     nxt_r = jnp.where(after_drop, jnp.where(all_in, RIGHT["rest"], RIGHT["pack_above"]), nxt_r)
     nxt_r = jnp.where(right.phase == RIGHT["rest"], RIGHT["rest"], nxt_r)
-    x_r = self._next(x, es1, "right", nxt_r)
-    x_r = x_r.replace(repicks=x.repicks + missed.astype(jnp.int32))
-    x = jax.tree.map(lambda a, b: jnp.where(done_r, a, b), x_r, x)
+    x = batch_switch.when(done_r, lambda a: self._next(a[0], a[1], "right", a[2]).replace(
+        repicks=a[0].repicks + a[3].astype(jnp.int32)), (x, es1, nxt_r, missed), x)
     return x, action
 
 

@@ -35,7 +35,7 @@ from flax import struct
 from egomimic_jax import geometry
 from egomimic_jax.robots import ik as ik_lib
 from egomimic_jax.robots import viperx
-from egomimic_jax.sim import garment, laundry_env, robot_expert, scene
+from egomimic_jax.sim import batch_switch, garment, laundry_env, robot_expert, scene
 
 OPEN, CLOSED, RELEASE = 0.057, 0.021, 0.042
 SUBPHASES = (("above", 1.2, OPEN), ("descend", 0.6, OPEN), ("close", 0.4, CLOSED),
@@ -201,11 +201,13 @@ class LaundryExpert:
     active = jnp.asarray(STAGE_ARMS)[stage] & (phase < DONE)
     flaps = jnp.asarray(STAGE_FLAP)[stage]
     T_base = self._T_base(es)
-    plans = jax.vmap(self._grasp_plan, in_axes=(None, 0, 0, 0, 0))(
-        es, jnp.maximum(flaps, 0), x.q_cmd, T_base, jax.random.split(k_plan, 2))
+    is_above = sub == SUB["above"]
+    # The grasp plan (most of the expert's cost) is only needed when a stage starts.
+    plans = batch_switch.when(
+        is_above, lambda a: jax.vmap(self._grasp_plan, in_axes=(None, 0, 0, 0, 0))(*a),
+        (es, jnp.maximum(flaps, 0), x.q_cmd, T_base, jax.random.split(k_plan, 2)))
     tcp = viperx.fk(x.q_cmd, T_base)
 
-    is_above = sub == SUB["above"]
     is_fold = sub == SUB["fold"]
     # The grasp plan is made at "above" and kept until the retreat.
     R = jnp.where(is_above, plans["R"], x.R)
@@ -246,6 +248,8 @@ class LaundryExpert:
     return x.replace(phase=phase, t0=es.t, dur=dur, p0=tcp.tcp_pos, p1=p1, R0=tcp.tcp_rot, R=R,
                      q_start=x.q_cmd, q_goal=q_goal, g0=g0, arc_c=arc_c, arc_axis=arc_axis,
                      arc_end=arc_end, arc_k=arc_k, arc_turn=arc_turn, tries=tries, rng=rng, ik_fail=x.ik_fail + n_fail)
+
+  _advance = robot_expert.BowlExpert._advance  # (x, es, next phase) -> state at its start
 
   # ---- public API --------------------------------------------------------------------------------
   def init(self, es, rng) -> LaundryExpertState:
@@ -295,8 +299,8 @@ class LaundryExpert:
     # A stage that has not scored by the end of its retreat starts over.
     failed = (sub == SUB["retreat"]) & (es.task.points <= stage) & (x.tries[stage] <= cfg.retries)
     nxt = jnp.where(failed & (x.phase < DONE), stage * NUM_SUB, jnp.minimum(nxt, DONE))
-    x_next = self._next_phase(x.replace(t0=es.t + 1), es.replace(t=es.t + 1), nxt)
-    x = jax.tree.map(lambda u, v: jnp.where(done, u, v), x_next, x)
+    # The next phase's plan and IK run only on the steps where some environment's phase ends.
+    x = batch_switch.when(done, self._advance, (x, es, nxt), x)
     return x, action
 
 

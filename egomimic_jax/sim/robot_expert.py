@@ -29,7 +29,7 @@ from flax import struct
 from egomimic_jax import geometry
 from egomimic_jax.robots import ik as ik_lib
 from egomimic_jax.robots import viperx
-from egomimic_jax.sim import bowl_task
+from egomimic_jax.sim import batch_switch, bowl_task
 from egomimic_jax.sim import env as env_lib
 from egomimic_jax.sim import objects
 
@@ -378,6 +378,11 @@ class BowlExpert:
         anchor_q=jnp.where(is_pour, x.q_cmd, x.anchor_q),
         rng=rng, ik_fail=x.ik_fail + (~ok).astype(jnp.int32))
 
+  def _advance(self, args):
+    """(expert state, env state, next phase) at step es.t -> the state at that phase's start."""
+    x, es, nxt = args
+    return self._next_phase(x.replace(t0=es.t + 1), es.replace(t=es.t + 1), nxt)
+
   def act(self, x: ExpertState, es: env_lib.EnvState):
     """One control step: returns (new expert state, (14,) action)."""
     cfg = self.cfg
@@ -420,8 +425,8 @@ class BowlExpert:
     wrapped = nxt >= len(PHASES)
     nxt = jnp.where(wrapped, 0, nxt)
     x = x.replace(cycles=x.cycles + (done & wrapped).astype(jnp.int32))
-    x_next = self._next_phase(x.replace(t0=es.t + 1), es.replace(t=es.t + 1), nxt)
-    x = jax.tree.map(lambda a_, b_: jnp.where(done, a_, b_), x_next, x)
+    # The next phase's waypoint and IK run only on the steps where some environment's phase ends.
+    x = batch_switch.when(done, self._advance, (x, es, nxt), x)
     return x, action
 
 

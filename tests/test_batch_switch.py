@@ -1,0 +1,92 @@
+"""batch_switch.when: the values of a per-element select, with fn skipped when no element needs it."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from egomimic_jax.sim import batch_switch
+
+
+def _counted(calls):
+  def fn(v):
+    jax.debug.callback(lambda: calls.append(1))
+    return dict(a=v * 2.0 + 1.0, b=jnp.stack([v, -v]).astype(jnp.int32))
+  return fn
+
+
+def _select(pred, v, default):
+  out = dict(a=v * 2.0 + 1.0, b=jnp.stack([v, -v]).astype(jnp.int32))
+  return jax.tree.map(lambda u, w: jnp.where(pred, u, w), out, default)
+
+
+def test_unbatched_is_a_cond():
+  calls = []
+  fn = _counted(calls)
+  default = dict(a=jnp.float32(-5.0), b=jnp.array([7, 7], jnp.int32))
+  f = jax.jit(lambda p, v: batch_switch.when(p, fn, v, default))
+  out = jax.block_until_ready(f(jnp.bool_(False), jnp.float32(3.0)))
+  assert float(out["a"]) == -5.0 and out["b"].tolist() == [7, 7] and not calls
+  out = jax.block_until_ready(f(jnp.bool_(True), jnp.float32(3.0)))
+  assert float(out["a"]) == 7.0 and out["b"].tolist() == [3, -3] and calls
+
+
+def test_vmapped_matches_the_select_and_skips_when_no_element_needs_it():
+  calls = []
+  fn = _counted(calls)
+  v = jnp.arange(6, dtype=jnp.float32)
+  default = dict(a=-jnp.ones(6), b=jnp.full((6, 2), 9, jnp.int32))
+  f = jax.jit(jax.vmap(lambda p, v, d: batch_switch.when(p, fn, v, d)))
+  ref = jax.vmap(_select)
+  pred = jnp.array([False, True, False, False, True, False])
+  out = jax.block_until_ready(f(pred, v, default))
+  jax.tree.map(np.testing.assert_array_equal, out, ref(pred, v, default))
+  assert calls  # some element needed fn: it ran for the batch
+  calls.clear()
+  none = jnp.zeros(6, bool)
+  out = jax.block_until_ready(f(none, v, default))
+  jax.tree.map(np.testing.assert_array_equal, out, default)
+  assert not calls  # no element needed fn: it did not run
+
+
+def test_default_none_is_zeros():
+  out = jax.jit(lambda p: batch_switch.when(p, lambda v: (v * jnp.ones(3), jnp.int32(4)), 2.0))(False)
+  np.testing.assert_array_equal(out[0], np.zeros(3))
+  assert int(out[1]) == 0 and out[1].dtype == jnp.int32
+
+
+def test_nested_vmap_and_unbatched_operands():
+  calls = []
+  fn = _counted(calls)
+  v = jnp.arange(6, dtype=jnp.float32).reshape(2, 3)
+  default = dict(a=jnp.float32(-1.0), b=jnp.array([9, 9], jnp.int32))  # the same for every element
+  f = jax.jit(jax.vmap(jax.vmap(lambda p, v: batch_switch.when(p, fn, v, default))))
+  pred = jnp.array([[False, False, False], [False, True, False]])
+  out = jax.block_until_ready(f(pred, v))
+  ref = jax.vmap(jax.vmap(lambda p, v: _select(p, v, default)))(pred, v)
+  jax.tree.map(np.testing.assert_array_equal, out, ref)
+  assert calls
+  calls.clear()
+  jax.block_until_ready(f(jnp.zeros((2, 3), bool), v))
+  assert not calls
+
+
+def test_the_skipped_work_is_not_hoisted_out():
+  """A heavy fn that does not depend on the predicate: with no element needing it, the call
+  costs far less than with one."""
+  import time
+
+  def heavy(m):
+    return jax.lax.fori_loop(0, 200, lambda i, a: jnp.tanh(a @ m), m)
+
+  m = jnp.broadcast_to(jnp.eye(64) * 0.5, (4, 64, 64))
+  f = jax.jit(jax.vmap(lambda p, m: batch_switch.when(p, heavy, m, m)))
+
+  def wall(pred):
+    jax.block_until_ready(f(pred, m))
+    t = time.perf_counter()
+    for _ in range(5):
+      jax.block_until_ready(f(pred, m))
+    return time.perf_counter() - t
+
+  some = jnp.array([False, True, False, False])
+  assert wall(jnp.zeros(4, bool)) < 0.2 * wall(some)
