@@ -22,24 +22,16 @@ import time
 
 import jax
 
-from egomimic_jax.sim import env as env_lib
-from egomimic_jax.sim import (groceries_env, groceries_expert, laundry_env, laundry_expert,
-                              robot_expert)
+from egomimic_jax.sim import robot_expert
+
+import demonstrators  # bench/ is sys.path[0] when this script runs
 
 
 def _task(name: str):
   """(env, expert, init(rng) -> (env state, expert state)) of a task's teleoperator."""
-  if name == "bowl":
-    env = env_lib.make()
-    ex = robot_expert.BowlExpert(env)
-  elif name == "laundry":
-    env = laundry_env.make()
-    ex = laundry_expert.LaundryExpert(env)
-  elif name == "groceries":
-    env = groceries_env.make()
-    ex = groceries_expert.GroceriesExpert(env)
-  else:
-    raise SystemExit(f"--tasks: {name!r} is not bowl, laundry or groceries")
+  if name not in demonstrators.TASKS:
+    raise SystemExit(f"--tasks: {name!r} is not one of {', '.join(demonstrators.TASKS)}")
+  env, ex = demonstrators.make(name, "robot")
 
   def init(rng):
     k_env, k_expert = jax.random.split(rng)

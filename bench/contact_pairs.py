@@ -29,11 +29,9 @@ import jax.numpy as jnp
 import mujoco
 import numpy as np
 
-from egomimic_jax.sim import env as env_lib
-from egomimic_jax.sim import (groceries_env, groceries_expert, human_env, human_expert,
-                              human_groceries_env, human_groceries_expert, robot_expert)
+from egomimic_jax.sim import groceries_env
 
-import bench_physics  # bench/ is sys.path[0] when this script runs
+import demonstrators  # bench/ is sys.path[0] when this script runs
 
 
 NEAR_M = 0.002  # a contact this close may touch within the next few substeps
@@ -58,29 +56,18 @@ def main():
   opts = {"max_contact_points": a.max_contact_points}
   if a.max_geom_pairs is not None:
     opts["max_geom_pairs"] = a.max_geom_pairs
+  env, ex = demonstrators.make(a.task, a.embodiment, opts)
   if a.task == "groceries":
-    if a.embodiment == "robot":
-      env = bench_physics.with_options(groceries_env.make(), opts)
-      ex = groceries_expert.GroceriesExpert(env)
-    else:
-      env = bench_physics.with_options(human_groceries_env.make(), opts)
-      ex = human_groceries_expert.HumanGroceriesExpert(env)
-
     def start(rng):  # the bag at a random one of its 10 positions
       k_env, k_expert, k_pos = jax.random.split(rng, 3)
       s = env.reset(k_env, jax.random.randint(k_pos, (), 0, len(groceries_env.BAG_POSITIONS)))
       return s, ex.init(s, k_expert)
   elif a.embodiment == "robot":
-    env = bench_physics.with_options(env_lib.make(), opts)
-    ex = robot_expert.BowlExpert(env)
-
     def start(rng):
       k_env, k_expert = jax.random.split(rng)
       s = env.reset(k_env)
       return s, ex.init(s, k_expert)
   else:
-    env = bench_physics.with_options(human_env.make(), opts)
-    ex = human_expert.HumanExpert(env)
     start = ex.start
   m = env.mj_model
   # Each contact slot belongs to one collision function for good (its geoms may change with the

@@ -31,15 +31,15 @@ import numpy as np  # noqa: E402
 
 from mujoco import mjx  # noqa: E402
 
-from egomimic_jax.sim import groceries_env, groceries_expert, variants  # noqa: E402
+from egomimic_jax.sim import groceries_env, variants  # noqa: E402
 
 import bench_physics  # noqa: E402  (bench/ is sys.path[0] when this script runs)
+import demonstrators  # noqa: E402
 
 
 def trace(opts: dict, keys, pos, chunk: int = 50, substeps: bool = False) -> dict:
   """The per-step series of a batch of Groceries episodes: arrays of shape (B, T)."""
-  env = bench_physics.with_options(groceries_env.make(), opts)
-  ex = groceries_expert.GroceriesExpert(env)
+  env, ex = demonstrators.make("groceries", "robot", opts)
   steps = env.cfg.episode_steps
 
   def init(rng, p):

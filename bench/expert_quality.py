@@ -35,25 +35,18 @@ import jax.numpy as jnp
 import numpy as np
 
 from egomimic_jax.eval import intervals
-from egomimic_jax.sim import env as env_lib
-from egomimic_jax.sim import (groceries_env, groceries_expert, human_env, human_expert,
-                              human_groceries_env, human_groceries_expert, human_laundry_env,
-                              human_laundry_expert, laundry_env, laundry_expert, robot_expert)
+from egomimic_jax.sim import (groceries_env, human_expert, human_laundry_expert, laundry_expert,
+                              robot_expert)
 
 import bench_physics  # bench/ is sys.path[0] when this script runs
+import demonstrators
 
 
 def run(n: int, seed: int = 0, steps: int | None = None, batch: int | None = None,
         embodiment: str = "robot", opts: dict | None = None) -> dict:
-  if embodiment == "robot":
-    # opts: a physics speed probe (bench_physics.py --opt): does the demonstrator still work?
-    env = bench_physics.with_options(env_lib.make(), opts)
-    ex, episode = robot_expert.BowlExpert(env), robot_expert.episode
-  elif embodiment == "hand":
-    env = bench_physics.with_options(human_env.make(), opts)
-    ex, episode = human_expert.HumanExpert(env), human_expert.episode
-  else:
-    raise ValueError(f"embodiment {embodiment!r}: expected 'robot' or 'hand'")
+  # opts: a physics speed probe (bench_physics.py --opt): does the demonstrator still work?
+  env, ex = demonstrators.make("bowl", embodiment, opts)
+  episode = robot_expert.episode if embodiment == "robot" else human_expert.episode
   steps = steps or env.cfg.episode_steps
   batch = batch or n
 
@@ -84,12 +77,8 @@ def run_laundry(n: int, seed: int = 0, steps: int | None = None, batch: int | No
                 out: str | None = None, embodiment: str = "robot") -> dict:
   """Laundry quality of the teleoperator (embodiment "robot") or the simulated human ("hand")
   over seeds 0..n-1 of `seed` (writes `out` after each batch)."""
-  if embodiment == "robot":
-    env = laundry_env.make()
-    ex, episode = laundry_expert.LaundryExpert(env), laundry_expert.episode
-  else:
-    env = human_laundry_env.make()
-    ex, episode = human_laundry_expert.HumanLaundryExpert(env), human_laundry_expert.episode
+  env, ex = demonstrators.make("laundry", embodiment)
+  episode = laundry_expert.episode if embodiment == "robot" else human_laundry_expert.episode
   steps = steps or env.cfg.episode_steps
   batch = batch or n
 
@@ -144,12 +133,7 @@ def run_groceries(n: int, seed: int = 0, steps: int | None = None, batch: int | 
   Each batch is stepped in compiled chunks of `chunk` control steps (the host loops over chunks),
   which keeps the compiled program small; the time of success (all packs in) is known to the
   chunk. With `partial_out` the summary of the batches done so far is written after each batch."""
-  if embodiment == "robot":
-    env = bench_physics.with_options(groceries_env.make(), opts)
-    ex = groceries_expert.GroceriesExpert(env)
-  else:
-    env = bench_physics.with_options(human_groceries_env.make(), opts)
-    ex = human_groceries_expert.HumanGroceriesExpert(env)
+  env, ex = demonstrators.make("groceries", embodiment, opts)
   steps = steps or env.cfg.episode_steps
   batch = batch or n
   if steps % chunk:

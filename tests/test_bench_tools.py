@@ -102,3 +102,14 @@ def test_physics_variants_parse_and_reach_the_mjx_model():
     bench_physics.with_options(env, {"condim@toy": 3})
   with pytest.raises(SystemExit, match="no free joint's name contains 'bowl'"):
     bench_physics.with_options(env, {"angdamp@bowl": 1.0})
+
+
+def test_demonstrators_cover_every_task_and_embodiment_and_apply_the_variant(monkeypatch):
+  monkeypatch.syspath_prepend(str(_BENCH))  # demonstrators imports bench_physics
+  demonstrators = _load("demonstrators")
+  assert set(demonstrators._MAKERS) == {(t, e) for t in demonstrators.TASKS
+                                        for e in demonstrators.EMBODIMENTS}
+  with pytest.raises(ValueError, match="'towels'.*expected a task of"):
+    demonstrators.make("towels")
+  env, ex = demonstrators.make("bowl", "robot", {"iterations": 3})
+  assert int(env.model.opt.iterations) == 3 and ex.env is env
