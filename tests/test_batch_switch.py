@@ -90,3 +90,64 @@ def test_the_skipped_work_is_not_hoisted_out():
 
   some = jnp.array([False, True, False, False])
   assert wall(jnp.zeros(4, bool)) < 0.2 * wall(some)
+
+
+def test_elements_needing_fn_are_packed_in_passes_of_a_fraction_of_the_batch():
+  """20 elements: passes of ceil(20 / PACK_DIVISOR); any number of them needing fn, in any places,
+  gets the select's values (the passes gather them and scatter the results back)."""
+  f = jax.jit(jax.vmap(lambda p, v, d: batch_switch.when(p, _counted([]), v, d)))
+  v = jnp.arange(20, dtype=jnp.float32) - 7.0
+  default = dict(a=jnp.full(20, -3.0), b=jnp.full((20, 2), 5, jnp.int32))
+  rng = np.random.default_rng(0)
+  for pred in (np.ones(20, bool), np.eye(20, dtype=bool)[19], rng.random(20) < 0.45,
+               rng.random(20) < 0.1):
+    pred = jnp.asarray(pred)
+    out = f(pred, v, default)
+    jax.tree.map(np.testing.assert_array_equal, out, jax.vmap(_select)(pred, v, default))
+
+
+def test_key_arrays_pass_through():
+  keys = jax.random.split(jax.random.key(0), 5)
+  pred = jnp.array([True, False, False, True, False])
+  out = jax.jit(jax.vmap(lambda p, k: batch_switch.when(p, lambda k: jax.random.split(k)[0], k, k)))(
+      pred, keys)
+  want = jnp.where(pred, jax.random.key_data(jax.vmap(lambda k: jax.random.split(k)[0])(keys)).T,
+                   jax.random.key_data(keys).T).T
+  np.testing.assert_array_equal(jax.random.key_data(out), want)
+
+
+_SHARDED = """
+import re, jax, jax.numpy as jnp
+from jax.sharding import AxisType, NamedSharding, PartitionSpec as P
+from egomimic_jax.sim import batch_switch
+from egomimic_jax.train import sharding
+fn = lambda v: dict(a=jnp.tanh(v["x"] @ v["m"]), b=v["x"].sum())
+for mesh in (sharding.make_mesh(), jax.make_mesh((8,), ("data",), axis_types=(AxisType.Explicit,))):
+  sh = NamedSharding(mesh, P("data"))
+  ops = dict(x=jnp.linspace(0, 1, 128 * 16).reshape(128, 16), m=jnp.ones((128, 16, 16)) / 16)
+  pred = jnp.arange(128) % 7 == 0
+  ops, pred = jax.device_put((ops, pred), sh)
+  default = jax.tree.map(jnp.zeros_like, jax.vmap(fn)(ops))
+  f = jax.jit(jax.vmap(lambda p, o, d: batch_switch.when(p, fn, o, d)), out_shardings=sh)
+  hlo = f.lower(pred, ops, default).compile().as_text()
+  out = f(pred, ops, default)
+  ref = jax.vmap(lambda p, o, d: jax.tree.map(lambda a, b: jnp.where(p, a, b), fn(o), d))(
+      pred, ops, default)
+  assert all(bool(jnp.array_equal(a, b)) for a, b in zip(jax.tree.leaves(out), jax.tree.leaves(ref)))
+  print("gathers", len(re.findall(r"\\ball-gather(-start)?\\(", hlo))
+        + len(re.findall(r"\\ball-to-all\\(", hlo)))
+"""
+
+
+def test_a_batch_sharded_over_devices_is_packed_on_each_device():
+  """8 fake CPU devices, the batch on them: the values are the select's and the packing moves no
+  environment between devices (no all-gather or all-to-all in the compiled program)."""
+  import os
+  import subprocess
+  import sys
+
+  flags = os.environ.get("XLA_FLAGS", "") + " --xla_force_host_platform_device_count=8"
+  r = subprocess.run([sys.executable, "-c", _SHARDED], capture_output=True, text=True, timeout=300,
+                     env=dict(os.environ, JAX_PLATFORMS="cpu", XLA_FLAGS=flags))
+  assert r.returncode == 0, r.stderr[-3000:]
+  assert r.stdout.split() == ["gathers", "0", "gathers", "0"], r.stdout

@@ -6,25 +6,36 @@ says that, but vmap turns a cond with a batched predicate into a select of both 
 environment then pays for the plan at every step (Laundry's next-phase planning was 95% of the
 expert's control step on a CPU).
 
-`when` carries its own vmap rule: batched, it is a cond on "some element's predicate holds"
-whose true branch runs the vmapped `fn` and keeps each element's `default` where its own
-predicate is false. So `fn` runs once for the whole batch on the steps where some element needs
-it and not at all on the others, with the select's values. Nested vmaps (evaluation's
-environments x policies) reduce the predicate over each axis in turn. The gain is largest for
-small batches (a few environments on a CPU, where most control steps end no phase); at
-thousands of environments some element needs the plan at nearly every step. With the batch
-sharded over devices, the predicate is reduced across them once per call.
+`when` carries its own vmap rule. Batched, it gathers the elements whose predicate holds, in
+passes of ceil(B / PACK_DIVISOR) of them (a `lax.while_loop` over passes, as many as needed, none
+when no element needs fn), runs the vmapped `fn` on each pass and scatters the results back;
+every other element keeps its `default`. The values are the select's. A control step then costs
+a plan for about one pass of environments: at batch 10 on a CPU, 2 environments' plans on the
+steps where some phase ends and none on the others; at batch 4096, 512 environments' plans,
+enough for the few dozen whose phase ends on a typical step. The batch is cut into
+gcd(B, PACK_GROUPS) groups of consecutive elements, each packed on its own, so that a batch
+sharded over up to PACK_GROUPS devices packs on each device without moving environments
+between them. Nested vmaps (evaluation's
+environments x policies) batch the inner rule's loop, which then runs the most passes any outer
+element needs. With the batch sharded over devices, the count of elements needing `fn` is
+reduced across them once per call.
 
-(A `lax.while_loop` of at most one trip batches the same way, but XLA hoists a body that does
-not depend on the loop's carry out of the loop, so it would run at every step after all.)
+(A `lax.while_loop` of at most one trip around a plain `fn()` batches lazily too, but XLA hoists a
+loop body that does not depend on the loop's carry out of the loop, so it would run at every
+step after all: here each pass gathers by the pass index, and the loop sits in a cond.)
 """
 
 from __future__ import annotations
 
+import math
 from typing import Any, Callable
 
 import jax
 import jax.numpy as jnp
+
+
+PACK_GROUPS = 64  # a batched `when` packs each of gcd(B, PACK_GROUPS) groups of the batch on its own
+PACK_DIVISOR = 8  # and runs fn on ceil(group size / PACK_DIVISOR) elements of every group per pass
 
 
 def _zeros_like_out(fn, operands):
@@ -49,14 +60,38 @@ def when(pred: jax.Array, fn: Callable[[Any], Any], operands: Any, default: Any 
 
     pred, operands, default = (jax.tree.map(full, v, b) for v, b in
                                zip((pred, operands, default), in_batched))
+    # Groups of consecutive elements, each packed on its own: with the batch sharded over D
+    # devices (D dividing both B and PACK_GROUPS), every group lies on one device, so the
+    # gathers stay local (and a mesh of explicit axis types accepts them).
+    g = math.gcd(axis_size, PACK_GROUPS)
+    m = axis_size // g
+    k = max(1, -(-m // PACK_DIVISOR))  # elements per group and pass
+    n_pass = -(-m // k)
+    grouped = lambda v: v.reshape((g, m) + v.shape[1:])
+    pred, operands, default = jax.tree.map(grouped, (pred, operands, default))
+    take = jax.vmap(lambda v, i: v[jnp.minimum(i, m - 1)])
+    put = jax.vmap(lambda o, i, r: o.at[i].set(r, mode="drop"))
 
-    def some(args):
-      p, ops, dflt = args
-      out = jax.vmap(fn)(ops)
-      return jax.tree.map(lambda o, d: jnp.where(p.reshape((-1,) + (1,) * (o.ndim - 1)), o, d),
-                          out, dflt)
+    def passes(args):
+      pred, operands, default = args
+      # Each group's elements that need fn, in order, padded with an index past the group's end.
+      need = jax.vmap(lambda p: jnp.nonzero(p, size=n_pass * k, fill_value=m)[0])(pred)
+      count = jnp.max(jnp.sum(pred.astype(jnp.int32), axis=1))
 
-    out = when(jnp.any(pred), some, (pred, operands, default), default)
+      def one_pass(c):
+        i, out = c
+        idx = jax.lax.dynamic_slice_in_dim(need, i * k, k, axis=1)  # (g, k)
+        sub = jax.tree.map(lambda v: take(v, idx).reshape((g * k,) + v.shape[2:]), operands)
+        res = jax.tree.map(lambda r: r.reshape((g, k) + r.shape[1:]), jax.vmap(fn)(sub))
+        return i + 1, jax.tree.map(lambda o, r: put(o, idx, r), out, res)
+
+      return jax.lax.while_loop(lambda c: c[0] * k < count, one_pass, (jnp.int32(0), default))[1]
+
+    # The passes sit inside a switch on "any element needs fn" (itself a `when`, so an outer vmap
+    # keeps it lazy): where a group is one element, the pass no longer depends on the loop's
+    # counter and XLA may hoist it out of the loop, but not out of the switch.
+    out = when(jnp.any(pred), passes, (pred, operands, default), default)
+    out = jax.tree.map(lambda v: v.reshape((axis_size,) + v.shape[2:]), out)
     return out, jax.tree.map(lambda _: True, out)
 
   return switch(pred, operands, default)
