@@ -3,22 +3,19 @@
 The scripted demonstrators decide a phase's waypoints (grasp candidates, their IK) only on the
 control step where the previous phase ends. Written per environment, `lax.cond(pred, fn, ...)`
 says that, but vmap turns a cond with a batched predicate into a select of both branches: every
-environment then pays for the plan at every step (Laundry's next-phase planning was 95% of the
-expert's control step on a CPU).
+environment then pays for the plan at every step (Laundry's next-phase planning was 6 of the
+7.4 ms of a demonstration's control step on a CPU).
 
-`when` carries its own vmap rule. Batched, it gathers the elements whose predicate holds, in
-passes of ceil(B / PACK_DIVISOR) of them (a `lax.while_loop` over passes, as many as needed, none
-when no element needs fn), runs the vmapped `fn` on each pass and scatters the results back;
-every other element keeps its `default`. The values are the select's. A control step then costs
-a plan for about one pass of environments: at batch 10 on a CPU, 2 environments' plans on the
-steps where some phase ends and none on the others; at batch 4096, 512 environments' plans,
-enough for the few dozen whose phase ends on a typical step. The batch is cut into
-gcd(B, PACK_GROUPS) groups of consecutive elements, each packed on its own, so that a batch
-sharded over up to PACK_GROUPS devices packs on each device without moving environments
-between them. Nested vmaps (evaluation's
-environments x policies) batch the inner rule's loop, which then runs the most passes any outer
-element needs. With the batch sharded over devices, the count of elements needing `fn` is
-reduced across them once per call.
+`when` carries its own vmap rule. Batched, it cuts the batch into gcd(B, PACK_GROUPS) groups of
+consecutive elements and, in each group, gathers the elements whose predicate holds in passes of
+ceil(group size / PACK_DIVISOR) (a `lax.while_loop` over passes, as many as the fullest group
+needs, none when no element needs fn), runs the vmapped `fn` on each pass and scatters the
+results back; every other element keeps its `default`. The values are the select's. At batch 10
+on a CPU a pass is 2 environments; at batch 4096 it is 512, enough for the few dozen whose phase
+ends on a typical step. With the batch sharded over up to PACK_GROUPS devices every group lies on
+one device, so no environment moves between devices; the count of elements needing `fn` is
+reduced across them once per call. Nested vmaps (evaluation's environments x policies) batch the
+inner rule's loop, which then runs the most passes any outer element needs.
 
 (A `lax.while_loop` of at most one trip around a plain `fn()` batches lazily too, but XLA hoists a
 loop body that does not depend on the loop's carry out of the loop, so it would run at every
