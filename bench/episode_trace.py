@@ -29,9 +29,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from mujoco import mjx  # noqa: E402
-
-from egomimic_jax.sim import groceries_env, variants  # noqa: E402
+from egomimic_jax.sim import groceries_env  # noqa: E402
 
 import bench_physics  # noqa: E402  (bench/ is sys.path[0] when this script runs)
 import demonstrators  # noqa: E402
@@ -60,10 +58,7 @@ def trace(opts: dict, keys, pos, chunk: int = 50, substeps: bool = False) -> dic
                 deepest=con.geom[jnp.argmin(con.dist)])
 
   def substep_stats(s, a):  # env.step's substeps again, each one's stats; reduced over substeps
-    model = variants.apply(env.model, s.fields)
-    d = s.data.replace(ctrl=jnp.clip(env.action_to_ctrl(a), env.ctrl_lo, env.ctrl_hi))
-    r = jax.lax.scan(lambda d, _: (mjx.step(model, d),) * 2, d, None, length=env.substeps)[1]
-    r = jax.vmap(stats)(r)
+    r = jax.vmap(stats)(env.substep_data(s, a))
     k = jnp.argmax(r["qvel_max"])
     return dict(sub_qvel_max=r["qvel_max"][k], sub_qvel_dof=r["qvel_dof"][k],
                 sub_touching=jnp.max(r["touching"], 0), sub_min_dist=jnp.min(r["min_dist"]))

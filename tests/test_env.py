@@ -94,6 +94,20 @@ def test_blowup_is_flagged_and_frozen(env, fns, rolled):
     assert np.all(np.isfinite(np.asarray(v)))
 
 
+@pytest.mark.slow
+def test_substep_data_ends_where_step_does(env, fns, rolled):
+  """The substeps a trace records are the ones `step` runs: same controls, same last state."""
+  _, step = fns
+  _, s = rolled
+  a = jnp.tile(env.home_q14, (B, 1)).at[:, 0].add(0.3)  # the waist turns: the arm moves
+  sub = jax.jit(jax.vmap(env.substep_data))(s, a)
+  out = step(s, a)
+  chex.assert_shape(sub.qpos, (B, env.substeps, env.mj_model.nq))
+  np.testing.assert_array_equal(np.asarray(sub.ctrl[:, 0]), np.asarray(out.ctrl))
+  np.testing.assert_allclose(np.asarray(sub.qpos[:, -1]), np.asarray(out.data.qpos), atol=1e-6)
+  assert np.abs(np.asarray(sub.qpos[:, 0] - sub.qpos[:, -1])).max() > 1e-4  # the substeps differ
+
+
 def test_variant_fields_match_a_compiled_model():
   """The (toy, bowl) model assembled from tables equals MuJoCo's compile of that pair."""
   tables = variants.bowl_variant_tables()

@@ -225,8 +225,22 @@ class BowlEnv:
 
   # ---- step ------------------------------------------------------------------------------------
   def step(self, state: EnvState, action) -> EnvState:
+    data = self.controlled(state, action)
+    return self._physics(state, data).replace(ctrl=data.ctrl)
+
+  def controlled(self, state: EnvState, action):
+    """state.data with the controls of `action` (14,) set, clipped to the actuators' ranges: what
+    `step` hands to the physics substeps."""
     ctrl = jnp.clip(self.action_to_ctrl(action), self.ctrl_lo, self.ctrl_hi)
-    return self._physics(state, state.data.replace(ctrl=ctrl)).replace(ctrl=ctrl)
+    return state.data.replace(ctrl=ctrl)
+
+  def substep_data(self, state: EnvState, action):
+    """Every physics substep `step(state, action)` runs, as one mjx.Data with a leading
+    (substeps,) axis on each field, without the blow-up guard: what the solver saw between two
+    control steps. Its last entry is `step`'s data wherever the guard does not trip."""
+    model = variants.apply(self.model, state.fields)
+    data = self.controlled(state, action)
+    return jax.lax.scan(lambda d, _: (mjx.step(model, d),) * 2, data, None, length=self.substeps)[1]
 
   def _physics(self, state: EnvState, data) -> EnvState:
     """`substeps` physics steps from `data` (controls set), the blow-up guard and the task update."""

@@ -102,13 +102,18 @@ class HumanHands:
   # ---- step ------------------------------------------------------------------------------------
   def step(self, state, action):
     """One 120 Hz control step of the action dict (human_env.py's module docstring)."""
+    d = self.controlled(state, action)
+    return self._physics(state, d).replace(ctrl=d.ctrl)
+
+  def controlled(self, state, action):
+    """state.data with the finger controls, hand and forearm mocap poses of the action dict set:
+    what `step` hands to the physics substeps."""
     ctrl = jnp.clip(self.action_to_ctrl(action["finger"]), self.ctrl_lo, self.ctrl_hi)
     d = state.data
     quat = action["quat"] / jnp.linalg.norm(action["quat"], axis=-1, keepdims=True)
     d = d.replace(ctrl=ctrl, mocap_pos=d.mocap_pos.at[self.mocap_id].set(action["pos"]),
                   mocap_quat=d.mocap_quat.at[self.mocap_id].set(quat))
-    d = self._place_forearms(d, action["pos"], quat, action["elbow"])
-    return self._physics(state, d).replace(ctrl=ctrl)
+    return self._place_forearms(d, action["pos"], quat, action["elbow"])
 
   def _place_forearms(self, d, pos, quat, elbow):
     """Forearm mocap poses for hand targets pos (2, 3), quat (2, 4) and elbows (2, 3)."""
