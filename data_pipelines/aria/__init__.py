@@ -4,6 +4,7 @@ Formats (official Project Aria MPS column names and JSON keys; see each module's
   trajectory             slam/closed_loop_trajectory.csv, open_loop_trajectory.csv
   wrist_and_palm         hand_tracking/wrist_and_palm_poses.csv (v1, v2 with normals)
   hand_tracking_results  hand_tracking/hand_tracking_results.csv (v1, v2)
+  hand_table             what both hand CSVs share: hand order, confidence rule, v1/v2 columns
   calibration            slam/online_calibration.jsonl, device-calibration JSON
   rgb_video              <name>.mp4 + <name>_rgb_timestamps.csv (recordings without VRS)
   vrs_source             <name>.vrs through the optional projectaria-tools extra

@@ -22,7 +22,7 @@ import numpy as np
 from data_pipelines.aria import csv_table
 from data_pipelines.aria import rotations
 from data_pipelines.aria.errors import RecordingError
-from data_pipelines.aria.wrist_and_palm import HANDS, zero_invalid
+from data_pipelines.aria.hand_table import HANDS, HandRows, read_hand_table, zero_invalid
 
 NUM_LANDMARKS = 21
 # Landmark index -> name, as documented by MPS (5 is the wrist joint, 20 the palm center).
@@ -55,7 +55,7 @@ V2_COLUMNS = V1_COLUMNS + NORMAL_COLUMNS
 
 
 @dataclasses.dataclass(frozen=True)
-class HandTrackingResults:
+class HandTrackingResults(HandRows):
   """21 landmarks and the wrist pose of both hands per frame; hand axis order HANDS = (left, right).
 
   Attributes:
@@ -72,39 +72,13 @@ class HandTrackingResults:
   wrist_normal_device: np.ndarray | None = None
   palm_normal_device: np.ndarray | None = None
 
-  def __len__(self) -> int:
-    return len(self.tracking_timestamp_us)
-
-  @property
-  def valid(self) -> np.ndarray:
-    """(N, 2) bool: hand tracked in the frame (confidence > 0)."""
-    return self.confidence > 0
-
-  @property
-  def version(self) -> int:
-    return 1 if self.wrist_normal_device is None else 2
-
 
 def read_hand_tracking_results(path: str | os.PathLike,
                                require_tracked: bool = True) -> HandTrackingResults:
   """Reads a v1 or v2 hand_tracking_results.csv (v2 when all 12 normal columns are present)."""
-  names = set(csv_table.read_header(path))
-  present = [c for c in NORMAL_COLUMNS if c in names]
-  if present and len(present) != len(NORMAL_COLUMNS):
-    missing = [c for c in NORMAL_COLUMNS if c not in names]
-    raise RecordingError(path, f"column '{missing[0]}'",
-                         "all 12 normal columns of a v2 file, or none (v1)", f"{len(present)} of 12")
-  cols = csv_table.read_columns(path, V2_COLUMNS if present else V1_COLUMNS,
-                                ints=("tracking_timestamp_us",))
+  cols, conf, valid, present = read_hand_table(path, V1_COLUMNS, NORMAL_COLUMNS, require_tracked)
   t = cols["tracking_timestamp_us"]
-  csv_table.check_strictly_increasing(path, "tracking_timestamp_us", t)
   n = len(t)
-  conf = np.stack([cols[f"{h}_tracking_confidence"] for h in HANDS], -1)
-  valid = conf > 0
-  if require_tracked and not valid.any():
-    raise RecordingError(path, "left_tracking_confidence/right_tracking_confidence",
-                         "at least one row with a tracked hand (confidence > 0)",
-                         f"no tracked hand in {n} rows")
 
   def stack(names_per_hand, shape):  # (N, 2, *shape)
     return np.stack([np.stack([cols[c] for c in names], -1).reshape((n,) + shape)

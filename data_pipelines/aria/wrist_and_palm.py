@@ -22,17 +22,11 @@ import pathlib
 import numpy as np
 
 from data_pipelines.aria import csv_table
-from data_pipelines.aria.errors import RecordingError
-
-HANDS = ("left", "right")
+from data_pipelines.aria.hand_table import HANDS, HandRows, read_hand_table, zero_invalid
 
 
 def _vec(kind: str, hand: str, point: str) -> list[str]:
   return [f"{kind}{a}_{hand}_{point}_device" for a in "xyz"]
-
-
-def _confidence_columns() -> list[str]:
-  return [f"{h}_tracking_confidence" for h in HANDS]
 
 
 V1_COLUMNS = ["tracking_timestamp_us"] + [
@@ -43,7 +37,7 @@ V2_COLUMNS = V1_COLUMNS + NORMAL_COLUMNS
 
 
 @dataclasses.dataclass(frozen=True)
-class WristAndPalmPoses:
+class WristAndPalmPoses(HandRows):
   """Per-frame wrist and palm of both hands; hand axis order is HANDS = (left, right).
 
   Attributes:
@@ -60,18 +54,6 @@ class WristAndPalmPoses:
   wrist_normal_device: np.ndarray | None = None
   palm_normal_device: np.ndarray | None = None
 
-  def __len__(self) -> int:
-    return len(self.tracking_timestamp_us)
-
-  @property
-  def valid(self) -> np.ndarray:
-    """(N, 2) bool: hand tracked in the frame (confidence > 0)."""
-    return self.confidence > 0
-
-  @property
-  def version(self) -> int:
-    return 1 if self.wrist_normal_device is None else 2
-
 
 def read_wrist_and_palm_poses(path: str | os.PathLike,
                               require_tracked: bool = True) -> WristAndPalmPoses:
@@ -81,23 +63,8 @@ def read_wrist_and_palm_poses(path: str | os.PathLike,
     RecordingError: bad file or columns, non-increasing timestamps, a partial set of normal columns,
       or (with require_tracked) no row with a tracked hand.
   """
-  names = set(csv_table.read_header(path))
-  present = [c for c in NORMAL_COLUMNS if c in names]
-  if present and len(present) != len(NORMAL_COLUMNS):
-    missing = [c for c in NORMAL_COLUMNS if c not in names]
-    raise RecordingError(path, f"column '{missing[0]}'",
-                         "all 12 normal columns of a v2 file, or none (v1)",
-                         f"{len(present)} of 12")
-  columns = V2_COLUMNS if present else V1_COLUMNS
-  cols = csv_table.read_columns(path, columns, ints=("tracking_timestamp_us",))
+  cols, conf, valid, present = read_hand_table(path, V1_COLUMNS, NORMAL_COLUMNS, require_tracked)
   t = cols["tracking_timestamp_us"]
-  csv_table.check_strictly_increasing(path, "tracking_timestamp_us", t)
-  conf = np.stack([cols[c] for c in _confidence_columns()], -1)
-  valid = conf > 0
-  if require_tracked and not valid.any():
-    raise RecordingError(path, "left_tracking_confidence/right_tracking_confidence",
-                         "at least one row with a tracked hand (confidence > 0)",
-                         f"no tracked hand in {len(t)} rows")
 
   def get(kind, point):  # (N, 2, 3)
     per_hand = [np.stack([cols[c] for c in _vec(kind, h, point)], -1) for h in HANDS]
@@ -134,9 +101,3 @@ def write_wrist_and_palm_poses(path: str | os.PathLike, poses: WristAndPalmPoses
     by_name[f"{h}_tracking_confidence"] = conf[:, i]
   columns += [(c, by_name[c], "%.6g") for c in names[1:]]
   return csv_table.write_columns(path, columns)
-
-
-def zero_invalid(x: np.ndarray, valid: np.ndarray) -> np.ndarray:
-  """Zeros the (N, 2, ...) entries of hands that are not valid ((N, 2) bool)."""
-  return np.where(valid.reshape(valid.shape + (1,) * (x.ndim - 2)), x, 0.0)
-
