@@ -6,16 +6,16 @@ says that, but vmap turns a cond with a batched predicate into a select of both 
 environment then pays for the plan at every step (Laundry's next-phase planning was 6 of the
 7.4 ms of a demonstration's control step on a CPU).
 
-`when` carries its own vmap rule. Batched, it cuts the batch into gcd(B, PACK_GROUPS) groups of
-consecutive elements and, in each group, gathers the elements whose predicate holds in passes of
-ceil(group size / PACK_DIVISOR) (a `lax.while_loop` over passes, as many as the fullest group
-needs, none when no element needs fn), runs the vmapped `fn` on each pass and scatters the
-results back; every other element keeps its `default`. The values are the select's. At batch 10
-on a CPU a pass is 2 environments; at batch 4096 it is 512, enough for the few dozen whose phase
-ends on a typical step. With the batch sharded over up to PACK_GROUPS devices every group lies on
-one device, so no environment moves between devices; the count of elements needing `fn` is
-reduced across them once per call. Nested vmaps (evaluation's environments x policies) batch the
-inner rule's loop, which then runs the most passes any outer element needs.
+`when` carries its own vmap rule. Batched, it cuts the batch into gcd(B, devices) groups of
+consecutive elements (one group on a single device) and, in each group, gathers the elements whose
+predicate holds in passes of ceil(group size / PACK_DIVISOR) (a `lax.while_loop` over passes, as
+many as the fullest group needs, none when no element needs fn), runs the vmapped `fn` on each pass
+and scatters the results back; every other element keeps its `default`. The values are the
+select's. On one device a pass is 2 of 10 environments, 1 of 4, 512 of 4096: at 4096 enough for the
+few dozen whose phase ends on a typical step. With the batch sharded over the devices every group
+lies on one device, so no environment moves between devices; the count of elements needing `fn`
+is reduced across them once per call. Nested vmaps (evaluation's environments x policies) batch
+the inner rule's loop, which then runs the most passes any outer element needs.
 
 (A `lax.while_loop` of at most one trip around a plain `fn()` batches lazily too, but XLA hoists a
 loop body that does not depend on the loop's carry out of the loop, so it would run at every
@@ -31,8 +31,8 @@ import jax
 import jax.numpy as jnp
 
 
-PACK_GROUPS = 64  # a batched `when` packs each of gcd(B, PACK_GROUPS) groups of the batch on its own
-PACK_DIVISOR = 8  # and runs fn on ceil(group size / PACK_DIVISOR) elements of every group per pass
+PACK_DIVISOR = 8  # a batched `when` runs fn on ceil(group size / PACK_DIVISOR) elements of every
+# group per pass, the batch being cut into gcd(B, jax.device_count()) groups packed on their own
 
 
 def _zeros_like_out(fn, operands):
@@ -57,10 +57,10 @@ def when(pred: jax.Array, fn: Callable[[Any], Any], operands: Any, default: Any 
 
     pred, operands, default = (jax.tree.map(full, v, b) for v, b in
                                zip((pred, operands, default), in_batched))
-    # Groups of consecutive elements, each packed on its own: with the batch sharded over D
-    # devices (D dividing both B and PACK_GROUPS), every group lies on one device, so the
+    # Groups of consecutive elements, each packed on its own: with the batch sharded over the
+    # devices (or over a mesh axis of some of them), every group lies on one device, so the
     # gathers stay local (and a mesh of explicit axis types accepts them).
-    g = math.gcd(axis_size, PACK_GROUPS)
+    g = math.gcd(axis_size, jax.device_count())
     m = axis_size // g
     k = max(1, -(-m // PACK_DIVISOR))  # elements per group and pass
     n_pass = -(-m // k)
