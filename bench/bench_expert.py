@@ -75,9 +75,9 @@ def bench(name: str, batch: int, steps: int | None, repeats: int = 3,
   programs = dict(act=f_act, physics=f_phys, both=f_both)
   for part in parts:
     f = programs[part]
-    # physics holds each environment's first action of the expert
-    first_action = lambda: jax.jit(jax.vmap(lambda c: ex.act(c[1], c[0])[1]))(c)
-    args = (c[0], first_action()) if part == "physics" else (c,)
+    args = (c,)
+    if part == "physics":  # physics holds each environment's first action of the expert
+      args = (c[0], jax.jit(jax.vmap(lambda c: ex.act(c[1], c[0])[1]))(c))
     first, dt = _time(f, args, repeats)
     rows.append(dict(task=name, part=part, batch=batch, steps=steps, first_call_s=first,
                      ms_per_episode_step=1e3 * dt / (batch * steps)))
