@@ -16,7 +16,12 @@ with MuJoCo C physics (mj_step, one thread) of the episode's toy and bowl templa
 reset state, MuJoCo's OpenGL renderer (MUJOCO_GL=egl) for the cameras, the same jitted overlay,
 proprio and policy call for a batch of one on JAX's default device, and the same chunk
 interpolation on the host. Colors are the templates' (no per-episode jitter): rendering cost is
-the same.
+the same. Two ways to render (`--baseline_render`):
+  infer  the cameras only when the policy is called (1 Hz): the leanest loop, the conservative
+         baseline;
+  step   the cameras at every control step, as a gym-style environment returns its observation
+         (ACT's simulated ALOHA tasks and LeRobot's gym environments render each step's images),
+         the policy still called at 1 Hz on the latest frames.
 
 Rates: robot-seconds per wall-second (simulated policy-time / wall time) and control steps per
 second over every environment of every policy.
@@ -110,9 +115,11 @@ class OneEnv:
 
     self.infer = infer
 
-  def run(self, state: env_lib.EnvState) -> tuple[float, dict]:
+  def run(self, state: env_lib.EnvState, every_step: bool = False) -> tuple[float, dict]:
     """Simulates one episode from an MJX reset state -> wall seconds, seconds per part
-    (physics: MuJoCo C steps; render: OpenGL frames; policy: the jitted overlay + policy call)."""
+    (physics: MuJoCo C steps; render: OpenGL frames; policy: the jitted overlay + policy call).
+    every_step: render the cameras at every control step (a gym-style observation), not only
+    when the policy is called."""
     env, spec = self.env, self.spec
     m = scene.bowl_model(int(state.toy), int(state.bowl))
     d = mujoco.MjData(m)
@@ -127,7 +134,7 @@ class OneEnv:
     parts = dict(physics=0.0, render=0.0, policy=0.0)
     t0 = time.perf_counter()
     for t in range(env.cfg.episode_steps):
-      if t % n == 0:
+      if every_step or t % n == 0:
         tr = time.perf_counter()
         head.update_scene(d, camera=cameras.HEAD)
         h_img = head.render()
@@ -137,10 +144,11 @@ class OneEnv:
             wrist.update_scene(d, camera=cam)
             imgs.append(wrist.render())
           wrist_imgs = np.stack(imgs)
+        parts["render"] += time.perf_counter() - tr
+      if t % n == 0:
         tp = time.perf_counter()
         chunk = np.asarray(self.infer(self.params, h_img, wrist_imgs,
                                       d.qpos[env.qadr14].astype(np.float32), jnp.int32(t)))
-        parts["render"] += tp - tr
         parts["policy"] += time.perf_counter() - tp
         # The next n targets at once (the batched program interpolates the same way).
         a = np.stack([np.interp(np.arange(n), self.offsets, chunk[:, j]) for j in range(14)], -1)
@@ -157,18 +165,25 @@ class OneEnv:
     return wall, parts
 
 
-def bench_one_at_a_time(env, pol, conds, rcfg, episodes: int) -> dict:
+BASELINE_RENDER = {"infer": "cameras when the policy is called",
+                   "step": "cameras at every control step"}
+
+
+def bench_one_at_a_time(env, pol, conds, rcfg, episodes: int, render: str = "infer") -> dict:
   one = OneEnv(env, pol, rcfg)
+  every_step = render == "step"
   states = rollout.reset_fn(env.cfg, sharding.make_mesh())(conds.keys,
                                                                    jnp.asarray(conds.layouts))
   first = jax.tree.map(lambda x: x[0], states)
   t0 = time.perf_counter()
-  one.run(first)  # compiles the policy call, warms the renderer
+  one.run(first, every_step)  # compiles the policy call, warms the renderer
   warm = time.perf_counter() - t0
-  runs = [one.run(jax.tree.map(lambda x, i=i: x[i], states)) for i in range(episodes)]
+  runs = [one.run(jax.tree.map(lambda x, i=i: x[i], states), every_step)
+          for i in range(episodes)]
   wall = float(np.sum([w for w, _ in runs]))
   parts = {f"{k}_s": float(np.sum([p[k] for _, p in runs])) for k in runs[0][1]}
-  return dict(engine="mujoco-c + OpenGL, one env at a time", devices=1, envs=1, policies=1,
+  return dict(engine=f"mujoco-c + OpenGL, one env at a time, {BASELINE_RENDER[render]}",
+              baseline_render=render, devices=1, envs=1, policies=1,
               episodes=episodes, episode_s=env.cfg.episode_s, first_episode_s=warm, wall_s=wall,
               robot_s_per_wall_s=episodes * env.cfg.episode_s / wall,
               env_steps_per_s=episodes * env.cfg.episode_steps / wall,
@@ -186,8 +201,15 @@ def main(argv=None):
   p.add_argument("--cpu_episodes", type=int, default=1)
   p.add_argument("--render_chunk", type=int, default=32,
                  help="environments rendered at once per device (0: all)")
+  p.add_argument("--baseline_render", default="infer,step",
+                  help="one-at-a-time baselines to run, comma-separated: infer (cameras when the "
+                  "policy is called), step (cameras at every control step, gym-style)")
   p.add_argument("--out", default="")
   a = p.parse_args(argv)
+  renders = [r for r in a.baseline_render.split(",") if r]
+  for r in renders:
+    if r not in BASELINE_RENDER:
+      p.error(f"--baseline_render: {r!r} is not one of {sorted(BASELINE_RENDER)}")
   config = load_config(a.config)
   if a.method:
     config.method = a.method
@@ -196,30 +218,39 @@ def main(argv=None):
   pols = [policies.from_config(config, jax.random.key(i), name=f"init{i}")
           for i in range(a.policies)]
   conds = conditions.make(a.envs, seed=0)
-  rows = [bench_batched(env, pols, conds, rcfg)]
-  print(rows[-1], flush=True)
-  if a.cpu_episodes:
-    try:
-      rows.append(bench_one_at_a_time(env, pols[0], conds, rcfg, a.cpu_episodes))
-      print(rows[-1], flush=True)
-    except Exception as e:  # noqa: BLE001 (no GL: report the batched figure alone)
-      print(f"one-at-a-time baseline skipped: {type(e).__name__}: {e}", flush=True)
   d = jax.devices()[0]
   meta = dict(device=f"{d.platform}:{getattr(d, 'device_kind', '')}", devices=jax.device_count(),
               host=platform.node(), jax=jax.__version__, mujoco=mujoco.__version__,
-              date=time.strftime("%Y-%m-%d"), load_average=os.getloadavg()[0], config=a.config,
-              method=config.method, head_hw=list(pols[0].spec.head_hw),
-              wrist_hw=list(pols[0].spec.wrist_hw or []), visual_mode=pols[0].spec.visual_mode)
-  if len(rows) == 2:
-    meta["speedup_robot_s"] = rows[0]["robot_s_per_wall_s"] / rows[1]["robot_s_per_wall_s"]
-  print(f"\n{meta}\n{'engine':40s} {'E x P':>7s} {'robot-s/s':>10s} {'env-steps/s':>12s} "
+              date=time.strftime("%Y-%m-%d"), config=a.config, method=config.method,
+              head_hw=list(pols[0].spec.head_hw), wrist_hw=list(pols[0].spec.wrist_hw or []),
+              visual_mode=pols[0].spec.visual_mode)
+  rows = []
+
+  def add(row):
+    """Keeps a row and rewrites the JSON, so a run stopped later keeps the rows it reached."""
+    rows.append(row)
+    print(row, flush=True)
+    meta["load_average"] = os.getloadavg()[0]
+    for r in rows[1:]:
+      suffix = "" if r["baseline_render"] == "infer" else "_vs_" + r["baseline_render"]
+      meta["speedup_robot_s" + suffix] = rows[0]["robot_s_per_wall_s"] / r["robot_s_per_wall_s"]
+    if a.out:
+      tmp = Path(a.out + ".tmp")
+      tmp.write_text(json.dumps(dict(meta=meta, rows=rows), indent=1))
+      tmp.replace(a.out)
+
+  add(bench_batched(env, pols, conds, rcfg))
+  for render in renders if a.cpu_episodes else []:
+    try:
+      add(bench_one_at_a_time(env, pols[0], conds, rcfg, a.cpu_episodes, render))
+    except Exception as e:  # noqa: BLE001 (no GL: report the batched figure alone)
+      print(f"one-at-a-time baseline ({render}) skipped: {type(e).__name__}: {e}", flush=True)
+      break
+  print(f"\n{meta}\n{'engine':72s} {'E x P':>7s} {'robot-s/s':>10s} {'env-steps/s':>12s} "
         f"{'first ep s':>10s}")
   for r in rows:
-    print(f"{r['engine']:40s} {r['envs'] * r['policies']:7d} {r['robot_s_per_wall_s']:10.2f} "
+    print(f"{r['engine']:72s} {r['envs'] * r['policies']:7d} {r['robot_s_per_wall_s']:10.2f} "
           f"{r['env_steps_per_s']:12.1f} {r['first_episode_s']:10.1f}")
-  if a.out:
-    Path(a.out).write_text(json.dumps(dict(meta=meta, rows=rows), indent=1))
-
 
 if __name__ == "__main__":
   main()
