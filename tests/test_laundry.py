@@ -206,6 +206,34 @@ def test_expert_folds_the_shirt(env):
   assert np.all(np.diff(np.asarray(stage_t)) > 0)
 
 
+@pytest.mark.slow
+def test_grasp_plan_reaches_a_cuff_near_the_robot(env):
+  """A shirt near the robot's edge of the area (center (0.343, -0.087) m, as episode 4 of the
+  n=40 quality run): the right cuff lies where no approach leaning toward the fold line reaches.
+  The plan finds a candidate that reaches it and the fold's arc, and the arc's middle (between
+  its check points) is within the tracking tolerance."""
+  from egomimic_jax import geometry
+  from egomimic_jax.robots import ik as ik_lib
+
+  ex = laundry_expert.LaundryExpert(env)
+  s = env.reset(jax.random.key(0), jnp.array([0.343, -0.087, 0.015]))
+  arm, flap = 1, 0  # the right arm folds the right sleeve (scene.ARMS order: left, right)
+  T_base = ex._T_base(s)[arm]
+  plan = jax.jit(ex._grasp_plan)(s, jnp.int32(flap), ex._q(s)[arm], T_base, jax.random.key(1))
+  assert bool(plan["ok"]), float(plan["err"])
+  # Track the arc as act does, at fractions between the plan's own checks.
+  c, r0 = plan["c"], plan["r0"]
+  q = plan["q_grasp"]
+  for frac in np.linspace(0.05, 1.0, 20):
+    # The TCP moves by the knob's displacement along its arc (act's fold target).
+    arc = laundry_expert._arc_point(c, plan["axis"], r0, frac * plan["end"])
+    p = plan["p_grasp"] + arc - (c + r0)
+    R = geometry.axis_angle_to_mat(plan["axis"], frac * plan["dtilt"]) @ plan["R"]
+    r = ik_lib.ik(p, R, q, T_base, iters=ex.cfg.track_iters, wrap=False)
+    assert float(r.pos_err) < ex.cfg.track_tol, (frac, float(r.pos_err))
+    q = r.q
+
+
 def test_evaluation_grid_inside_the_placement_area(env):
   from egomimic_jax.eval import conditions
   c = conditions.make_laundry(16)

@@ -12,9 +12,10 @@ every yaw drawn. How it was fitted: first the largest bounds (in 1 cm steps) at 
 the middle of its fold arc and its landing spot are within IK reach of the arm that folds it, for
 the shirt at each corner of its center range at yaws -30, 0 and 30 degrees (x from 0.13 m; at
 48 cm x 62 cm four of those 192 grasp poses are out of reach); then, in closed-loop
-demonstrations, 3 of 3 shirts centered nearer than x = 0.31 m failed a sleeve fold (grasp plans
-along the fold's arc miss IK there more often; the cause is not pinned down), so the near edge
-moved to 0.18 m. The shirt's center then ranges over the area minus the rotated footprint (about
+demonstrations, 3 of 3 shirts centered nearer than x = 0.31 m failed a sleeve fold, so the near
+edge moved to 0.18 m. (The cause, found later: near the robot no approach leaning toward the fold
+line reaches the cuff, and the upright one misses the arc's top; laundry_expert.LEANS now has
+candidates that reach there.) The shirt's center then ranges over the area minus the rotated footprint (about
 17 cm x 20 cm at yaw 0, 1 cm x 13 cm at 30 degrees).
 
 Colors: each episode's shirt takes one color from a palette, with a small jitter. The "train"

@@ -7,18 +7,20 @@ folds a sleeve the other goes home.
 
 Grasp and fold. Each arm pinches its flap's knob (sim/garment.py) with the fingers closing along
 the flap's fold line and the approach leaning toward that line (the hand comes in from beyond the
-flap's edge). The fold carries the knob along its arc about the hinge while the hand keeps its
-orientation or turns a little about the fold line: the pinched knob turns freely between the pads
+flap's edge), upright, or, where neither reaches (shirts near the robot), leaning away from it.
+The fold carries the knob along its arc about the hinge while the hand keeps its orientation or
+turns about the fold line: the pinched knob turns freely between the pads
 (pin-like contact) while the flap turns under it. The lean, the turn, the closing direction and
 the wrist branch are chosen, when the stage starts, as the first candidate whose IK reaches the
-grasp and three points along the arc. The arc stops where the knob comes back down to the table
+grasp and four points along the arc. The arc stops where the knob comes back down to the table
 beyond the fold line, the fingers open, and the hand backs out along its approach. Everything runs
 through contact physics: the flap follows only because the pads hold its knob.
 
 Between waypoints the TCP follows a minimum-jerk path (a straight line, or the fold's arc); each
 control step solves IK warm-started from the previous command and falls back to a joint-space
 blend toward the waypoint's own IK solution when a step's IK misses; joint rates are limited like
-a teleoperator's. A stage that did not score by the end of its retreat is tried again (up to
+a teleoperator's. The descent starts only once the arms are above their grasps (or a
+second late). A stage that did not score by the end of its retreat is tried again (up to
 `retries` times). Demos differ through timing jitter (each phase's duration scaled by
 U(1 - j, 1 + j)), approach noise on the grasp points, and the per-episode scene.
 """
@@ -52,10 +54,18 @@ STAGE_ARMS = np.array([[False, True], [True, False], [True, True]])
 STAGE_FLAP = np.array([[-1, 0], [1, -1], [3, 2]])
 # Approach lean about the fold line, rad from vertical (+ toward the fold line), in preference
 # order. Sleeves at the area's edges and yaws need the steep ones.
-TILTS = jnp.array([0.3, 0.6, 0.0, 0.9, 1.2])
+TILTS = (0.3, 0.6, 0.0, 0.9, 1.2)
 # Turns of the hand about the fold line over the fold, rad (the pinched knob turns freely about
 # that line, so the hand may turn with the flap where a fixed orientation leaves the arm's reach).
-DTILTS = jnp.array([0.0, 0.5])
+DTILTS = (0.0, 0.5)
+# (lean, turn) pairs in preference order: TILTS x DTILTS, then the wider turn, then a lean away
+# from the fold line (the hand over the body). The last two are what a shirt near the robot needs:
+# there a right cuff at (0.42, -0.28) m is out of reach at every lean toward the fold line, and
+# the upright approach misses the arc's top by about a centimeter unless the hand turns by 1 rad.
+LEANS = np.array([(t, d) for t in TILTS for d in DTILTS] + [(t, 1.0) for t in TILTS]
+                 + [(-0.3, d) for d in (0.0, 0.5, 1.0)], np.float32)
+# Fractions of the fold's arc checked by the plan (the tracking IK misses most often mid-arc).
+ARC_CHECKS = (0.25, 0.5, 0.75, 1.0)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -71,6 +81,12 @@ class LaundryExpertConfig:
   goal_iters: int = 20
   speed: float = 1.0  # >1 is faster
   max_joint_speed: float = 3.0  # rad/s
+  # "above" ends once the commanded TCP is this close to its waypoint (m, rad), or `max_wait` s
+  # after its planned end: an arm still swinging in (a wrist branch change under the joint-speed
+  # limit) would otherwise descend sideways and push the knob out from between the pads.
+  reach_tol: float = 0.005
+  reach_rot_tol: float = 0.1
+  max_wait: float = 1.0
 
 
 @struct.dataclass
@@ -127,9 +143,9 @@ class LaundryExpert:
   def _grasp_plan(self, es, flap, q_cmd, T_base, rng):
     """For one arm and one flap: the grasp TCP pose, the fold's arc and IK along it.
 
-    Candidates: TILTS x DTILTS x both closing directions x two wrist branches (the current joints
-    turned so the fingers' order matches, and that seed's other wrist solution). The first
-    candidate in that order whose grasp and the arc's points at 1/3, 2/3 and its end all solve
+    Candidates: LEANS x both closing directions x two wrist branches (the current joints turned
+    so the fingers' order matches, and that seed's other wrist solution). The first candidate in
+    that order whose grasp and the arc's points at ARC_CHECKS all solve
     (within the tracking tolerance) wins, else the one with the smallest summed error.
     Returns dict(p_grasp (3,), R (3, 3) at the grasp, q_grasp (6,), q_end (6,), c (3,) and axis
     (3,) of the hinge, r0 (3,) the knob's offset from the hinge line, end () the arc's angle,
@@ -176,17 +192,17 @@ class LaundryExpert:
                       iters=it, wrap=False)
         return r.q, (r.ok | ((r.pos_err < cfg.track_tol) & (r.rot_err < 10 * cfg.track_tol)),
                      r.pos_err + 0.1 * r.rot_err)
-      q_end, (oks, errs) = jax.lax.scan(arc_step, r_g.q, jnp.array([1 / 3, 2 / 3, 1.0]))
+      q_end, (oks, errs) = jax.lax.scan(arc_step, r_g.q, jnp.array(ARC_CHECKS))
       return dict(p_grasp=p, R=R, q_grasp=r_g.q, q_end=q_end, c=c, axis=axis, r0=r0, end=end,
                   dtilt=dtilt,
                   ok=r_g.ok & jnp.all(oks), err=r_g.pos_err + 0.1 * r_g.rot_err + jnp.sum(errs))
 
-    n, m = TILTS.shape[0], DTILTS.shape[0]
-    tilt, dtilt, sign, flip = (v.reshape(-1) for v in jnp.meshgrid(
-        TILTS, DTILTS, jnp.array([1.0, -1.0]), jnp.array([False, True]), indexing="ij"))
-    cands = jax.vmap(candidate)(tilt, dtilt, sign, flip)
-    # Preference: the tilt order first, then no turn, then the closing sign and wrist branch.
-    order = jnp.arange(n * m * 4)
+    which, sign, flip = (v.reshape(-1) for v in jnp.meshgrid(
+        jnp.arange(len(LEANS)), jnp.array([1.0, -1.0]), jnp.array([False, True]), indexing="ij"))
+    lean = jnp.asarray(LEANS)[which]
+    cands = jax.vmap(candidate)(lean[:, 0], lean[:, 1], sign, flip)
+    # Preference: the LEANS order first, then the closing sign and wrist branch.
+    order = jnp.arange(which.shape[0])
     score = jnp.where(cands["ok"], order, 1000 + cands["err"] * 1e3)
     i = jnp.argmin(score)
     return jax.tree.map(lambda v: v[i], cands)
@@ -295,6 +311,14 @@ class LaundryExpert:
     action = jnp.concatenate([q[0], g[:1], q[1], g[1:]])
     x = x.replace(q_cmd=q)
     done = es.t + 1 - x.t0 >= x.dur
+    # The approach waits for the arms to be above their grasps (see LaundryExpertConfig).
+    tcp = viperx.fk(q, T_base)
+    pos_err = jnp.linalg.norm(tcp.tcp_pos - x.p1, axis=-1)
+    cos = (jnp.einsum("aij,aij->a", tcp.tcp_rot, x.R) - 1) / 2  # trace(R_tcp^T R) = 1 + 2 cos
+    rot_err = jnp.arccos(jnp.clip(cos, -1.0, 1.0))
+    there = ~active | ((pos_err < cfg.reach_tol) & (rot_err < cfg.reach_rot_tol))
+    late = es.t + 1 - x.t0 >= x.dur + int(round(cfg.max_wait / self.dt))
+    done = done & ((sub != SUB["above"]) | jnp.all(there) | late)
     nxt = x.phase + 1
     # A stage that has not scored by the end of its retreat starts over.
     failed = (sub == SUB["retreat"]) & (es.task.points <= stage) & (x.tries[stage] <= cfg.retries)
