@@ -19,8 +19,9 @@ through contact physics: the flap follows only because the pads hold its knob.
 Between waypoints the TCP follows a minimum-jerk path (a straight line, or the fold's arc); each
 control step solves IK warm-started from the previous command and falls back to a joint-space
 blend toward the waypoint's own IK solution when a step's IK misses; joint rates are limited like
-a teleoperator's. The descent starts only once the arms are above their grasps (or a
-second late). A stage that did not score by the end of its retreat is tried again (up to
+a teleoperator's. The move to above a grasp rises at its middle (its joint-space fallback runs
+through the raised midpoint's IK on the goal's wrist branch), and the descent starts only once
+the arms are above their grasps (or a second late). A stage that did not score by the end of its retreat is tried again (up to
 `retries` times). Demos differ through timing jitter (each phase's duration scaled by
 U(1 - j, 1 + j)), approach noise on the grasp points, and the per-episode scene.
 """
@@ -87,6 +88,11 @@ class LaundryExpertConfig:
   reach_tol: float = 0.005
   reach_rot_tol: float = 0.1
   max_wait: float = 1.0
+  # The move to "above" rises this far (m) at its middle, in its Cartesian path and in its
+  # joint-space fallback (through the IK of the raised midpoint on the goal's wrist branch): a
+  # change of wrist branch under the joint-speed limit otherwise swings the hand low across the
+  # shirt and shifts it.
+  transfer_lift: float = 0.10
 
 
 @struct.dataclass
@@ -100,6 +106,7 @@ class LaundryExpertState:
   R0: jax.Array  # (2, 3, 3) rotation at the phase start
   q_start: jax.Array  # (2, 6) commanded joints at the phase start
   q_goal: jax.Array  # (2, 6) IK of the waypoint
+  q_via: jax.Array  # (2, 6) the joint-space fallback's midpoint (the raised one for "above")
   q_cmd: jax.Array  # (2, 6) last command
   g0: jax.Array  # (2,) gripper at the phase start
   arc_c: jax.Array  # (2, 3) a point on the fold's hinge line (world)
@@ -251,6 +258,11 @@ class LaundryExpert:
     goal = ik(p1, R, seed, T_base)
     # Idle arms go home at a stage's start and stay.
     q_goal = jnp.where(active[:, None], goal.q, jnp.where(is_above, self.home, x.q_cmd))
+    # The transfer to "above" passes through the raised midpoint on the goal's wrist branch.
+    p_via = (tcp.tcp_pos + p1) / 2 + jnp.array([0.0, 0.0, cfg.transfer_lift])
+    via = ik(p_via, R, q_goal, T_base)
+    lift = is_above & active
+    q_via = jnp.where(lift[:, None], via.q, (x.q_cmd + q_goal) / 2)
     ok = goal.ok & jnp.where(is_above, plans["ok"], True)
     p1 = jnp.where(active[:, None], p1, tcp.tcp_pos)
     R = jnp.where(active[:, None, None], R, tcp.tcp_rot)
@@ -262,7 +274,7 @@ class LaundryExpert:
     tries = x.tries.at[stage].add((is_above & (phase < DONE)).astype(jnp.int32))
     n_fail = jnp.sum(active & ~ok).astype(jnp.int32)
     return x.replace(phase=phase, t0=es.t, dur=dur, p0=tcp.tcp_pos, p1=p1, R0=tcp.tcp_rot, R=R,
-                     q_start=x.q_cmd, q_goal=q_goal, g0=g0, arc_c=arc_c, arc_axis=arc_axis,
+                     q_start=x.q_cmd, q_goal=q_goal, q_via=q_via, g0=g0, arc_c=arc_c, arc_axis=arc_axis,
                      arc_end=arc_end, arc_k=arc_k, arc_turn=arc_turn, tries=tries, rng=rng, ik_fail=x.ik_fail + n_fail)
 
   _advance = robot_expert.BowlExpert._advance  # (x, es, next phase) -> state at its start
@@ -275,7 +287,7 @@ class LaundryExpert:
     z3 = jnp.zeros((2, 3))
     x = LaundryExpertState(
         phase=jnp.int32(-1), t0=es.t, dur=jnp.int32(0), p0=out.tcp_pos, p1=out.tcp_pos,
-        R=out.tcp_rot, R0=out.tcp_rot, q_start=q, q_goal=q, q_cmd=q,
+        R=out.tcp_rot, R0=out.tcp_rot, q_start=q, q_goal=q, q_via=q, q_cmd=q,
         g0=jnp.full((2,), scene.HOME_FINGER, jnp.float32), arc_c=z3, arc_axis=z3,
         arc_end=jnp.zeros((2,)), arc_k=z3, arc_turn=jnp.zeros((2,)), tries=jnp.zeros((NUM_STAGES,), jnp.int32), rng=rng,
         ik_fail=jnp.int32(0))
@@ -291,7 +303,8 @@ class LaundryExpert:
     a = robot_expert._min_jerk(s)
     T_base = self._T_base(es)
     is_fold = sub == SUB["fold"]
-    p_line = x.p0 + a * (x.p1 - x.p0)
+    bump = jnp.where(sub == SUB["above"], 4 * a * (1 - a) * cfg.transfer_lift, 0.0)
+    p_line = x.p0 + a * (x.p1 - x.p0) + jnp.array([0.0, 0.0, 1.0]) * bump
     p_arc = jax.vmap(lambda c, ax, r0, e, p0: p0 + _arc_point(c, ax, r0, a * e) - (c + r0))(
         x.arc_c, x.arc_axis, x.arc_k, x.arc_end, x.p0)
     p = jnp.where(is_fold, p_arc, p_line)
@@ -300,7 +313,10 @@ class LaundryExpert:
         x.arc_axis, x.arc_turn, x.R0)
     R = jnp.where(is_fold, R_arc, R)
     res = ik_lib.ik(p, R, x.q_cmd, T_base, iters=cfg.track_iters, wrap=False)
-    q_blend = x.q_start + a * (x.q_goal - x.q_start)
+    # Joint-space fallback: the quadratic Bezier from q_start to q_goal through q_via at a = 1/2
+    # (a straight blend when q_via is the middle).
+    ctrl = 2 * x.q_via - (x.q_start + x.q_goal) / 2
+    q_blend = (1 - a) ** 2 * x.q_start + 2 * a * (1 - a) * ctrl + a ** 2 * x.q_goal
     # A step whose IK is close (a few mm) still beats the joint-space blend, which leaves the
     # fold's arc and drags the shirt.
     near = (res.pos_err < cfg.track_tol) & (res.rot_err < 10 * cfg.track_tol)
