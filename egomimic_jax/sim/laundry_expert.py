@@ -9,8 +9,8 @@ Grasp and fold. Each arm pinches its flap's knob (sim/garment.py) with the finge
 the flap's fold line and the approach leaning toward that line (the hand comes in from beyond the
 flap's edge), upright, or, where neither reaches (shirts near the robot), leaning away from it.
 The fold carries the knob along its arc about the hinge while the hand keeps its orientation or
-turns about the fold line: the pinched knob turns freely between the pads
-(pin-like contact) while the flap turns under it. The lean, the turn, the closing direction and
+turns about the fold line: the pinched knob turns freely between the pads (pin-like contact)
+while the flap turns under it. The lean, the turn, the closing direction and
 the wrist branch are chosen, when the stage starts, as the first candidate whose IK reaches the
 grasp and four points along the arc. The arc stops where the knob comes back down to the table
 beyond the fold line, the fingers open, and the hand backs out along its approach. Everything runs
@@ -21,9 +21,10 @@ control step solves IK warm-started from the previous command and falls back to 
 blend toward the waypoint's own IK solution when a step's IK misses; joint rates are limited like
 a teleoperator's. The move to above a grasp rises at its middle (its joint-space fallback runs
 through the raised midpoint's IK on the goal's wrist branch), and the descent starts only once
-the arms are above their grasps (or a second late). A stage that did not score by the end of its retreat is tried again (up to
-`retries` times). Demos differ through timing jitter (each phase's duration scaled by
-U(1 - j, 1 + j)), approach noise on the grasp points, and the per-episode scene.
+the arms are above their grasps (or a second late). A stage that did not score by the end of its
+retreat is tried again (up to `retries` times). Demos differ through timing jitter (each phase's
+duration scaled by U(1 - j, 1 + j)), approach noise on the grasp points, and the per-episode
+scene.
 """
 
 from __future__ import annotations
@@ -239,7 +240,8 @@ class LaundryExpert:
     arc_end = jnp.where(is_above, plans["end"], x.arc_end)
     arc_k = jnp.where(is_above, plans["r0"], x.arc_k)
     arc_turn = jnp.where(is_above, plans["dtilt"], x.arc_turn)
-    R_end = jax.vmap(lambda ax, t, R_: geometry.axis_angle_to_mat(ax, t) @ R_)(arc_axis, arc_turn, R)
+    R_end = jax.vmap(lambda ax, t, R_: geometry.axis_angle_to_mat(ax, t) @ R_)(
+        arc_axis, arc_turn, R)
     R = jnp.where(is_fold, R_end, R)
     approach = R[:, :, 0]
     # The fold carries the TCP by the knob's displacement along its arc.
@@ -274,8 +276,9 @@ class LaundryExpert:
     tries = x.tries.at[stage].add((is_above & (phase < DONE)).astype(jnp.int32))
     n_fail = jnp.sum(active & ~ok).astype(jnp.int32)
     return x.replace(phase=phase, t0=es.t, dur=dur, p0=tcp.tcp_pos, p1=p1, R0=tcp.tcp_rot, R=R,
-                     q_start=x.q_cmd, q_goal=q_goal, q_via=q_via, g0=g0, arc_c=arc_c, arc_axis=arc_axis,
-                     arc_end=arc_end, arc_k=arc_k, arc_turn=arc_turn, tries=tries, rng=rng, ik_fail=x.ik_fail + n_fail)
+                     q_start=x.q_cmd, q_goal=q_goal, q_via=q_via, g0=g0, arc_c=arc_c,
+                     arc_axis=arc_axis, arc_end=arc_end, arc_k=arc_k, arc_turn=arc_turn,
+                     tries=tries, rng=rng, ik_fail=x.ik_fail + n_fail)
 
   _advance = robot_expert.BowlExpert._advance  # (x, es, next phase) -> state at its start
 
@@ -289,8 +292,8 @@ class LaundryExpert:
         phase=jnp.int32(-1), t0=es.t, dur=jnp.int32(0), p0=out.tcp_pos, p1=out.tcp_pos,
         R=out.tcp_rot, R0=out.tcp_rot, q_start=q, q_goal=q, q_via=q, q_cmd=q,
         g0=jnp.full((2,), scene.HOME_FINGER, jnp.float32), arc_c=z3, arc_axis=z3,
-        arc_end=jnp.zeros((2,)), arc_k=z3, arc_turn=jnp.zeros((2,)), tries=jnp.zeros((NUM_STAGES,), jnp.int32), rng=rng,
-        ik_fail=jnp.int32(0))
+        arc_end=jnp.zeros((2,)), arc_k=z3, arc_turn=jnp.zeros((2,)),
+        tries=jnp.zeros((NUM_STAGES,), jnp.int32), rng=rng, ik_fail=jnp.int32(0))
     return self._next_phase(x, es, jnp.int32(0))
 
   def act(self, x: LaundryExpertState, es):
