@@ -3,6 +3,7 @@
 import json
 
 import h5py
+import ml_collections
 import numpy as np
 import pytest
 
@@ -114,6 +115,12 @@ def test_bowl_variants_train_on_what_they_collect(variant):
   c = bowl.get_config(variant)
   assert tuple(c.data.head_hw) == tuple(c.collect.head_hw)
   assert tuple(c.data.wrist_hw) == tuple(c.collect.wrist_hw)
+  # One value each: an override of either field (as --config.collect.head_hw=96,128 makes) sets
+  # what training reads too, and the frozen copy a run records keeps them equal.
+  c.collect.head_hw = (96, 128)
+  c.data.wrist_hw = (24, 32)
+  frozen = ml_collections.FrozenConfigDict(c)
+  assert tuple(frozen.data.head_hw) == (96, 128) and tuple(frozen.collect.wrist_hw) == (24, 32)
   if variant != "smoke":  # smoke trains 8-step chunks for speed; it is never evaluated for points
     assert c.data.chunk >= 25
   with pytest.raises(ValueError, match="unknown variant"):

@@ -80,9 +80,10 @@ def get_config(arg: str | None = None) -> ml_collections.ConfigDict:
     _cpu_sized(c)
   elif arg not in (None, ""):
     raise ValueError(f"bowl.py: unknown variant {arg!r}; expected '', 'smoke' or 'cpu'")
-  # The loader does not resize: training reads the collected sizes.
-  c.data.head_hw = tuple(c.collect.head_hw)
-  c.data.wrist_hw = tuple(c.collect.wrist_hw)
+  # The loader does not resize: training reads the collected sizes. One shared value each, so a
+  # command-line override of either field (collect.head_hw or data.head_hw) sets both.
+  c.data.head_hw = c.collect.get_ref("head_hw")
+  c.data.wrist_hw = c.collect.get_ref("wrist_hw")
   return c
 
 
@@ -124,7 +125,7 @@ def _add_training(c: ml_collections.ConfigDict) -> None:
   c.data.robot_dataset = ""  # data.source=tfds: a built dataset folder (data_pipelines.build)
   c.data.hand_dataset = ""  # the hand dataset's folder, for methods with human data
   c.data.chunk = 100
-  # data.head_hw / data.wrist_hw: the collected sizes, set in get_config after the variant.
+  # data.head_hw / data.wrist_hw: the collected sizes, shared with collect.* in get_config.
   c.data.robot_batch = 64
   c.data.hand_batch = 64
   # None: the method decides (methods.py); set to override. Honoured by the dataset loader.
