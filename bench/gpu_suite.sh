@@ -7,10 +7,13 @@
 # H200 (later that day): each physics row at 4096 took about 55 s on a fresh machine (26 s of
 # compile), the profiled physics run more than 45 s, the renderer in chunks of 32 compiled in 7 s.
 # bench_physics.py rewrites its JSON after every row, so a box that ends keeps the rows it reached.
-#   bash bench/gpu_suite.sh OUT_DIR 0   physics at 4096, 1024 and 16384 environments, with every
-#                                       contact kept and with 28, its kernels profiled, renderer
-#                                       at batch 1024 and 256, 120x160 and 240x320, in chunks of 32
-#                                       (about 10 minutes: issue 2's headline figures on an H100)
+# One H100 (2026-12-21): the physics row at 4096 compiled in 39 s and finished inside 150 s with
+# the MuJoCo C baseline; the same at 1024 was not done after 135 s, and every contact kept at 4096
+# was still compiling after 150 s, so those get the longer boxes below.
+#   bash bench/gpu_suite.sh OUT_DIR 0   physics at 4096 environments, renderer at batch 1024 and
+#                                       256, 120x160 and 240x320, in chunks of 32, the physics
+#                                       kernels profiled, then physics at 1024 (about 10 minutes:
+#                                       issue 2's headline figures on an H100)
 #   bash bench/gpu_suite.sh OUT_DIR 3   train step, sim-default and paper settings (about 7 minutes)
 #   bash bench/gpu_suite.sh OUT_DIR 1   batched evaluation vs one env at a time (MuJoCo C + OpenGL:
 #                                       needs MUJOCO_GL=egl), then robot collection (about 9 minutes)
@@ -22,14 +25,14 @@
 #   bash bench/gpu_suite.sh OUT_DIR 5   the sim-default train step profiled (trace under LOG_DIR/profile),
 #                                       with flax's GroupNorm, and with frozen-BN instead of GroupNorm
 #                                       (about 9 minutes)
-#   bash bench/gpu_suite.sh OUT_DIR 6   physics at 4096 with every contact kept ("nocap") and with
-#                                       the 28 deepest ("mcp28") instead of 24, the physics
-#                                       step and the sim-default train step profiled, renderer at
-#                                       batch 1024 in chunks of 32 at both resolutions (about 10
-#                                       minutes; one lease's worth)
+#   bash bench/gpu_suite.sh OUT_DIR 6   physics at 4096 with every contact kept ("nocap") against
+#                                       the 24 deepest, the physics step profiled, renderer at
+#                                       batch 1024 in chunks of 32 at both resolutions, the
+#                                       sim-default train step profiled (about 9 minutes; one
+#                                       lease's worth)
 #   bash bench/gpu_suite.sh OUT_DIR 7   physics at 4096 with the contact cap and without, the
 #                                       sim-default train step and the physics step profiled (about
-#                                       7 minutes, for a device budget near its end; the H200
+#                                       8.5 minutes, for a device budget near its end; the H200
 #                                       figures of 2026-12-15 came from an earlier short part)
 #   bash bench/gpu_suite.sh OUT_DIR 8   the experts' act against the physics at batch 4096 over
 #                                       500 control steps, bowl, Laundry, Groceries (about 8 minutes)
@@ -49,16 +52,15 @@ nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv | tee "$out
 python3 -c "import jax, mujoco; print(jax.__version__, mujoco.__version__, jax.devices())" | tee -a "$out/gpu.txt"
 case "$part" in
   0)  # issue 2's headline figures: physics by batch and by solver option, the renderer in chunks
-    run 190 physics python3 bench/bench_physics.py --batches 4096,1024,16384 --steps 20 \
-        --out "$out/physics.json"
-    run 130 physics_opts python3 bench/bench_physics.py --batches 4096 --steps 20 \
-        --opt nocap:max_contact_points=-1 --opt mcp28:max_contact_points=28 --out "$out/physics_opts.json"
+    run 100 physics python3 bench/bench_physics.py --batches 4096 --steps 20 --out "$out/physics.json"
+    run 150 render python3 bench/bench_render.py --batch 1024 256 --res 120x160 240x320 --iters 5 \
+        --chunk 32 --out "$out/render_c32.json"
     run 90 physics_profile python3 bench/bench_physics.py --batches 4096 --steps 4 \
         --profile "$logs/physics_profile"
     run 30 physics_kernels python3 bench/trace_summary.py "$logs/physics_profile" --steps 12 \
         --out "$out/physics_kernels.json"
-    run 150 render python3 bench/bench_render.py --batch 1024 256 --res 120x160 240x320 --iters 5 \
-        --chunk 32 --out "$out/render_c32.json"
+    run 180 physics_1024 python3 bench/bench_physics.py --batches 1024 --steps 20 \
+        --out "$out/physics_1024.json"
     ;;
   3)  # issue 4's train step at both settings
     run 420 train python3 bench/bench_train.py --setting sim paper --steps 5 --warmup 2 --out "$out/train.json"
@@ -94,8 +96,22 @@ case "$part" in
     run 170 train_frozen_bn python3 bench/bench_train.py --setting sim --steps 5 --warmup 2 \
         --set model.backbone_norm=frozen_bn --out "$out/train_frozen_bn.json"
     ;;
+  6)  # the most per lease when starts are scarce: the cap's gain, both profiles, the renderer
+    run 180 physics_opts python3 bench/bench_physics.py --batches 4096 --steps 20 \
+        --opt nocap:max_contact_points=-1 --out "$out/physics_opts.json"
+    run 90 physics_profile python3 bench/bench_physics.py --batches 4096 --steps 4 \
+        --profile "$logs/physics_profile"
+    run 15 physics_kernels python3 bench/trace_summary.py "$logs/physics_profile" --steps 12 \
+        --out "$out/physics_kernels.json"
+    run 80 render_c32 python3 bench/bench_render.py --batch 1024 --res 120x160 240x320 --iters 5 \
+        --chunk 32 --out "$out/render_c32.json"
+    run 170 train_profile python3 bench/bench_train.py --setting sim --steps 5 --warmup 2 \
+        --profile "$logs/profile" --out "$out/train_profile.json"
+    run 20 train_kernels python3 bench/trace_summary.py "$logs/profile" --steps 5 \
+        --out "$out/train_kernels.json"
+    ;;
   7)  # about 7 minutes: the capped scene against all contacts, the train step's and physics' profiles
-    run 120 physics_opts python3 bench/bench_physics.py --batches 4096 --steps 20 \
+    run 200 physics_opts python3 bench/bench_physics.py --batches 4096 --steps 20 \
         --opt nocap:max_contact_points=-1 --out "$out/physics_opts.json"
     run 190 train_profile python3 bench/bench_train.py --setting sim --steps 5 --warmup 2 \
         --profile "$logs/profile" --out "$out/train_profile.json"
