@@ -51,8 +51,9 @@ run() {  # run SECONDS NAME CMD...
 nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv | tee "$out/gpu.txt"
 python3 -c "import jax, mujoco; print(jax.__version__, mujoco.__version__, jax.devices())" | tee -a "$out/gpu.txt"
 case "$part" in
-  0)  # issue 2's headline figures: physics by batch and by solver option, the renderer in chunks
-    run 100 physics python3 bench/bench_physics.py --batches 4096 --steps 20 --out "$out/physics.json"
+  0)  # issue 2's headline figures: physics at 4096, the renderer in chunks, the profile, then 1024
+    run 100 physics python3 bench/bench_physics.py --batches 4096 --steps 20 \
+        --out "$out/physics.json"
     run 150 render python3 bench/bench_render.py --batch 1024 256 --res 120x160 240x320 --iters 5 \
         --chunk 32 --out "$out/render_c32.json"
     run 90 physics_profile python3 bench/bench_physics.py --batches 4096 --steps 4 \
@@ -110,7 +111,7 @@ case "$part" in
     run 20 train_kernels python3 bench/trace_summary.py "$logs/profile" --steps 5 \
         --out "$out/train_kernels.json"
     ;;
-  7)  # about 7 minutes: the capped scene against all contacts, the train step's and physics' profiles
+  7)  # about 8.5 minutes: the capped scene against all contacts, both profiles
     run 200 physics_opts python3 bench/bench_physics.py --batches 4096 --steps 20 \
         --opt nocap:max_contact_points=-1 --out "$out/physics_opts.json"
     run 190 train_profile python3 bench/bench_train.py --setting sim --steps 5 --warmup 2 \

@@ -7,17 +7,13 @@ import subprocess
 SUITE = pathlib.Path(__file__).resolve().parents[1] / "bench" / "gpu_suite.sh"
 
 
-def _parts():
+def test_documented_parts_are_the_cases():
   text = SUITE.read_text()
   documented = {int(n) for n in re.findall(r"^#\s+bash bench/gpu_suite\.sh OUT_DIR (\d+)\b", text,
                                            re.M)}
   cases = {int(n) for n in re.findall(r"^  (\d+)\)", text, re.M)}
-  return text, documented, cases
-
-
-def test_documented_parts_are_the_cases():
-  text, documented, cases = _parts()
-  assert documented == cases, f"{SUITE}: header documents {sorted(documented)}, cases {sorted(cases)}"
+  assert documented == cases, (f"{SUITE}: header documents {sorted(documented)}, "
+                                f"cases {sorted(cases)}")
   lo, hi = min(cases), max(cases)
   assert f"expected {lo} to {hi}" in text
   assert cases == set(range(lo, hi + 1)), f"{SUITE}: parts {sorted(cases)} have a gap"
