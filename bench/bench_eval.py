@@ -23,6 +23,9 @@ the same. Two ways to render (`--baseline_render`):
          (ACT's simulated ALOHA tasks and LeRobot's gym environments render each step's images),
          the policy still called at 1 Hz on the latest frames.
 
+The one-at-a-time baselines run first (seconds), then the batched program (minutes of compile on
+a GPU); the JSON is rewritten after each, so a run stopped early keeps what it reached.
+
 Rates: robot-seconds per wall-second (simulated policy-time / wall time) and control steps per
 second over every environment of every policy.
 """
@@ -68,17 +71,24 @@ def bench_batched(env, pols, conds, rcfg) -> dict:
   E, P = len(conds), len(pols)
   ep = np.arange(E, dtype=np.int32)
 
-  def episode():
+  def episode(log: bool = False):
+    t = time.perf_counter()
     states = prog.reset(conds.keys, jnp.asarray(conds.layouts))
     carry = prog.init(params, states, ep, conds.keys)
+    jax.block_until_ready(carry)
+    if log:
+      print(f"batched: reset and init {time.perf_counter() - t:.1f} s", flush=True)
     for _ in range(prog.timing.segments):
       carry, _ = prog.segment(params, carry)
+      if log:
+        jax.block_until_ready(carry)
+        print(f"batched: segment done at {time.perf_counter() - t:.1f} s", flush=True)
     m = prog.metrics(carry)
     jax.block_until_ready(m)
     return jax.device_get(m)
 
   t0 = time.perf_counter()
-  episode()
+  episode(log=True)
   first = time.perf_counter() - t0
   t0 = time.perf_counter()
   m = episode()
@@ -86,6 +96,7 @@ def bench_batched(env, pols, conds, rcfg) -> dict:
   steps = P * E * env.cfg.episode_steps
   return dict(engine="mjx batched", devices=prog.devices, envs=E, policies=P,
               episode_s=env.cfg.episode_s, render_chunk=rcfg.render_chunk,
+              policy_batching=rcfg.policy_batching,
               first_episode_s=first, wall_s=wall,
               robot_s_per_wall_s=P * E * env.cfg.episode_s / wall, env_steps_per_s=steps / wall,
               inferences_per_s=P * E * prog.timing.infers / wall,
@@ -201,6 +212,8 @@ def main(argv=None):
   p.add_argument("--cpu_episodes", type=int, default=1)
   p.add_argument("--render_chunk", type=int, default=32,
                  help="environments rendered at once per device (0: all)")
+  p.add_argument("--policy_batching", default="map", choices=policies.POLICY_BATCHING,
+                 help="the networks of the P policies one after another (map) or at once (vmap)")
   p.add_argument("--baseline_render", default="infer,step",
                   help="one-at-a-time baselines to run, comma-separated: infer (cameras when the "
                   "policy is called), step (cameras at every control step, gym-style)")
@@ -214,7 +227,8 @@ def main(argv=None):
   if a.method:
     config.method = a.method
   env = env_lib.make(env_lib.EnvConfig(episode_s=a.episode_s))
-  rcfg = rollout.RolloutConfig(segment_s=a.episode_s, render_chunk=a.render_chunk)
+  rcfg = rollout.RolloutConfig(segment_s=a.episode_s, render_chunk=a.render_chunk,
+                               policy_batching=a.policy_batching)
   pols = [policies.from_config(config, jax.random.key(i), name=f"init{i}")
           for i in range(a.policies)]
   conds = conditions.make(a.envs, seed=0)
@@ -231,21 +245,26 @@ def main(argv=None):
     rows.append(row)
     print(row, flush=True)
     meta["load_average"] = os.getloadavg()[0]
-    for r in rows[1:]:
-      suffix = "" if r["baseline_render"] == "infer" else "_vs_" + r["baseline_render"]
-      meta["speedup_robot_s" + suffix] = rows[0]["robot_s_per_wall_s"] / r["robot_s_per_wall_s"]
+    batched = [r for r in rows if "baseline_render" not in r]
+    for r in rows if batched else []:
+      if "baseline_render" in r:
+        suffix = "" if r["baseline_render"] == "infer" else "_vs_" + r["baseline_render"]
+        meta["speedup_robot_s" + suffix] = (batched[0]["robot_s_per_wall_s"]
+                                            / r["robot_s_per_wall_s"])
     if a.out:
       tmp = Path(a.out + ".tmp")
       tmp.write_text(json.dumps(dict(meta=meta, rows=rows), indent=1))
       tmp.replace(a.out)
 
-  add(bench_batched(env, pols, conds, rcfg))
+  # The baselines first: they take seconds, the batched program's compile minutes on a GPU, so a
+  # run stopped during that compile still keeps them.
   for render in renders if a.cpu_episodes else []:
     try:
       add(bench_one_at_a_time(env, pols[0], conds, rcfg, a.cpu_episodes, render))
     except Exception as e:  # noqa: BLE001 (no GL: report the batched figure alone)
       print(f"one-at-a-time baseline ({render}) skipped: {type(e).__name__}: {e}", flush=True)
       break
+  add(bench_batched(env, pols, conds, rcfg))
   print(f"\n{meta}\n{'engine':72s} {'E x P':>7s} {'robot-s/s':>10s} {'env-steps/s':>12s} "
         f"{'first ep s':>10s}")
   for r in rows:

@@ -106,7 +106,8 @@ def main(argv=None):
   p.add_argument("--batch", type=int, nargs="+", default=[1, 256, 1024])
   p.add_argument("--res", nargs="+", default=["120x160", "240x320"], help="HxW")
   p.add_argument("--iters", type=int, default=10)
-  p.add_argument("--chunk", type=int, default=0, help="environments per lax.map step (0: all)")
+  p.add_argument("--chunk", type=int, nargs="+", default=[0],
+                 help="environments per lax.map step (0: all); several: each is timed")
   p.add_argument("--shadows", action="store_true")
   p.add_argument("--toy", type=int, default=0)
   p.add_argument("--bowl", type=int, default=0)
@@ -117,22 +118,25 @@ def main(argv=None):
   m = scene.bowl_model(args.toy, args.bowl)
   device = jax.devices()[0]
   print(f"device: {device.device_kind} ({jax.default_backend()}), jax {jax.__version__}")
+  meta = dict(device=device.device_kind, backend=jax.default_backend(), jax=jax.__version__,
+              mujoco=mujoco.__version__, host=platform.node(),
+              ngeom_drawn=len(render.build(m, 8, 8).geom_ids))
   rows = []
   for b in args.batch:
     states = random_states(m, b)
     for res in args.res:
       h, w = (int(x) for x in res.lower().split("x"))
-      r = bench_one(m, states, h, w, args.iters, args.chunk, args.shadows,
-                    args.hlo or None)
-      rows.append(r)
-      print(f"batch {b:5d}  {h:4d}x{w:<4d}  cams {r['cameras']}  {r['frames_per_s']:10.1f} frames/s"
-            f"  {r['rays_per_s'] / 1e6:9.1f} Mrays/s  call {r['call_s'] * 1e3:8.2f} ms"
-            f"  compile {r['compile_s']:.1f} s", flush=True)
+      for chunk in args.chunk:
+        r = bench_one(m, states, h, w, args.iters, chunk, args.shadows, args.hlo or None)
+        rows.append(r)
+        print(f"batch {b:5d}  {h:4d}x{w:<4d}  chunk {chunk:4d}  cams {r['cameras']}  "
+              f"{r['frames_per_s']:10.1f} frames/s  {r['rays_per_s'] / 1e6:9.1f} Mrays/s  "
+              f"call {r['call_s'] * 1e3:8.2f} ms  compile {r['compile_s']:.1f} s", flush=True)
+        if args.out:  # after every row, so a run stopped later keeps the rows it reached
+          tmp = Path(args.out + ".tmp")
+          tmp.write_text(json.dumps(dict(meta=meta, results=rows), indent=2))
+          tmp.replace(args.out)
   if args.out:
-    meta = dict(device=device.device_kind, backend=jax.default_backend(), jax=jax.__version__,
-                mujoco=mujoco.__version__, host=platform.node(), ngeom_drawn=len(
-                    render.build(m, 8, 8).geom_ids))
-    Path(args.out).write_text(json.dumps(dict(meta=meta, results=rows), indent=2))
     print(f"wrote {args.out}")
 
 

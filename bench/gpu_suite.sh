@@ -14,17 +14,17 @@
 #                                       256, 120x160 and 240x320, in chunks of 32, the physics
 #                                       kernels profiled, then physics at 1024 (about 10 minutes:
 #                                       issue 2's headline figures on an H100)
-#   bash bench/gpu_suite.sh OUT_DIR 3   train step, sim-default and paper settings (about 7 minutes)
+#   bash bench/gpu_suite.sh OUT_DIR 3   train step, sim-default and paper settings, then physics at
+#                                       batch 1 and 64 (about 9 minutes)
 #   bash bench/gpu_suite.sh OUT_DIR 1   batched evaluation vs one env at a time (MuJoCo C + OpenGL:
-#                                       needs MUJOCO_GL=egl), then robot collection (about 9 minutes)
+#                                       needs MUJOCO_GL=egl), the baselines first (about 9 minutes)
 #   bash bench/gpu_suite.sh OUT_DIR 2   physics of the Laundry and Groceries scenes (Groceries at
 #                                       4096 also with every contact kept), a sim-default
 #                                       co-training run (about 10 minutes)
 #   bash bench/gpu_suite.sh OUT_DIR 4   the dataset loader on a fresh collection (needs
 #                                       tensorflow-datasets and OpenCV; about 8 minutes)
 #   bash bench/gpu_suite.sh OUT_DIR 5   the sim-default train step profiled (trace under LOG_DIR/profile),
-#                                       with flax's GroupNorm, and with frozen-BN instead of GroupNorm
-#                                       (about 9 minutes)
+#                                       then with frozen-BN instead of GroupNorm (about 8 minutes)
 #   bash bench/gpu_suite.sh OUT_DIR 6   physics at 4096 with every contact kept ("nocap") against
 #                                       the 24 deepest, the physics step profiled, renderer at
 #                                       batch 1024 in chunks of 32 at both resolutions, the
@@ -36,12 +36,27 @@
 #                                       figures of 2026-12-15 came from an earlier short part)
 #   bash bench/gpu_suite.sh OUT_DIR 8   the experts' act against the physics at batch 4096 over
 #                                       500 control steps, bowl, Laundry, Groceries (about 8 minutes)
+#   bash bench/gpu_suite.sh OUT_DIR 9   what might lift physics at 4096 to the target: fewer solver
+#                                       iterations, a looser tolerance, XLA command buffers for the
+#                                       solver's loops, 8192 environments; the renderer's compile at
+#                                       chunks of 8, 16, 32 (about 9 minutes)
+#   bash bench/gpu_suite.sh OUT_DIR 10  the train step with flax's GroupNorm, then robot collection
+#                                       (demos/min; about 7 minutes)
+# The second H100 lease of 2026-12-21: the evaluation program at E x P = 1024 did not finish its
+# first episode in 450 s (a slow compile of a renderer fusion), the profiled train step not in
+# 190 s, the robot collection not in 90 s: their boxes are longer now, each its own part.
+# Compiled programs are kept in JAX's persistent cache (JAX_COMPILATION_CACHE_DIR, default
+# /tmp/egomimic_jax_cache), so a part run again on a warm machine skips what an earlier box
+# compiled; gpu.txt records how many entries the cache held at the start (compile times read from
+# a run that started with entries may be cache hits).
 set -uo pipefail
 out="${1:-bench_out}"
 part="${2:-1}"
 logs="${LOG_DIR:-$out}"
 mkdir -p "$out" "$logs"
 export PYTHONUNBUFFERED=1 MUJOCO_GL="${MUJOCO_GL:-egl}"
+export JAX_COMPILATION_CACHE_DIR="${JAX_COMPILATION_CACHE_DIR:-/tmp/egomimic_jax_cache}"
+mkdir -p "$JAX_COMPILATION_CACHE_DIR"
 run() {  # run SECONDS NAME CMD...
   local secs="$1" name="$2"
   shift 2
@@ -50,6 +65,8 @@ run() {  # run SECONDS NAME CMD...
 }
 nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv | tee "$out/gpu.txt"
 python3 -c "import jax, mujoco; print(jax.__version__, mujoco.__version__, jax.devices())" | tee -a "$out/gpu.txt"
+entries=$(ls "$JAX_COMPILATION_CACHE_DIR" | wc -l)
+echo "compile cache $JAX_COMPILATION_CACHE_DIR: $entries entries at start" | tee -a "$out/gpu.txt"
 case "$part" in
   0)  # issue 2's headline figures: physics at 4096, the renderer in chunks, the profile, then 1024
     run 100 physics python3 bench/bench_physics.py --batches 4096 --steps 20 \
@@ -63,14 +80,14 @@ case "$part" in
     run 180 physics_1024 python3 bench/bench_physics.py --batches 1024 --steps 20 \
         --out "$out/physics_1024.json"
     ;;
-  3)  # issue 4's train step at both settings
+  3)  # issue 4's train step at both settings, then issue 2's small physics batches
     run 420 train python3 bench/bench_train.py --setting sim paper --steps 5 --warmup 2 --out "$out/train.json"
+    run 110 physics_small python3 bench/bench_physics.py --batches 1,64 --steps 20 \
+        --out "$out/physics_small.json"
     ;;
-  1)  # issue 5's evaluation speedup, then collection
-    run 450 eval python3 bench/bench_eval.py --config=bowl.py --envs=512 --policies=2 --episode_s=10 \
-        --cpu_episodes=1 --out "$out/eval.json"
-    run 90 collect_robot python3 -m experiments.collect --config=bowl.py --embodiment=robot --episodes=32 \
-        --out=/tmp/bench_robot
+  1)  # issue 5's evaluation speedup (one-at-a-time baselines first, then the batched program)
+    run 545 eval python3 bench/bench_eval.py --config=bowl.py --envs=512 --policies=2 \
+        --episode_s=10 --cpu_episodes=1 --render_chunk 8 --out "$out/eval.json"
     ;;
   2)  # the two bimanual scenes' physics, a sim-default co-training run
     run 200 physics_tasks python3 bench/bench_physics.py --scenes laundry,groceries --batches 1,1024,4096 \
@@ -87,14 +104,12 @@ case "$part" in
     run 150 loader python3 bench/bench_loader.py --robot /tmp/bench_loader_raw --batch 64 --steps 30 \
         --out "$out/loader.json"
     ;;
-  5)  # where the sim-default train step's time goes: a profiled step, flax's GroupNorm, no GroupNorm
-    run 200 train_profile python3 bench/bench_train.py --setting sim --steps 5 --warmup 2 \
+  5)  # where the sim-default train step's time goes: a profiled step, then no GroupNorm
+    run 270 train_profile python3 bench/bench_train.py --setting sim --steps 5 --warmup 2 \
         --profile "$logs/profile" --out "$out/train_profile.json"
     run 20 train_kernels python3 bench/trace_summary.py "$logs/profile" --steps 5 \
         --out "$out/train_kernels.json"
-    run 170 train_group_flax python3 bench/bench_train.py --setting sim --steps 5 --warmup 2 \
-        --set model.backbone_norm=group_flax --out "$out/train_group_flax.json"
-    run 170 train_frozen_bn python3 bench/bench_train.py --setting sim --steps 5 --warmup 2 \
+    run 240 train_frozen_bn python3 bench/bench_train.py --setting sim --steps 5 --warmup 2 \
         --set model.backbone_norm=frozen_bn --out "$out/train_frozen_bn.json"
     ;;
   6)  # the most per lease when starts are scarce: the cap's gain, both profiles, the renderer
@@ -131,5 +146,22 @@ case "$part" in
     run 160 expert_groceries python3 bench/bench_expert.py --tasks groceries --batch 4096 \
         --steps 500 --repeats 1 --parts act,both --out "$out/expert_groceries.json"
     ;;
-  *) echo "part $part: expected 0 to 8" >&2; exit 2 ;;
+  9)  # levers for the physics at 4096 (the H100 profile: the solver's loops, many small kernels)
+    run 220 physics_solver python3 bench/bench_physics.py --batches 4096 --steps 20 \
+        --opt it4:iterations=4,ls_iterations=4 --opt ls4:ls_iterations=4 --opt tol6:tolerance=1e-6 \
+        --out "$out/physics_solver.json"
+    run 100 physics_cmdbuf env XLA_FLAGS=--xla_gpu_enable_command_buffer=+WHILE,+CONDITIONAL \
+        python3 bench/bench_physics.py --batches 4096 --steps 20 --out "$out/physics_cmdbuf.json"
+    run 110 physics_8192 python3 bench/bench_physics.py --batches 8192 --steps 20 \
+        --out "$out/physics_8192.json"
+    run 90 render_chunks python3 bench/bench_render.py --batch 256 --res 240x320 --iters 3 \
+        --chunk 8 16 32 --out "$out/render_chunks.json"
+    ;;
+  10)  # flax's GroupNorm as the reference for models/resnet.ChannelGroupNorm, then demos/min
+    run 240 train_group_flax python3 bench/bench_train.py --setting sim --steps 5 --warmup 2 \
+        --set model.backbone_norm=group_flax --out "$out/train_group_flax.json"
+    run 300 collect_robot python3 -m experiments.collect --config=bowl.py --embodiment=robot \
+        --episodes=64 --out=/tmp/bench_robot
+    ;;
+  *) echo "part $part: expected 0 to 10" >&2; exit 2 ;;
 esac

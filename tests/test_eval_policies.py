@@ -75,3 +75,31 @@ def test_stage_dir_errors_name_the_folder(tmp_path):
     policies.stage_dir(tmp_path / "run")
   with pytest.raises(FileNotFoundError, match="expected a run folder"):
     policies.stage_dir(tmp_path)
+
+
+def test_stacked_policies_predict_alike_one_after_another_and_at_once():
+  """predict_stacked's two batchings give each policy's own prediction (the rollout's default,
+  one policy after another, keeps the convolutions ungrouped)."""
+  cfg = train_setup.config("act")
+  pols = [policies.from_config(cfg, jax.random.key(i)) for i in range(2)]
+  spec, params = pols[0].spec, policies.stack([p.params for p in pols])
+  P, E = 2, 3
+  k = jax.random.split(jax.random.key(1), 4)
+  H, W = spec.head_hw
+  h, w = spec.wrist_hw
+  obs = {"images": {"head": jax.random.randint(k[0], (P, E, H, W, 3), 0, 255).astype(jnp.uint8),
+                    "left_wrist": jax.random.randint(k[1], (P, E, h, w, 3), 0, 255)
+                    .astype(jnp.uint8),
+                    "right_wrist": jnp.zeros((P, E, h, w, 3), jnp.uint8)},
+         "proprio": jax.random.normal(k[2], (P, E, 20)), "t": jnp.zeros((P, E), jnp.int32),
+         "episode": jnp.broadcast_to(jnp.arange(E), (P, E))}
+  run = jax.jit(policies.predict_stacked, static_argnums=(0, 3))
+  mapped, vmapped = run(spec, params, obs, "map"), run(spec, params, obs, "vmap")
+  assert mapped.shape == (P, E, spec.chunk, 14)
+  for j, pol in enumerate(pols):
+    own = policies.predict(spec, pol.params, jax.tree.map(lambda x, j=j: x[j], obs))
+    np.testing.assert_allclose(np.asarray(mapped[j]), np.asarray(own), rtol=1e-4, atol=1e-4)
+  np.testing.assert_allclose(np.asarray(vmapped), np.asarray(mapped), rtol=1e-4, atol=1e-4)
+  assert not np.allclose(np.asarray(mapped[0]), np.asarray(mapped[1]))  # two different policies
+  with pytest.raises(ValueError, match="policy batching 'pmap'"):
+    policies.predict_stacked(spec, params, obs, "pmap")

@@ -6,9 +6,10 @@
 A `Policy` is (name, spec, params, meta). The spec is static and hashable: the model config, the
 image sizes it was trained on, its visual mode (masking.VISUAL_MODES), its chunk length. Params are
 arrays only: the Flax variables and the normalization statistics the policy was trained with, so two
-policies of one spec differ in arrays alone and can be stacked on a leading policy axis and vmapped.
-Policies whose specs differ (another architecture, image size, visual mode, chunk) cannot share that
-vmap: `group` sorts them into one group per spec and the rollout compiles one program per group.
+policies of one spec differ in arrays alone and can be stacked on a leading policy axis and run in
+one program (`predict_stacked`). Policies whose specs differ (another architecture, image size,
+visual mode, chunk) cannot share that axis: `group` sorts them into one group per spec and the
+rollout compiles one program per group.
 
 Kinds:
   act        ACTPolicy (egomimic, egomimic_no_human, act and the ablations), joint head, z = 0
@@ -136,6 +137,27 @@ def predict(spec: PolicySpec, params, obs: dict):
     plan = mimicplay_lib.plan_latent(planner, variables.pop("planner"), batch)
   out = act_lib.ACTPolicy(spec.act).apply(variables, batch, schema.ROBOT, train=False, plan=plan)
   return out["joints"] * norm["joint_std"] + norm["joint_mean"]
+
+
+POLICY_BATCHING = ("map", "vmap")
+
+
+def predict_stacked(spec: PolicySpec, params, obs: dict, batching: str = "map"):
+  """P stacked policies, each on its own E environments: params with a leading policy axis
+  (`stack`), obs leaves (P, E, ...) -> (P, E, chunk, 14).
+
+  batching "map": one policy after another (`lax.map`), each a batch of E, so every convolution
+  stays an ordinary one. "vmap": all at once; XLA then turns each convolution into a grouped one
+  (feature_group_count = P, images of the P policies stacked on the channel axis), which is
+  the same arithmetic but a different kernel, and on GPUs a slower one to tune and to run. At the
+  batch sizes an evaluation uses (E in the hundreds) one policy's batch fills the device already.
+  """
+  if batching not in POLICY_BATCHING:
+    raise ValueError(f"policy batching {batching!r}: expected one of {POLICY_BATCHING}")
+  one = lambda p, o: predict(spec, p, o)
+  if batching == "vmap":
+    return jax.vmap(one)(params, obs)
+  return jax.lax.map(lambda po: one(*po), (params, obs))
 
 
 # ---- loading ------------------------------------------------------------------------------------

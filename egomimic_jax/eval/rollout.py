@@ -14,8 +14,9 @@ chunk still within its first `execute_s` (ACT's temporal ensembling: the i-th ol
 exp(-ensemble_k i)); that only differs when inference runs more often than execute_s.
 
 Layout of one program (jit; physics, rendering, masking, the networks and the task metrics all in
-it): state arrays are (P, E, ...): policies stacked on the first axis (vmap over their parameters),
-environments on the second, which is sharded over the mesh's 'data' axis, so the same program runs
+it): state arrays are (P, E, ...): policies stacked on the first axis (physics vmapped over it, the
+networks run one policy after another by default: RolloutConfig.policy_batching), environments on
+the second, which is sharded over the mesh's 'data' axis, so the same program runs
 on one CPU, one GPU or all GPUs of a host (E a multiple of the device count; `evaluate` pads).
 Every policy of the program starts from the same E conditions (a paired comparison).
 
@@ -66,9 +67,15 @@ class RolloutConfig:
   video_hw: tuple = (240, 320)
   # Environments whose cameras are rendered at once per device (eval/env_map.py; 0: all at once).
   render_chunk: int = 32
+  # How the P policies' networks run in the program (policies.predict_stacked): "map" one after
+  # another, "vmap" all at once (grouped convolutions).
+  policy_batching: str = "map"
 
   def __post_init__(self):
     object.__setattr__(self, "video_hw", tuple(int(x) for x in self.video_hw))
+    if self.policy_batching not in policies.POLICY_BATCHING:
+      raise ValueError(f"RolloutConfig.policy_batching={self.policy_batching!r}: expected one of "
+                       f"{policies.POLICY_BATCHING}")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -255,7 +262,7 @@ class Program:
 
     def period(c: Carry, _):
       obs = self._observe(c)
-      chunk = jax.vmap(lambda p, o: policies.predict(self.spec, p, o))(params, obs)
+      chunk = policies.predict_stacked(self.spec, params, obs, self.rcfg.policy_batching)
       t = c.state.t[..., None]
       c = c.replace(chunks=jnp.concatenate([c.chunks[:, :, 1:], chunk[:, :, None]], 2),
                     t0=jnp.concatenate([c.t0[:, :, 1:], t], 2),
