@@ -245,12 +245,11 @@ def main(argv=None):
     rows.append(row)
     print(row, flush=True)
     meta["load_average"] = os.getloadavg()[0]
-    batched = [r for r in rows if "baseline_render" not in r]
+    batched = next((r for r in rows if "baseline_render" not in r), None)
     for r in rows if batched else []:
       if "baseline_render" in r:
         suffix = "" if r["baseline_render"] == "infer" else "_vs_" + r["baseline_render"]
-        meta["speedup_robot_s" + suffix] = (batched[0]["robot_s_per_wall_s"]
-                                            / r["robot_s_per_wall_s"])
+        meta["speedup_robot_s" + suffix] = batched["robot_s_per_wall_s"] / r["robot_s_per_wall_s"]
     if a.out:
       tmp = Path(a.out + ".tmp")
       tmp.write_text(json.dumps(dict(meta=meta, rows=rows), indent=1))

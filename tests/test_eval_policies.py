@@ -96,8 +96,9 @@ def test_stacked_policies_predict_alike_one_after_another_and_at_once():
   run = jax.jit(policies.predict_stacked, static_argnums=(0, 3))
   mapped, vmapped = run(spec, params, obs, "map"), run(spec, params, obs, "vmap")
   assert mapped.shape == (P, E, spec.chunk, 14)
+  one = jax.jit(policies.predict, static_argnums=0)
   for j, pol in enumerate(pols):
-    own = policies.predict(spec, pol.params, jax.tree.map(lambda x, j=j: x[j], obs))
+    own = one(spec, pol.params, jax.tree.map(lambda x, j=j: x[j], obs))
     np.testing.assert_allclose(np.asarray(mapped[j]), np.asarray(own), rtol=1e-4, atol=1e-4)
   np.testing.assert_allclose(np.asarray(vmapped), np.asarray(mapped), rtol=1e-4, atol=1e-4)
   assert not np.allclose(np.asarray(mapped[0]), np.asarray(mapped[1]))  # two different policies
