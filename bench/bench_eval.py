@@ -71,6 +71,8 @@ def bench_batched(env, pols, conds, rcfg) -> dict:
   E, P = len(conds), len(pols)
   ep = np.arange(E, dtype=np.int32)
 
+  compile_s, run_s = {}, {}  # per program: first call (compile + run), mean of later calls
+
   def episode(log: bool = False):
     t = time.perf_counter()
     states = prog.reset(conds.keys, jnp.asarray(conds.layouts))
@@ -78,11 +80,24 @@ def bench_batched(env, pols, conds, rcfg) -> dict:
     jax.block_until_ready(carry)
     if log:
       print(f"batched: reset and init {time.perf_counter() - t:.1f} s", flush=True)
+    calls = {}
+
+    def timed(name, seconds):  # the first call of each program includes its compile
+      calls.setdefault(name, []).append(seconds)
+      if len(calls[name]) == 1:
+        print(f"batched: first {name} call {seconds:.1f} s (at {time.perf_counter() - t:.1f} s)",
+              flush=True)
+        compile_s[name] = seconds
+
     for _ in range(prog.timing.segments):
-      carry, _ = prog.segment(params, carry)
+      carry, _ = prog.segment(params, carry, timed if log else None)
       if log:
         jax.block_until_ready(carry)
         print(f"batched: segment done at {time.perf_counter() - t:.1f} s", flush=True)
+    if log:
+      for name, s in calls.items():
+        later = s[1:] or s
+        run_s[name] = sum(later) / len(later)
     m = prog.metrics(carry)
     jax.block_until_ready(m)
     return jax.device_get(m)
@@ -96,7 +111,8 @@ def bench_batched(env, pols, conds, rcfg) -> dict:
   steps = P * E * env.cfg.episode_steps
   return dict(engine="mjx batched", devices=prog.devices, envs=E, policies=P,
               episode_s=env.cfg.episode_s, render_chunk=rcfg.render_chunk,
-              policy_batching=rcfg.policy_batching,
+              policy_batching=rcfg.policy_batching, programs=rcfg.programs,
+              first_call_s=compile_s, later_call_s=run_s,
               first_episode_s=first, wall_s=wall,
               robot_s_per_wall_s=P * E * env.cfg.episode_s / wall, env_steps_per_s=steps / wall,
               inferences_per_s=P * E * prog.timing.infers / wall,
@@ -214,6 +230,8 @@ def main(argv=None):
                  help="environments rendered at once per device (0: all)")
   p.add_argument("--policy_batching", default="map", choices=policies.POLICY_BATCHING,
                  help="the networks of the P policies one after another (map) or at once (vmap)")
+  p.add_argument("--programs", default="split", choices=rollout.PROGRAMS,
+                 help="each inference period as two programs (split) or a segment as one (fused)")
   p.add_argument("--baseline_render", default="infer,step",
                   help="one-at-a-time baselines to run, comma-separated: infer (cameras when the "
                   "policy is called), step (cameras at every control step, gym-style)")
@@ -228,7 +246,7 @@ def main(argv=None):
     config.method = a.method
   env = env_lib.make(env_lib.EnvConfig(episode_s=a.episode_s))
   rcfg = rollout.RolloutConfig(segment_s=a.episode_s, render_chunk=a.render_chunk,
-                               policy_batching=a.policy_batching)
+                               policy_batching=a.policy_batching, programs=a.programs)
   pols = [policies.from_config(config, jax.random.key(i), name=f"init{i}")
           for i in range(a.policies)]
   conds = conditions.make(a.envs, seed=0)

@@ -10,6 +10,15 @@
 # One H100 (2026-12-21): the physics row at 4096 compiled in 39 s and finished inside 150 s with
 # the MuJoCo C baseline; the same at 1024 was not done after 135 s, and every contact kept at 4096
 # was still compiling after 150 s, so those get the longer boxes below.
+# Wheels for the GPU machine (git-ignored, cp312, `../shared/device/fetch-wheels.sh`), in three
+# folders so that each call carries under 64 MiB: .wheels (jax's companions, mujoco, mjx, flax,
+# optax, orbax, h5py, tqdm...: 37 MB), .wheels_orbax (tensorstore, 21 MB: checkpoints, co-training),
+# .wheels_tfds (tensorflow-datasets, array-record and their small dependencies, 17 MB: part 4).
+# Every part carries .wheels and .gl (MuJoCo's GL loaders), part 4 .wheels_tfds, the others
+# .wheels_orbax; the command installs every carried folder's wheels with pip --no-deps --target.
+# One H200 (2026-12-21, evening): the evaluation at E x P = 1024 as two programs per period
+# compiled in 37 s (cameras and networks) and 49 s (physics) and ran its second 10 s episode in
+# 9 s; part 9 took 6 minutes, part 5 6.3 minutes, part 4's collection of 16 episodes 213 s.
 #   bash bench/gpu_suite.sh OUT_DIR 0   physics at 4096 environments, renderer at batch 1024 and
 #                                       256, 120x160 and 240x320, in chunks of 32, the physics
 #                                       kernels profiled, then physics at 1024 (about 10 minutes:
@@ -22,7 +31,8 @@
 #                                       4096 also with every contact kept), a sim-default
 #                                       co-training run (about 10 minutes)
 #   bash bench/gpu_suite.sh OUT_DIR 4   the dataset loader on a fresh collection (needs
-#                                       tensorflow-datasets and OpenCV; about 8 minutes)
+#                                       tensorflow-datasets: the .wheels_tfds set below; about
+#                                       8 minutes)
 #   bash bench/gpu_suite.sh OUT_DIR 5   the sim-default train step profiled (trace under LOG_DIR/profile),
 #                                       then with frozen-BN instead of GroupNorm (about 8 minutes)
 #   bash bench/gpu_suite.sh OUT_DIR 6   physics at 4096 with every contact kept ("nocap") against
@@ -42,9 +52,12 @@
 #                                       chunks of 8, 16, 32 (about 9 minutes)
 #   bash bench/gpu_suite.sh OUT_DIR 10  the train step with flax's GroupNorm, then robot collection
 #                                       (demos/min; about 7 minutes)
+#   bash bench/gpu_suite.sh OUT_DIR 11  the tolerance variant of part 9, physics at batch 1 and 64,
+#                                       the train step with flax's GroupNorm (about 7.5 minutes)
 # The second H100 lease of 2026-12-21: the evaluation program at E x P = 1024 did not finish its
-# first episode in 450 s (a slow compile of a renderer fusion), the profiled train step not in
-# 190 s, the robot collection not in 90 s: their boxes are longer now, each its own part.
+# first episode in 450 s (XLA: a very slow compile of a loop_minimum_fusion), the profiled train
+# step not in 190 s, the robot collection not in 90 s: their boxes are longer now, each its own
+# part, and the evaluation compiles its cameras-and-networks half apart from its physics half.
 # Compiled programs are kept in JAX's persistent cache (JAX_COMPILATION_CACHE_DIR, default
 # /tmp/egomimic_jax_cache), so a part run again on a warm machine skips what an earlier box
 # compiled; gpu.txt records how many entries the cache held at the start (compile times read from
@@ -85,9 +98,12 @@ case "$part" in
     run 110 physics_small python3 bench/bench_physics.py --batches 1,64 --steps 20 \
         --out "$out/physics_small.json"
     ;;
-  1)  # issue 5's evaluation speedup (one-at-a-time baselines first, then the batched program)
-    run 545 eval python3 bench/bench_eval.py --config=bowl.py --envs=512 --policies=2 \
-        --episode_s=10 --cpu_episodes=1 --render_chunk 8 --out "$out/eval.json"
+  1)  # issue 5's evaluation speedup (one-at-a-time baselines first, then the batched program as
+      # two programs per period, each compile timed; the optimized HLO of the cameras-and-networks
+      # program is dumped under LOG_DIR/xla_eval, to find a fusion that compiles slowly)
+    run 545 eval env XLA_FLAGS="--xla_dump_to=$logs/xla_eval --xla_dump_hlo_module_re=.*_infer.*" \
+        python3 bench/bench_eval.py --config=bowl.py --envs=512 --policies=2 --episode_s=10 \
+        --cpu_episodes=1 --render_chunk 8 --programs split --out "$out/eval.json"
     ;;
   2)  # the two bimanual scenes' physics, a sim-default co-training run
     run 200 physics_tasks python3 bench/bench_physics.py --scenes laundry,groceries --batches 1,1024,4096 \
@@ -163,5 +179,14 @@ case "$part" in
     run 300 collect_robot python3 -m experiments.collect --config=bowl.py --embodiment=robot \
         --episodes=64 --out=/tmp/bench_robot
     ;;
-  *) echo "part $part: expected 0 to 10" >&2; exit 2 ;;
+  11)  # what part 9 and part 3 left: the tolerance variant, physics at batch 1 and 64, then flax's
+       # GroupNorm in the train step (about 7.5 minutes)
+    run 90 physics_tol6 python3 bench/bench_physics.py --batches 4096 --steps 20 \
+        --opt tol6:tolerance=1e-6 --out "$out/physics_tol6.json"
+    run 110 physics_small python3 bench/bench_physics.py --batches 1,64 --steps 20 \
+        --out "$out/physics_small.json"
+    run 240 train_group_flax python3 bench/bench_train.py --setting sim --steps 5 --warmup 2 \
+        --set model.backbone_norm=group_flax --out "$out/train_group_flax.json"
+    ;;
+  *) echo "part $part: expected 0 to 11" >&2; exit 2 ;;
 esac

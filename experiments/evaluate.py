@@ -61,6 +61,9 @@ def define_flags() -> None:
   flags.DEFINE_integer("render_chunk", 32, "Environments rendered at once per device (0: all).")
   flags.DEFINE_enum("policy_batching", "map", ["map", "vmap"],
                     "The policies' networks one after another (map) or all at once (vmap).")
+  flags.DEFINE_enum("programs", "split", ["split", "fused"],
+                    "Each inference period as two programs (cameras and networks, then control) "
+                    "or a whole segment as one.")
   flags.DEFINE_integer("videos", 2, "Episodes per policy recorded as MP4.")
   flags.DEFINE_list("video_hw", ["240", "320"], "Video camera HEIGHT,WIDTH.")
   flags.DEFINE_string("out", None, "Output folder.")
@@ -187,6 +190,7 @@ def main(argv):
   rcfg = rollout.RolloutConfig(infer_every_s=F.infer_every_s, execute_s=F.execute_s,
                                ensemble=F.ensemble, video_episodes=F.videos,
                                render_chunk=F.render_chunk, policy_batching=F.policy_batching,
+                               programs=F.programs,
                                video_hw=tuple(int(x) for x in F.video_hw))
   run(F.checkpoints, F.out, **task_settings(F.config, F.scene, F.episode_s), names=F.names,
       episodes=F.episodes, layout=F.layout, seed=F.seed, rollout_config=rcfg,

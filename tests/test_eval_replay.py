@@ -5,6 +5,8 @@ One 6 s episode on each of three grid cells (the expert's first fill takes about
 test_eval_smoke.py (same number of environments).
 """
 
+import dataclasses
+
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -68,4 +70,18 @@ def test_replay_scores_like_the_expert(expert, replayed):
 def test_one_program_runs_expert_and_replay(expert, replayed):
   pol = replay.replay_policy(expert.actions)
   prog = rollout.program(env_lib.make(ENV), pol.spec, RCFG, None)
-  assert prog.segment._cache_size() == 1
+  assert prog.infer._cache_size() == 1 and prog.advance._cache_size() == 1
+
+
+def test_fused_segments_compute_what_split_periods_do(conds, expert, replayed):
+  """programs="fused" (a segment's periods in one program) against the default "split" (two
+  programs per period): the same executed targets and final joints."""
+  fused_cfg = dataclasses.replace(RCFG, programs="fused")
+  results, _ = rollout.evaluate(ENV, [replay.replay_policy(expert.actions)], conds, fused_cfg)
+  r, split = results[0], replayed[0]
+  np.testing.assert_allclose(r.actions, split.actions, atol=1e-5)
+  np.testing.assert_allclose(r.qpos, split.qpos, atol=1e-3)
+  prog = rollout.program(env_lib.make(ENV), r.spec, fused_cfg, None)
+  assert prog.fused._cache_size() == 1 and prog.infer._cache_size() == 0
+  with pytest.raises(ValueError, match="RolloutConfig.programs='one'"):
+    rollout.RolloutConfig(programs="one")

@@ -87,7 +87,7 @@ def test_policies_and_episodes_are_independent(checkpoints, evaluated):
   assert np.abs(ra.qpos - rb.qpos).max() > 1e-3  # different policies differ
   # All of the module's evaluations ran one compiled rollout program.
   prog = rollout.program(env_lib.make(env_cfg), a.spec, RCFG, None)
-  assert prog.segment._cache_size() == 1
+  assert prog.infer._cache_size() == 1 and prog.advance._cache_size() == 1
   assert ra.videos[0]["frames"].shape[1:] == (48, 64, 3)
 
 

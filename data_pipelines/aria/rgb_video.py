@@ -19,7 +19,6 @@ import os
 import pathlib
 from typing import Iterable, Iterator, Sequence
 
-import cv2
 import numpy as np
 
 from data_pipelines.aria import csv_table
@@ -29,6 +28,14 @@ from data_pipelines.aria.errors import RecordingError
 TIMESTAMP_COLUMN = "capture_timestamp_ns"
 INDEX_COLUMN = "frame_index"
 TIMESTAMPS_SUFFIX = "_rgb_timestamps.csv"
+
+
+def _cv2():
+  """OpenCV, imported on first use (what only reads timestamps, and the robot-only pipelines
+  importing this package, need none)."""
+  import cv2
+
+  return cv2
 
 
 def timestamps_path_for(video_path: str | os.PathLike) -> pathlib.Path:
@@ -69,6 +76,7 @@ class VideoRgbSource:
   """
 
   def __init__(self, video_path: str | os.PathLike, timestamps_path: str | os.PathLike | None = None):
+    cv2 = _cv2()
     self.video_path = self.image_path = pathlib.Path(video_path)
     self.timestamps_path = pathlib.Path(timestamps_path or timestamps_path_for(video_path))
     if not self.video_path.is_file():
@@ -91,6 +99,7 @@ class VideoRgbSource:
     return len(self.capture_timestamp_ns)
 
   def _open(self):
+    cv2 = _cv2()
     cap = cv2.VideoCapture(str(self.video_path))
     if not cap.isOpened():
       raise RecordingError(self.video_path, "file", "a video OpenCV can decode")
@@ -98,6 +107,7 @@ class VideoRgbSource:
 
   def frames(self, indices: Iterable[int] | None = None) -> Iterator[tuple[int, np.ndarray]]:
     """Yields (index, (H, W, 3) uint8 RGB) in increasing index order, decoding sequentially."""
+    cv2 = _cv2()
     wanted = None if indices is None else sorted(set(int(i) for i in indices))
     cap = self._open()
     try:
@@ -145,6 +155,7 @@ class RgbVideoWriter:
     return self
 
   def write(self, frame_rgb: np.ndarray, capture_timestamp_ns: int) -> None:
+    cv2 = _cv2()
     frame_rgb = np.asarray(frame_rgb)
     if frame_rgb.ndim != 3 or frame_rgb.shape[2] != 3 or frame_rgb.dtype != np.uint8:
       raise ValueError(f"frames must be (H, W, 3) uint8, got {frame_rgb.shape} {frame_rgb.dtype}")

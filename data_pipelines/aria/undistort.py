@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import dataclasses
 
-import cv2
 import jax
 import numpy as np
 
@@ -107,7 +106,12 @@ def build_undistort_map(calib: CameraCalibration,
 
 
 def undistort_image(image: np.ndarray, maps: tuple[np.ndarray, np.ndarray],
-                    interpolation: int = cv2.INTER_LINEAR) -> np.ndarray:
-  """(H_f, W_f, C) fisheye image -> (height, width, C) pinhole image (black outside the lens)."""
+                    interpolation: int | None = None) -> np.ndarray:
+  """(H_f, W_f, C) fisheye image -> (height, width, C) pinhole image (black outside the lens).
+  interpolation: an OpenCV flag, default cv2.INTER_LINEAR."""
+  import cv2  # here, not at the top: modules that only read recordings' CSVs need no OpenCV
+
+  if interpolation is None:
+    interpolation = cv2.INTER_LINEAR
   return cv2.remap(image, maps[0], maps[1], interpolation, borderMode=cv2.BORDER_CONSTANT,
                    borderValue=0)

@@ -27,7 +27,9 @@ Equal specs share the compiled program across calls of a process (`program` is c
 Time: `reset_fn` resets the conditions (one compilation for every program of an env config),
 `init` copies them for every policy, then `segment` advances `segment_s` of simulated time per
 call (carry donated), so a caller can show progress and a long episode never is one huge
-dispatch. With video_episodes V, the first V environments of every policy also record the video
+dispatch. Each inference period is, by default (RolloutConfig.programs), two compiled programs
+dispatched back to back without waiting: `infer` (cameras, visual mode, networks, chunk buffers)
+and `advance` (the period's control steps); "fused" compiles a whole segment as one. With video_episodes V, the first V environments of every policy also record the video
 camera every `video_every` control steps, the policy's input image and its predicted chunk at
 every inference (eval/video.py draws them). A physical blow-up freezes its environment
 (sim/env.py) and is reported with the results.
@@ -55,6 +57,9 @@ from egomimic_jax.sim import worlds
 from egomimic_jax.train import sharding
 
 
+PROGRAMS = ("split", "fused")
+
+
 @dataclasses.dataclass(frozen=True)
 class RolloutConfig:
   infer_every_s: float = 1.0  # 1 Hz inference
@@ -70,12 +75,19 @@ class RolloutConfig:
   # How the P policies' networks run in the program (policies.predict_stacked): "map" one after
   # another, "vmap" all at once (grouped convolutions).
   policy_batching: str = "map"
+  # How a segment's inference periods are compiled: "split" as two programs per period, dispatched
+  # one after the other (cameras, visual mode and networks; then the control steps), "fused" as
+  # one program for the whole segment. Both compute the same; split compiles the two halves apart
+  # (each its own entry of JAX's compile cache, each compile timed by bench_eval).
+  programs: str = "split"
 
   def __post_init__(self):
     object.__setattr__(self, "video_hw", tuple(int(x) for x in self.video_hw))
     if self.policy_batching not in policies.POLICY_BATCHING:
       raise ValueError(f"RolloutConfig.policy_batching={self.policy_batching!r}: expected one of "
                        f"{policies.POLICY_BATCHING}")
+    if self.programs not in PROGRAMS:
+      raise ValueError(f"RolloutConfig.programs={self.programs!r}: expected one of {PROGRAMS}")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -171,8 +183,8 @@ class Carry:
 
 class Program:
   """The compiled rollout of one spec (module docstring). `reset(keys, layouts)` -> (E,) states;
-  `init(params, states, episode, keys)` -> Carry; `segment(params, carry)` -> (carry, record or
-  None); `metrics(carry)` -> dict.
+  `init(params, states, episode, keys)` -> Carry; `segment(params, carry)` -> (carry, record),
+  through the jitted `infer` and `advance` (or `fused`); `metrics(carry)` -> dict.
 
   A replay program (spec.kind "replay") also carries the scripted teleoperator: a policy whose
   params say closed_loop acts through it at every control step instead of through chunks, and the
@@ -191,7 +203,10 @@ class Program:
                       if rcfg.video_episodes else None)
     self.reset = reset_fn(env.cfg, self.mesh)
     self.init = jax.jit(self._init)
-    self.segment = jax.jit(self._segment, donate_argnums=1)
+    self.infer = jax.jit(self._infer, donate_argnums=1)
+    self.advance = jax.jit(self._advance, donate_argnums=1)
+    self.fused = (jax.jit(self._segment, donate_argnums=1) if rcfg.programs == "fused"
+                  else None)
     self.metrics = jax.jit(self._metrics)
 
   @property
@@ -236,7 +251,27 @@ class Program:
     obs["episode"] = jnp.broadcast_to(carry.episode[None], carry.state.t.shape)
     return obs
 
-  def _segment(self, params, carry: Carry):
+  def _infer(self, params, c: Carry):
+    """The first half of an inference period: cameras, visual mode and every policy's chunk,
+    pushed into the buffers. -> (carry, record: chunk, t, input with video, else {})."""
+    V = self.rcfg.video_episodes
+    obs = self._observe(c)
+    chunk = policies.predict_stacked(self.spec, params, obs, self.rcfg.policy_batching)
+    t = c.state.t[..., None]
+    c = c.replace(chunks=jnp.concatenate([c.chunks[:, :, 1:], chunk[:, :, None]], 2),
+                  t0=jnp.concatenate([c.t0[:, :, 1:], t], 2),
+                  valid=jnp.concatenate([c.valid[:, :, 1:], jnp.ones_like(t, bool)], 2))
+    rec = {}
+    if V:
+      rec.update(chunk=chunk[:, :V], t=c.state.t[:, :V])
+      if "images" in obs:
+        rec["input"] = obs["images"]["head"][:, :V]
+    return self._constrain(c), rec
+
+  def _advance(self, params, c: Carry):
+    """The second half: the period's control steps from the buffers (the teleoperator's in replay
+    programs). -> (carry, record: frames with video, actions (infer_steps, P, E, 14) in replay
+    programs, else {})."""
     tm, V = self.timing, self.rcfg.video_episodes
     step_all = jax.vmap(jax.vmap(self.env.step))
     act_all = jax.vmap(jax.vmap(self._action))
@@ -260,26 +295,47 @@ class Program:
         rec["actions"] = actions  # (frame_block, P, E, 14)
       return c, rec
 
-    def period(c: Carry, _):
-      obs = self._observe(c)
-      chunk = policies.predict_stacked(self.spec, params, obs, self.rcfg.policy_batching)
-      t = c.state.t[..., None]
-      c = c.replace(chunks=jnp.concatenate([c.chunks[:, :, 1:], chunk[:, :, None]], 2),
-                    t0=jnp.concatenate([c.t0[:, :, 1:], t], 2),
-                    valid=jnp.concatenate([c.valid[:, :, 1:], jnp.ones_like(t, bool)], 2))
-      c = self._constrain(c)
-      c, frames = jax.lax.scan(block, c, None, length=tm.infer_steps // tm.frame_block)
-      rec = {}
-      if "actions" in frames:  # (blocks, frame_block, P, E, 14) -> (infer_steps, P, E, 14)
-        a = frames.pop("actions")
-        rec["actions"] = a.reshape((-1,) + a.shape[2:])
-      if V:
-        rec.update(frames=frames, chunk=chunk[:, :V], t=c.state.t[:, :V] - tm.infer_steps)
-        if "images" in obs:
-          rec["input"] = obs["images"]["head"][:, :V]
-      return c, rec
+    c, frames = jax.lax.scan(block, c, None, length=tm.infer_steps // tm.frame_block)
+    rec = {}
+    if "actions" in frames:  # (blocks, frame_block, P, E, 14) -> (infer_steps, P, E, 14)
+      a = frames.pop("actions")
+      rec["actions"] = a.reshape((-1,) + a.shape[2:])
+    if V:
+      rec["frames"] = frames
+    return c, rec
 
-    return jax.lax.scan(period, carry, None, length=tm.segment_infers)
+  def _segment(self, params, carry: Carry):
+    """segment_infers periods in one program (programs="fused")."""
+    def period(c: Carry, _):
+      c, rec = self._infer(params, c)
+      c, more = self._advance(params, c)
+      return c, {**rec, **more}
+
+    return jax.lax.scan(period, carry, None, length=self.timing.segment_infers)
+
+  def segment(self, params, carry: Carry, log: Callable[[str, float], None] | None = None):
+    """Advances `segment_s` of simulated time (carry donated) -> (carry, record), the record's
+    leaves with a leading (segment_infers,) axis, {} without video or replay. log(name, seconds),
+    if given, is called after each dispatched program with its wall time, waiting for it (the
+    first call of each includes its compile)."""
+    def timed(name, f, *args):
+      t = time.perf_counter()
+      out = f(*args)
+      if log is not None:
+        jax.block_until_ready(out)
+        log(name, time.perf_counter() - t)
+      return out
+
+    if self.fused is not None:
+      return timed("segment", self.fused, params, carry)
+    recs = []
+    for _ in range(self.timing.segment_infers):
+      carry, rec = timed("infer", self.infer, params, carry)
+      carry, more = timed("advance", self.advance, params, carry)
+      recs.append({**rec, **more})
+    if not recs[0]:
+      return carry, {}
+    return carry, jax.tree.map(lambda *x: jnp.stack(x), *recs)
 
   def _metrics(self, carry: Carry) -> dict:
     """(P, E) per-episode metrics of the task (tasks.final_metrics)."""
