@@ -56,37 +56,64 @@ class RobotCollector:
     if self.chunk % 5 or self.env.cfg.episode_steps % self.chunk:
       raise ValueError(f"collect.chunk_steps={self.chunk}: expected a multiple of 5 dividing the "
                        f"episode's {self.env.cfg.episode_steps} steps")
+    self.render_chunk = int(cfg.collect.get("render_chunk", 32))
     self._init = jax.jit(jax.vmap(self._init_one))
-    self._run = jax.jit(jax.vmap(self._chunk_one), donate_argnums=0)
+    self._sim = jax.jit(jax.vmap(self._sim_one), donate_argnums=0)
+    self._render = jax.jit(self._render_frames)
 
   def _init_one(self, k_env, k_expert):
     s = self.env.reset(k_env)
     return s, self.expert.init(s, k_expert)
 
-  def _chunk_one(self, carry):
-    """chunk_steps control steps of one environment, recording observations and images."""
-    env, expert, rig = self.env, self.expert, self.rig
+  def _sim_one(self, carry):
+    """chunk_steps control steps of one environment: per step (T = chunk_steps) its observation,
+    the teleoperator's action and the cameras' poses (cameras.Pose), all before the step."""
+    env, expert = self.env, self.expert
 
-    def block(c, _):
+    def step(c, _):
       s, x = c
-      steps, heads = [], []
-      for k in range(5):
-        if k in HEAD_OFFSETS:
-          rgb, _, _ = rig.render_head(s)
-          heads.append((rgb, s.t))
-        wrist_rgb, _, _ = rig.render_wrists(s)
-        obs = env.observe(s)
-        x, a = expert.act(x, s)
-        steps.append(dict(qpos=obs["qpos"], qvel=obs["qvel"], action=a, t=s.t,
-                          left_wrist=wrist_rgb[0], right_wrist=wrist_rgb[1]))
-        s = env.step(s, a)
-      steps = jax.tree.map(lambda *v: jnp.stack(v), *steps)
-      head = dict(rgb=jnp.stack([h[0] for h in heads]), t=jnp.stack([h[1] for h in heads]))
-      return (s, x), (steps, head)
+      obs = env.observe(s)
+      x, a = expert.act(x, s)
+      rec = dict(qpos=obs["qpos"], qvel=obs["qvel"], action=a, t=s.t,
+                 pose=cam_lib.pose_of(s.data))
+      return (env.step(s, a), x), rec
 
-    carry, (steps, head) = jax.lax.scan(block, carry, None, length=self.chunk // 5)
-    flat = lambda v: v.reshape((-1,) + v.shape[2:])
-    return carry, jax.tree.map(flat, steps), jax.tree.map(flat, head)
+    return jax.lax.scan(step, carry, None, length=self.chunk)
+
+  def _render_frames(self, pose, t, fields, light):
+    """A chunk's frames from the poses `_sim` recorded (leaves (B, T, ...)), t (B, T), the
+    environments' geom fields and lights (B, ...): the wrist cameras at every step, the head camera
+    at HEAD_OFFSETS of every 5-step block, `render_chunk` frames' environments at a time.
+    -> dict(left_wrist, right_wrist (B, T, h, w, 3)), dict(rgb (B, F, H, W, 3), t (B, F))."""
+    B, T = t.shape
+    head_idx = np.array([b + k for b in range(0, T, 5) for k in HEAD_OFFSETS])
+
+    def frames(render, poses):  # poses (B, n, ...) -> (B, n, ...) render()'s rgb
+      n = poses.geom_xpos.shape[1]
+      items = (jax.tree.map(lambda v: v.reshape((B * n,) + v.shape[2:]), poses),
+               jnp.repeat(jnp.arange(B), n))
+
+      def one(item):
+        p, b = item
+        at = lambda v: v[b]
+        return render(cam_lib.Snapshot(p, jax.tree.map(at, fields), jax.tree.map(at, light)))[0]
+
+      out = jax.lax.map(one, items, batch_size=self.render_chunk)
+      return out.reshape((B, n) + out.shape[1:])
+
+    wrists = frames(self.rig.render_wrists, pose)
+    head = frames(self.rig.render_head, jax.tree.map(lambda v: v[:, head_idx], pose))
+    return (dict(left_wrist=wrists[:, :, 0], right_wrist=wrists[:, :, 1]),
+            dict(rgb=head, t=t[:, head_idx]))
+
+  def _run(self, carry):
+    """chunk_steps control steps of the batch: physics and teleoperator in one program, the
+    cameras in another (each compiles apart; the cameras at bounded batch) -> (carry, steps: qpos,
+    qvel, action, t, left_wrist, right_wrist (B, T, ...), head: rgb, t (B, F, ...))."""
+    carry, rec = self._sim(carry)
+    snap = cam_lib.snapshot(carry[0])
+    wrists, head = self._render(rec.pop("pose"), rec["t"], snap.fields, snap.light)
+    return carry, dict(rec, **wrists), head
 
   def collect(self, ids, out: pathlib.Path, seed: int, n_real: int | None = None, bar=None):
     """Simulates episodes `ids` (one compiled batch); the first `n_real` are written to `out`,

@@ -8,7 +8,9 @@ of view: f = (H / 2) / tan(fovy / 2) pixels, principal point at the image center
 from __future__ import annotations
 
 import dataclasses
+from typing import NamedTuple
 
+import jax
 import jax.numpy as jnp
 import mujoco
 import numpy as np
@@ -19,6 +21,34 @@ from egomimic_jax.sim import render, scene
 
 HEAD = "cam_high"
 WRISTS = ("left/wrist_cam", "right/wrist_cam")
+
+
+class Pose(NamedTuple):
+  """What the cameras read of a state's mjx.Data: geom_xpos (G, 3), geom_xmat (G, 3, 3), cam_xpos
+  (C, 3), cam_xmat (C, 3, 3) (leading batch axes allowed)."""
+  geom_xpos: jax.Array
+  geom_xmat: jax.Array
+  cam_xpos: jax.Array
+  cam_xmat: jax.Array
+
+
+def pose_of(data) -> Pose:
+  """The cameras' part of mjx.Data (or MjData)."""
+  return Pose(data.geom_xpos, data.geom_xmat, data.cam_xpos, data.cam_xmat)
+
+
+class Snapshot(NamedTuple):
+  """An environment as CameraRig renders it, without the rest of its state: data (Pose), fields
+  {"geom_size" (G, 3), "geom_rgba" (G, 4)} and light (the state's renderer lighting dict). Lets
+  a program record poses cheaply and another render them later."""
+  data: Pose
+  fields: dict
+  light: dict
+
+
+def snapshot(state) -> Snapshot:
+  return Snapshot(pose_of(state.data),
+                  {k: state.fields[k] for k in ("geom_size", "geom_rgba")}, state.light)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -38,13 +68,13 @@ class CameraRig:
     return render.geoms_from_data(state.data, state.fields["geom_size"], state.fields["geom_rgba"])
 
   def render_head(self, state):
-    """One environment's head camera: rgb (H, W, 3) uint8, depth (H, W), seg (H, W) geom ids."""
+    """One environment's head camera (state: an env state or a Snapshot): rgb (H, W, 3) uint8, depth (H, W), seg (H, W) geom ids."""
     cam = render.cameras_from_data(self.head, state.data, [self.head_id])
     cam = jax_tree_index(cam, 0)
     return render.render(self.head, self._geoms(state), cam, state.light)
 
   def render_wrists(self, state):
-    """Both wrist cameras: (2, h, w, 3), (2, h, w), (2, h, w)."""
+    """Both wrist cameras (state: an env state or a Snapshot): (2, h, w, 3), (2, h, w), (2, h, w)."""
     cams = render.cameras_from_data(self.wrist, state.data, list(self.wrist_ids))
     return render.render_cameras(self.wrist, self._geoms(state), cams, state.light)
 

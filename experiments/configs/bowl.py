@@ -51,6 +51,7 @@ def get_config(arg: str | None = None) -> ml_collections.ConfigDict:
   c.collect = ml_collections.ConfigDict()
   c.collect.batch = 32  # episodes simulated at once
   c.collect.chunk_steps = 250  # control steps per device->host transfer (5 s)
+  c.collect.render_chunk = 32  # camera frames' environments rendered at once
   c.collect.head_hw = (240, 320)  # cam_high, rendered at 30 fps
   c.collect.wrist_hw = (120, 160)  # wrist cameras, rendered at 50 Hz
   c.collect.compression = 4  # gzip level of the image datasets (0: none)
