@@ -29,9 +29,10 @@ Time: `reset_fn` resets the conditions (one compilation for every program of an 
 call (carry donated), so a caller can show progress and a long episode never is one huge
 dispatch. Each inference period is, by default (RolloutConfig.programs), two compiled programs
 dispatched back to back without waiting: `infer` (cameras, visual mode, networks, chunk buffers)
-and `advance` (the period's control steps); "fused" compiles a whole segment as one. With video_episodes V, the first V environments of every policy also record the video
-camera every `video_every` control steps, the policy's input image and its predicted chunk at
-every inference (eval/video.py draws them). A physical blow-up freezes its environment
+and `advance` (the period's control steps); "fused" compiles a whole segment as one. With
+video_episodes V, the first V environments of every policy also record the video camera every
+`video_every` control steps, the policy's input image and its predicted chunk at every inference
+(eval/video.py draws them). A physical blow-up freezes its environment
 (sim/env.py) and is reported with the results.
 """
 

@@ -68,13 +68,15 @@ class CameraRig:
     return render.geoms_from_data(state.data, state.fields["geom_size"], state.fields["geom_rgba"])
 
   def render_head(self, state):
-    """One environment's head camera (state: an env state or a Snapshot): rgb (H, W, 3) uint8, depth (H, W), seg (H, W) geom ids."""
+    """One environment's head camera (state: an env state or a Snapshot): rgb (H, W, 3) uint8,
+    depth (H, W), seg (H, W) geom ids."""
     cam = render.cameras_from_data(self.head, state.data, [self.head_id])
     cam = jax_tree_index(cam, 0)
     return render.render(self.head, self._geoms(state), cam, state.light)
 
   def render_wrists(self, state):
-    """Both wrist cameras (state: an env state or a Snapshot): (2, h, w, 3), (2, h, w), (2, h, w)."""
+    """Both wrist cameras (state: an env state or a Snapshot): (2, h, w, 3), (2, h, w),
+    (2, h, w)."""
     cams = render.cameras_from_data(self.wrist, state.data, list(self.wrist_ids))
     return render.render_cameras(self.wrist, self._geoms(state), cams, state.light)
 
