@@ -74,10 +74,10 @@ def run(n: int, seed: int = 0, steps: int | None = None, batch: int | None = Non
 
 
 def run_laundry(n: int, seed: int = 0, steps: int | None = None, batch: int | None = None,
-                out: str | None = None, embodiment: str = "robot") -> dict:
+                out: str | None = None, embodiment: str = "robot", opts: dict | None = None) -> dict:
   """Laundry quality of the teleoperator (embodiment "robot") or the simulated human ("hand")
-  over seeds 0..n-1 of `seed` (writes `out` after each batch)."""
-  env, ex = demonstrators.make("laundry", embodiment)
+  over seeds 0..n-1 of `seed` (writes `out` after each batch); opts: a physics variant."""
+  env, ex = demonstrators.make("laundry", embodiment, opts)
   episode = laundry_expert.episode if embodiment == "robot" else human_laundry_expert.episode
   steps = steps or env.cfg.episode_steps
   batch = batch or n
@@ -108,7 +108,7 @@ def run_laundry(n: int, seed: int = 0, steps: int | None = None, batch: int | No
              stage_time_s={f"stage{j + 1}": _quantiles(st[:, j][st[:, j] >= 0] / env.cfg.control_hz)
                            for j in range(st.shape[1])},
              blowup_frac=float(np.mean(res["blowup"])), mean_ik_fail=float(np.mean(res["ik_fail"])),
-             per_seed=res)
+             opt=opts or {}, per_seed=res)
     if out:
       with open(out, "w") as fh:
         json.dump(r, fh, indent=1)
@@ -216,12 +216,10 @@ def main():
   ap.add_argument("--batch", type=int, default=None, help="episodes per compiled batch")
   ap.add_argument("--task", default="bowl", choices=["bowl", "laundry", "groceries"])
   ap.add_argument("--opt", default="", help="NAME:KEY=VALUE,... a physics variant as "
-                  "bench_physics.py --opt (bowl task, Groceries)")
+                  "bench_physics.py --opt")
   ap.add_argument("--out", default="expert_quality.json")
   a = ap.parse_args()
   opts = bench_physics.parse_variant(a.opt)[1] if a.opt else None
-  if opts and a.task == "laundry":
-    raise SystemExit("--opt: the bowl task's and Groceries' demonstrators take physics variants")
   if a.task == "groceries":
     r = run_groceries(a.n, a.seed, a.steps, a.batch, partial_out=a.out, embodiment=a.embodiment,
                       opts=opts)
@@ -235,7 +233,7 @@ def main():
       print(f"  {k} points: {'#' * v} {v}")
     return
   if a.task == "laundry":
-    r = run_laundry(a.n, a.seed, a.steps, a.batch, a.out, a.embodiment)
+    r = run_laundry(a.n, a.seed, a.steps, a.batch, a.out, a.embodiment, opts)
     print(f"mean points {r['mean_points']:.2f}  blow-ups {r['blowup_frac']:.0%}  "
           f"IK misses/episode {r['mean_ik_fail']:.1f}  stage times {r['stage_time_s']}")
     for k, v in r["histogram"].items():
