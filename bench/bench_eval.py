@@ -71,7 +71,7 @@ def bench_batched(env, pols, conds, rcfg) -> dict:
   E, P = len(conds), len(pols)
   ep = np.arange(E, dtype=np.int32)
 
-  compile_s, run_s = {}, {}  # per program: first call (compile + run), mean of later calls
+  calls = {}  # per program: seconds of each call of the logged episode (the first compiles)
 
   def episode(log: bool = False):
     t = time.perf_counter()
@@ -80,24 +80,17 @@ def bench_batched(env, pols, conds, rcfg) -> dict:
     jax.block_until_ready(carry)
     if log:
       print(f"batched: reset and init {time.perf_counter() - t:.1f} s", flush=True)
-    calls = {}
-
-    def timed(name, seconds):  # the first call of each program includes its compile
+    def timed(name, seconds):
       calls.setdefault(name, []).append(seconds)
       if len(calls[name]) == 1:
         print(f"batched: first {name} call {seconds:.1f} s (at {time.perf_counter() - t:.1f} s)",
               flush=True)
-        compile_s[name] = seconds
 
     for _ in range(prog.timing.segments):
       carry, _ = prog.segment(params, carry, timed if log else None)
       if log:
         jax.block_until_ready(carry)
         print(f"batched: segment done at {time.perf_counter() - t:.1f} s", flush=True)
-    if log:
-      for name, s in calls.items():
-        later = s[1:] or s
-        run_s[name] = sum(later) / len(later)
     m = prog.metrics(carry)
     jax.block_until_ready(m)
     return jax.device_get(m)
@@ -112,7 +105,8 @@ def bench_batched(env, pols, conds, rcfg) -> dict:
   return dict(engine="mjx batched", devices=prog.devices, envs=E, policies=P,
               episode_s=env.cfg.episode_s, render_chunk=rcfg.render_chunk,
               policy_batching=rcfg.policy_batching, programs=rcfg.programs,
-              first_call_s=compile_s, later_call_s=run_s,
+              first_call_s={k: v[0] for k, v in calls.items()},
+              later_call_s={k: float(np.mean(v[1:] or v)) for k, v in calls.items()},
               first_episode_s=first, wall_s=wall,
               robot_s_per_wall_s=P * E * env.cfg.episode_s / wall, env_steps_per_s=steps / wall,
               inferences_per_s=P * E * prog.timing.infers / wall,

@@ -84,6 +84,13 @@ nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv | tee "$out
 python3 -c "import jax, mujoco; print(jax.__version__, mujoco.__version__, jax.devices())" | tee -a "$out/gpu.txt"
 entries=$(ls "$JAX_COMPILATION_CACHE_DIR" | wc -l)
 echo "compile cache $JAX_COMPILATION_CACHE_DIR: $entries entries at start" | tee -a "$out/gpu.txt"
+eval_1024() {  # eval_1024 SECONDS [PREFIX...]: issue 5's evaluation at E x P = 512 x 2, 10 s
+  # episodes, both one-at-a-time baselines first; PREFIX (e.g. env XLA_FLAGS=...) runs it
+  local secs="$1"
+  shift
+  run "$secs" eval "$@" python3 bench/bench_eval.py --config=bowl.py --envs=512 --policies=2 \
+      --episode_s=10 --cpu_episodes=1 --render_chunk 8 --programs split --out "$out/eval.json"
+}
 case "$part" in
   0)  # issue 2's headline figures: physics at 4096, the renderer in chunks, the profile, then 1024
     run 100 physics python3 bench/bench_physics.py --batches 4096 --steps 20 \
@@ -105,9 +112,7 @@ case "$part" in
   1)  # issue 5's evaluation speedup (one-at-a-time baselines first, then the batched program as
       # two programs per period, each compile timed; the optimized HLO of the cameras-and-networks
       # program is dumped under LOG_DIR/xla_eval, to find a fusion that compiles slowly)
-    run 545 eval env XLA_FLAGS="--xla_dump_to=$logs/xla_eval --xla_dump_hlo_module_re=.*_infer.*" \
-        python3 bench/bench_eval.py --config=bowl.py --envs=512 --policies=2 --episode_s=10 \
-        --cpu_episodes=1 --render_chunk 8 --programs split --out "$out/eval.json"
+    eval_1024 545 env XLA_FLAGS="--xla_dump_to=$logs/xla_eval --xla_dump_hlo_module_re=.*_infer.*"
     ;;
   2)  # the two bimanual scenes' physics, a sim-default co-training run
     run 200 physics_tasks python3 bench/bench_physics.py --scenes laundry,groceries --batches 1,1024,4096 \
@@ -197,8 +202,7 @@ case "$part" in
     run 230 physics_levers python3 bench/bench_physics.py --batches 4096 --steps 20 \
         --opt tol6:tolerance=1e-6 --opt it4:iterations=4,ls_iterations=4 \
         --out "$out/physics_levers.json"
-    run 200 eval python3 bench/bench_eval.py --config=bowl.py --envs=512 --policies=2 \
-        --episode_s=10 --cpu_episodes=1 --render_chunk 8 --programs split --out "$out/eval.json"
+    eval_1024 200
     run 50 render_b1 python3 bench/bench_render.py --batch 1 --res 120x160 240x320 --iters 10 \
         --out "$out/render_b1.json"
     ;;

@@ -56,7 +56,7 @@ class RobotCollector:
     if self.chunk % 5 or self.env.cfg.episode_steps % self.chunk:
       raise ValueError(f"collect.chunk_steps={self.chunk}: expected a multiple of 5 dividing the "
                        f"episode's {self.env.cfg.episode_steps} steps")
-    self.render_chunk = int(cfg.collect.get("render_chunk", 32))
+    self.render_chunk = int(cfg.collect.render_chunk)
     self._init = jax.jit(jax.vmap(self._init_one))
     self._sim = jax.jit(jax.vmap(self._sim_one), donate_argnums=0)
     self._render = jax.jit(self._render_frames)

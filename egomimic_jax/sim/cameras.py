@@ -47,6 +47,7 @@ class Snapshot(NamedTuple):
 
 
 def snapshot(state) -> Snapshot:
+  """The Snapshot of an env state (any task world's)."""
   return Snapshot(pose_of(state.data),
                   {k: state.fields[k] for k in ("geom_size", "geom_rgba")}, state.light)
 
