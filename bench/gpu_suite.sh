@@ -30,9 +30,10 @@
 #   bash bench/gpu_suite.sh OUT_DIR 2   physics of the Laundry and Groceries scenes (Groceries at
 #                                       4096 also with every contact kept), a sim-default
 #                                       co-training run (about 10 minutes)
-#   bash bench/gpu_suite.sh OUT_DIR 4   the dataset loader on a fresh collection (needs
-#                                       tensorflow-datasets: the .wheels_tfds set below; about
-#                                       8 minutes)
+#   bash bench/gpu_suite.sh OUT_DIR 4   a sim-default collection of 32 episodes (demos/min),
+#                                       with and without the frames' threaded deflate, then the
+#                                       dataset loader on 4 of them (needs tensorflow-datasets: the
+#                                       .wheels_tfds set below; about 9 minutes)
 #   bash bench/gpu_suite.sh OUT_DIR 5   the sim-default train step profiled (trace under LOG_DIR/profile),
 #                                       then with frozen-BN instead of GroupNorm (about 8 minutes)
 #   bash bench/gpu_suite.sh OUT_DIR 6   physics at 4096 with every contact kept ("nocap") against
@@ -123,10 +124,18 @@ case "$part" in
         --config.train.steps=3000 --config.train.checkpoint_every=1000
     cp /tmp/bench_cotrain/metrics.jsonl "$out/cotrain_metrics.jsonl" 2>/dev/null || true
     ;;
-  4)  # the dataset loader on a fresh collection (the collection compiles the renderer)
-    run 330 collect_small python3 -m experiments.collect --config=bowl.py --embodiment=robot \
-        --episodes=16 --config.collect.batch=16 --config.env.episode_s=10 --out=/tmp/bench_loader_raw
-    run 150 loader python3 bench/bench_loader.py --robot /tmp/bench_loader_raw --batch 64 --steps 30 \
+  4)  # demos/min of a sim-default collection (40 s episodes, batch 32), frames deflated by one
+      # thread per core and then inline by HDF5 (the second run's programs are cache hits), then
+      # the dataset loader on 4 of its episodes (8,000 records)
+    run 260 collect_robot python3 -m experiments.collect --config=bowl.py --embodiment=robot \
+        --episodes=32 --out=/tmp/bench_robot
+    run 140 collect_robot_inline python3 -m experiments.collect --config=bowl.py --embodiment=robot \
+        --episodes=32 --config.collect.write_threads=1 --out=/tmp/bench_robot_inline
+    du -sh /tmp/bench_robot | tee -a "$logs/collect_robot.log"
+    mkdir -p /tmp/bench_loader_raw
+    ln -sf /tmp/bench_robot/calibration.json /tmp/bench_robot/episode_00000[0-3].hdf5 \
+        /tmp/bench_loader_raw/
+    run 140 loader python3 bench/bench_loader.py --robot /tmp/bench_loader_raw --batch 64 --steps 30 \
         --out "$out/loader.json"
     ;;
   5)  # where the sim-default train step's time goes: a profiled step, then no GroupNorm

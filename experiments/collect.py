@@ -10,10 +10,12 @@ only when complete.
 
 from __future__ import annotations
 
+import os
 import pathlib
 import shutil
 import sys
 import time
+from concurrent import futures
 
 import jax
 import jax.numpy as jnp
@@ -57,6 +59,8 @@ class RobotCollector:
       raise ValueError(f"collect.chunk_steps={self.chunk}: expected a multiple of 5 dividing the "
                        f"episode's {self.env.cfg.episode_steps} steps")
     self.render_chunk = int(cfg.collect.render_chunk)
+    threads = int(cfg.collect.write_threads) or os.cpu_count() or 1
+    self.pool = futures.ThreadPoolExecutor(threads) if threads > 1 else None  # frames' deflate
     self._init = jax.jit(jax.vmap(self._init_one))
     self._sim = jax.jit(jax.vmap(self._sim_one), donate_argnums=0)
     self._render = jax.jit(self._render_frames)
@@ -128,13 +132,17 @@ class RobotCollector:
     writers = [hdf5_writer.EpisodeWriter((out if b < n_real else pad_dir) / f"episode_{i:06d}.hdf5",
                                          head_hw=tuple(cfg.collect.head_hw),
                                          wrist_hw=tuple(cfg.collect.wrist_hw),
-                                         compression=cfg.collect.compression)
+                                         compression=cfg.collect.compression,
+                                         pool=self.pool)
                for b, i in enumerate(ids)]
     dt_ns = int(round(1e9 / env.cfg.control_hz))
     try:
       n_chunks = env.cfg.episode_steps // self.chunk
-      for _ in range(n_chunks):
-        carry, steps, head = self._run(carry)
+      pending = self._run(carry)
+      for k in range(n_chunks):
+        carry, steps, head = pending
+        if k + 1 < n_chunks:  # dispatched before this chunk is written: the two overlap
+          pending = self._run(carry)
         steps, head = jax.device_get((steps, head))
         for b, w in enumerate(writers):
           w.append_steps(qpos=steps["qpos"][b], qvel=steps["qvel"][b], action=steps["action"][b],

@@ -12,6 +12,12 @@
 
 An episode is written to `<name>.tmp` and renamed when the file is closed, so a file under its final
 name is always complete; an interrupted collection leaves only `.tmp` files, which a rerun replaces.
+
+Images are stored one frame per HDF5 chunk with the standard gzip (deflate) filter, so any HDF5
+reader decodes them. With a thread pool given, the frames are deflated in its threads (zlib lets go
+of the GIL while it compresses) and the finished chunks written as they are (`write_direct_chunk`):
+the same bytes HDF5's own filter would store, without compressing one frame at a time under
+h5py's lock. Collection on a many-core machine is otherwise bound by this one core.
 """
 
 from __future__ import annotations
@@ -19,6 +25,8 @@ from __future__ import annotations
 import json
 import os
 import pathlib
+import zlib
+from concurrent import futures
 
 import h5py
 import numpy as np
@@ -29,8 +37,10 @@ IMAGE_KEYS = ("cam_high", "cam_left_wrist", "cam_right_wrist")
 class EpisodeWriter:
   """Streams one episode: `append_steps` / `append_head` as chunks arrive, then `close(attrs)`."""
 
-  def __init__(self, path, *, head_hw, wrist_hw, compression: int = 4):
+  def __init__(self, path, *, head_hw, wrist_hw, compression: int = 4,
+               pool: futures.Executor | None = None):
     self.path = pathlib.Path(path)
+    self.level, self.pool = int(compression), pool
     self.tmp = self.path.with_name(self.path.name + ".tmp")
     self.f = h5py.File(self.tmp, "w")
     comp = dict(compression="gzip", compression_opts=compression) if compression else {}
@@ -49,9 +59,19 @@ class EpisodeWriter:
 
   def _append(self, key, arr):
     ds = self.ds[key]
+    if arr.shape[1:] != ds.shape[1:]:
+      raise ValueError(f"{self.tmp}: {key} frames of shape {arr.shape[1:]}, expected "
+                       f"{ds.shape[1:]}")
     n = ds.shape[0]
     ds.resize(n + len(arr), axis=0)
-    ds[n:] = arr
+    if key in IMAGE_KEYS and self.level and self.pool is not None:
+      packed = self.pool.map(lambda frame: zlib.compress(frame.tobytes(), self.level),
+                             arr.astype(np.uint8, copy=False))
+      zero = (0,) * (arr.ndim - 1)
+      for i, chunk in enumerate(packed):
+        ds.id.write_direct_chunk((n + i,) + zero, chunk)
+    else:
+      ds[n:] = arr
 
   def append_steps(self, *, qpos, qvel, action, timestamp_ns, left_wrist, right_wrist):
     for k, v in (("qpos", qpos), ("qvel", qvel), ("action", action), ("timestamp_ns", timestamp_ns),

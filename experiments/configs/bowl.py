@@ -55,6 +55,7 @@ def get_config(arg: str | None = None) -> ml_collections.ConfigDict:
   c.collect.head_hw = (240, 320)  # cam_high, rendered at 30 fps
   c.collect.wrist_hw = (120, 160)  # wrist cameras, rendered at 50 Hz
   c.collect.compression = 4  # gzip level of the image datasets (0: none)
+  c.collect.write_threads = 0  # threads deflating frames (0: one per core; 1: inline, by HDF5)
   c.collect.reset_overhead_s = 10.0  # teleoperator's time to reset a robot episode
   # The human demonstrator (--embodiment=hand): Aria-like recordings, continuous task.
   c.collect.hand = ml_collections.ConfigDict()
