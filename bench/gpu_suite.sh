@@ -23,8 +23,8 @@
 #                                       256, 120x160 and 240x320, in chunks of 32, the physics
 #                                       kernels profiled, then physics at 1024 (about 10 minutes:
 #                                       issue 2's headline figures on an H100)
-#   bash bench/gpu_suite.sh OUT_DIR 3   train step, sim-default and paper settings, then physics at
-#                                       batch 1 and 64 (about 9 minutes)
+#   bash bench/gpu_suite.sh OUT_DIR 3   the train step at the paper's setting, then profiled, its
+#                                       kernels summed (about 9 minutes)
 #   bash bench/gpu_suite.sh OUT_DIR 1   batched evaluation vs one env at a time (MuJoCo C + OpenGL:
 #                                       needs MUJOCO_GL=egl), the baselines first (about 9 minutes)
 #   bash bench/gpu_suite.sh OUT_DIR 2   physics of the Laundry and Groceries scenes (Groceries at
@@ -105,10 +105,14 @@ case "$part" in
     run 180 physics_1024 python3 bench/bench_physics.py --batches 1024 --steps 20 \
         --out "$out/physics_1024.json"
     ;;
-  3)  # issue 4's train step at both settings, then issue 2's small physics batches
-    run 420 train python3 bench/bench_train.py --setting sim paper --steps 5 --warmup 2 --out "$out/train.json"
-    run 110 physics_small python3 bench/bench_physics.py --batches 1,64 --steps 20 \
-        --out "$out/physics_small.json"
+  3)  # issue 4's train step at the paper's setting, then the same profiled (a cache hit) and
+      # its kernels summed: where the paper-setting step's time goes
+    run 300 train_paper python3 bench/bench_train.py --setting paper --steps 5 --warmup 2 \
+        --out "$out/train_paper.json"
+    run 190 train_paper_profile python3 bench/bench_train.py --setting paper --steps 3 --warmup 2 \
+        --profile "$logs/profile_paper" --out "$out/train_paper_profile.json"
+    run 40 train_paper_kernels python3 bench/trace_summary.py "$logs/profile_paper" --steps 3 \
+        --out "$out/train_paper_kernels.json"
     ;;
   1)  # issue 5's evaluation speedup (one-at-a-time baselines first, then the batched program as
       # two programs per period, each compile timed; the optimized HLO of the cameras-and-networks
