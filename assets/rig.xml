@@ -15,7 +15,12 @@
 -->
 <mujoco model="egomimic_rig">
   <compiler angle="radian" autolimits="true"/>
-  <option timestep="0.004" integrator="implicitfast" cone="pyramidal" iterations="6" ls_iterations="8">
+  <!-- tolerance 1e-6 (MuJoCo's default is 1e-8): the solver stops its iterations sooner. At 4096
+       environments on one H200 the bowl scene steps 1.25x faster; over the quality tables' seeds
+       every demonstrator (the three teleoperators, the three simulated people) scores as before
+       (docs/PERFORMANCE.md, "The solver's tolerance"). -->
+  <option timestep="0.004" integrator="implicitfast" cone="pyramidal" iterations="6" ls_iterations="8"
+          tolerance="1e-6">
     <flag eulerdamp="disable"/>
   </option>
   <size memory="4M"/>

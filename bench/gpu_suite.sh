@@ -55,8 +55,9 @@
 #                                       (demos/min; about 7 minutes)
 #   bash bench/gpu_suite.sh OUT_DIR 11  the tolerance variant of part 9, physics at batch 1 and 64,
 #                                       the train step with flax's GroupNorm (about 7.5 minutes)
-#   bash bench/gpu_suite.sh OUT_DIR 12  on an H100: physics at 4096 with the two solver levers
-#                                       that reached 1e6 on the H200, the evaluation at E x P = 1024
+#   bash bench/gpu_suite.sh OUT_DIR 12  on an H100: physics at 4096 (the scenes' tolerance 1e-6),
+#                                       with MuJoCo's 1e-8 as it was before, and with fewer
+#                                       iterations on top; the evaluation at E x P = 1024
 #                                       against both baselines, the renderer at batch 1 (about 8
 #                                       minutes)
 # The second H100 lease of 2026-12-21: the evaluation program at E x P = 1024 did not finish its
@@ -210,10 +211,11 @@ case "$part" in
     run 240 train_group_flax python3 bench/bench_train.py --setting sim --steps 5 --warmup 2 \
         --set model.backbone_norm=group_flax --out "$out/train_group_flax.json"
     ;;
-  12)  # what an H100 still lacks after the H200 evening: the solver levers on the card the physics
-       # target names, the evaluation speedup, the renderer at batch 1 (about 8 minutes)
+  12)  # what an H100 still lacks after the H200 evening: the tolerance the scenes now use against
+       # the one before and fewer iterations on the card the physics target names, the evaluation
+       # speedup, the renderer at batch 1 (about 8 minutes)
     run 230 physics_levers python3 bench/bench_physics.py --batches 4096 --steps 20 \
-        --opt tol6:tolerance=1e-6 --opt it4:iterations=4,ls_iterations=4 \
+        --opt tol8:tolerance=1e-8 --opt it4:iterations=4,ls_iterations=4 \
         --out "$out/physics_levers.json"
     eval_1024 200
     run 50 render_b1 python3 bench/bench_render.py --batch 1 --res 120x160 240x320 --iters 10 \
