@@ -10,8 +10,11 @@ overlay of `--visual_mode` (default mask_line, the egomimic method's) on the hea
   read_raw: get(step) without prefetch and without overlay ("no_line_no_mask": masks not decoded)
   read:     get(step) without prefetch: random-access reads, zlib inflate, overlay, stacking,
             normalization
-  prefetch: get(step) with the background thread (the rate a training loop that only consumes sees)
-  device:   device_batch(step): prefetched and placed on a mesh over all devices (put_batch)
+  prefetch: get(step) with background threads reading ahead (the rate a training loop that only
+            consumes sees), once per `--workers` count (default: 1 thread, then the loader's
+            default of one per core, at most 8)
+  device:   device_batch(step): prefetched (default threads) and placed on a mesh over all devices
+            (put_batch)
 Steps are consecutive, so every batch is a fresh random draw of records (no cache reuse).
 
 Overlay alone (--overlay_hw, default 240x320, batch --batch, two lines per image, a disc mask):
@@ -104,6 +107,8 @@ def main(argv=None) -> int:
   p.add_argument("--steps", type=int, default=30)
   p.add_argument("--warmup", type=int, default=3)
   p.add_argument("--prefetch", type=int, default=2)
+  p.add_argument("--workers", type=int, nargs="+", default=[1, 0],
+                 help="reading threads of the prefetch rows (0: the loader's default)")
   p.add_argument("--visual_mode", default="mask_line", choices=sorted(masking.VISUAL_MODES))
   p.add_argument("--overlay_hw", default="240x320", help="HxW of the overlay timing ('' skips)")
   p.add_argument("--overlay_reps", type=int, default=10)
@@ -131,10 +136,14 @@ def main(argv=None) -> int:
     if a.png:
       save_png(a.png, plain, raw, a.png_rows)
       result["png"] = a.png
-    ahead = loader.DatasetSource(path, schema.ROBOT, a.batch, prefetch=a.prefetch,
-                                 visual_mode=a.visual_mode)
-    result["prefetch_samples_per_s"] = rate(ahead.get, a.batch, a.steps, a.warmup)
-    ahead.close()
+    for w in a.workers:
+      ahead = loader.DatasetSource(path, schema.ROBOT, a.batch, prefetch=a.prefetch,
+                                   visual_mode=a.visual_mode, workers=w)
+      key = "prefetch_samples_per_s" if w == 0 else f"prefetch_{w}_threads_samples_per_s"
+      result[key] = rate(ahead.get, a.batch, a.steps, a.warmup)
+      if w == 0:
+        result["prefetch_threads"] = ahead.workers
+      ahead.close()
     mesh = sharding.make_mesh()
     dev = loader.DatasetSource(path, schema.ROBOT, a.batch, prefetch=a.prefetch,
                                place=functools.partial(sharding.put_batch, mesh=mesh),

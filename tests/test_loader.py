@@ -56,6 +56,18 @@ def test_deterministic_in_seed_and_step_and_prefetch_changes_nothing(dataset):
   b.close()
 
 
+def test_many_reading_threads_give_the_batches_one_thread_gives(dataset):
+  one = loader.DatasetSource(dataset, schema.ROBOT, B, seed=1, prefetch=0,
+                             visual_mode="mask_line")
+  many = loader.DatasetSource(dataset, schema.ROBOT, B, seed=1, prefetch=1, workers=4,
+                              visual_mode="mask_line")
+  assert many.workers == 4
+  # Eight batches in flight over four threads, asked in order, then a jump back.
+  for step in list(range(12)) + [3]:
+    jax.tree.map(np.testing.assert_array_equal, one.get(step), many.get(step))
+  many.close()
+
+
 def test_epochs_cover_every_record_and_embodiments_shuffle_independently():
   n = 50
   idx = loader.sample_indices(n, 0, schema.ROBOT, 0, 2 * n)

@@ -30,9 +30,12 @@ embodiment come out masked black and/or with the red line drawn, from the masks 
 with each record (batch_overlay.py, numpy in the prefetch worker). "no_line_no_mask" returns the
 stored images and leaves the masks undecoded.
 
-Prefetch: a background thread reads, decodes, normalizes and (device_batch) places the next
-`prefetch` batches while the current step trains. Reading the records (zlib inflate of the images)
-is the cost; it runs outside the GIL for most of its time.
+Prefetch: background threads read, decode, normalize and (device_batch) place the next batches
+while the current step trains, `workers` batches at once (default: one per core, at most 8), each
+whole batch in one thread; at least `workers` batches are kept ahead. Reading the records (zlib
+inflate of the images, TFDS's parsing, the overlay) is the cost; the inflate and most numpy work run
+outside the GIL, the parsing does not, so threads gain less than their count (on 2 cores, 2 workers
+read 1.7x what one does).
 
 The dataset folder is what data_pipelines/build.py writes; only TFDS's generic reader is used
 here (`tfds.builder_from_directory`), no TensorFlow and no import of data_pipelines.
@@ -44,6 +47,7 @@ import concurrent.futures
 import functools
 import hashlib
 import json
+import os
 import pathlib
 import threading
 
@@ -82,15 +86,17 @@ def _cached_permutation(n, seed, embodiment, epoch):
 
 
 class _Prefetcher:
-  """Computes fn(step) for the requested step and the next `depth` ones in one background thread.
+  """Computes fn(step) for the requested step and the next `depth` ones in `workers` background
+  threads.
 
   Steps are asked for in increasing order in training; a jump (resume, evaluation) just discards
   what was prefetched. Results are the same with or without prefetching: fn is pure.
   """
 
-  def __init__(self, fn, depth: int):
+  def __init__(self, fn, depth: int, workers: int = 1):
     self.fn, self.depth = fn, depth
-    self.pool = concurrent.futures.ThreadPoolExecutor(1, thread_name_prefix="batch-prefetch")
+    self.pool = concurrent.futures.ThreadPoolExecutor(max(workers, 1),
+                                                      thread_name_prefix="batch-prefetch")
     self.pending: dict[int, concurrent.futures.Future] = {}
     self.lock = threading.Lock()
 
@@ -143,7 +149,8 @@ class DatasetSource:
     action_norm: False leaves the actions unnormalized (the ablation; proprio stays normalized).
     place: host batch -> device batch for device_batch, e.g. train/sharding.put_batch on the mesh
       (passed in: data/ does not depend on train/); None: device_batch unavailable.
-    prefetch: batches read ahead in the background (0: none).
+    prefetch: batches read ahead in the background (0: none; else at least `workers`).
+    workers: threads reading batches (0: one per core, at most 8).
     visual_mode: a masking.VISUAL_MODES name, applied to images/head (module docstring); a mode
       whose fields the dataset lacks raises ValueError.
   """
@@ -151,7 +158,7 @@ class DatasetSource:
   def __init__(self, dataset_dir, embodiment: int, global_batch: int, *, split: str = "train",
                chunk: int = schema.CHUNK, seed: int = 0, action_norm: bool = True,
                process_index: int = 0, process_count: int = 1, place=None, prefetch: int = 2,
-               visual_mode: str = "no_line_no_mask"):
+               visual_mode: str = "no_line_no_mask", workers: int = 0):
     self.dataset_dir = pathlib.Path(dataset_dir)
     self.embodiment, self.global_batch, self.split = embodiment, global_batch, split
     self.chunk, self.seed = chunk, seed
@@ -183,8 +190,10 @@ class DatasetSource:
     self.wrist_hw = (tuple(first["images"][schema.WRIST_CAMERAS[0]].shape[:2])
                      if embodiment == schema.ROBOT else self.head_hw)
     self._chunk_index = np.arange(chunk) * schema.CHUNK // chunk
-    self._host = _Prefetcher(self._read, prefetch)
-    self._device = _Prefetcher(self._place, prefetch) if place is not None else None
+    self.workers = int(workers) or min(8, os.cpu_count() or 1)
+    depth = max(prefetch, self.workers) if prefetch > 0 else 0
+    self._host = _Prefetcher(self._read, depth, self.workers)
+    self._device = _Prefetcher(self._place, depth, self.workers) if place is not None else None
 
   def indices(self, step: int) -> np.ndarray:
     """(B_local,) record indices of this process's rows of batch `step`."""
