@@ -32,7 +32,7 @@
 #                                       co-training run (about 10 minutes)
 #   bash bench/gpu_suite.sh OUT_DIR 4   a sim-default collection of 32 episodes (demos/min),
 #                                       with and without the frames' threaded deflate, then the
-#                                       dataset loader on 4 of them (needs tensorflow-datasets: the
+#                                       dataset loader on 2 of them (needs tensorflow-datasets: the
 #                                       .wheels_tfds set below; about 9 minutes)
 #   bash bench/gpu_suite.sh OUT_DIR 5   the sim-default train step profiled (trace under LOG_DIR/profile),
 #                                       then with frozen-BN instead of GroupNorm (about 8 minutes)
@@ -131,14 +131,14 @@ case "$part" in
     ;;
   4)  # demos/min of a sim-default collection (40 s episodes, batch 32), frames deflated by one
       # thread per core and then inline by HDF5 (the second run's programs are cache hits), then
-      # the dataset loader on 4 of its episodes (8,000 records)
+      # the dataset loader on 2 of its episodes (4,000 records)
     run 260 collect_robot python3 -m experiments.collect --config=bowl.py --embodiment=robot \
         --episodes=32 --out=/tmp/bench_robot
     run 140 collect_robot_inline python3 -m experiments.collect --config=bowl.py --embodiment=robot \
         --episodes=32 --config.collect.write_threads=1 --out=/tmp/bench_robot_inline
     du -sh /tmp/bench_robot | tee -a "$logs/collect_robot.log"
     mkdir -p /tmp/bench_loader_raw
-    ln -sf /tmp/bench_robot/calibration.json /tmp/bench_robot/episode_00000[0-3].hdf5 \
+    ln -sf /tmp/bench_robot/calibration.json /tmp/bench_robot/episode_00000[01].hdf5 \
         /tmp/bench_loader_raw/
     run 140 loader python3 bench/bench_loader.py --robot /tmp/bench_loader_raw --batch 64 --steps 30 \
         --out "$out/loader.json"
