@@ -130,18 +130,18 @@ case "$part" in
     cp /tmp/bench_cotrain/metrics.jsonl "$out/cotrain_metrics.jsonl" 2>/dev/null || true
     ;;
   4)  # demos/min of a sim-default collection (40 s episodes, batch 32), frames deflated by one
-      # thread per core and then inline by HDF5 (the second run's programs are cache hits), then
-      # the dataset loader on 2 of its episodes (4,000 records)
+      # thread per core; the dataset loader on 2 of its episodes (4,000 records); then the same
+      # collection with the frames deflated inline by HDF5 (its programs are cache hits)
     run 260 collect_robot python3 -m experiments.collect --config=bowl.py --embodiment=robot \
         --episodes=32 --out=/tmp/bench_robot
-    run 140 collect_robot_inline python3 -m experiments.collect --config=bowl.py --embodiment=robot \
-        --episodes=32 --config.collect.write_threads=1 --out=/tmp/bench_robot_inline
     du -sh /tmp/bench_robot | tee -a "$logs/collect_robot.log"
     mkdir -p /tmp/bench_loader_raw
     ln -sf /tmp/bench_robot/calibration.json /tmp/bench_robot/episode_00000[01].hdf5 \
         /tmp/bench_loader_raw/
     run 140 loader python3 bench/bench_loader.py --robot /tmp/bench_loader_raw --batch 64 --steps 30 \
         --out "$out/loader.json"
+    run 140 collect_robot_inline python3 -m experiments.collect --config=bowl.py --embodiment=robot \
+        --episodes=32 --config.collect.write_threads=1 --out=/tmp/bench_robot_inline
     ;;
   5)  # where the sim-default train step's time goes: a profiled step, then no GroupNorm
     run 270 train_profile python3 bench/bench_train.py --setting sim --steps 5 --warmup 2 \
