@@ -33,12 +33,13 @@ stored images and leaves the masks undecoded.
 Prefetch: background threads read, decode, normalize and (device_batch) place the next batches
 while the current step trains, `workers` batches at once (default: one per core, at most 8), each
 whole batch in one thread; at least `workers` batches are kept ahead. Reading the records (zlib
-inflate of the images, TFDS's parsing, the overlay) is the cost; the inflate and most numpy work run
-outside the GIL, the parsing does not, so threads gain less than their count (on 2 cores, 2 workers
-read 1.7x what one does).
+inflate of the images, parsing, the overlay) is the cost; the inflate and most numpy work run
+outside the GIL, the parsing does not, so threads gain less than their count. Records are parsed
+by record_decoder.py, only the fields a batch reads, with far less Python than TFDS's generic
+decoder (which stays the fallback for a dataset with fields of other kinds).
 
-The dataset folder is what data_pipelines/build.py writes; only TFDS's generic reader is used
-here (`tfds.builder_from_directory`), no TensorFlow and no import of data_pipelines.
+The dataset folder is what data_pipelines/build.py writes; it is opened with TFDS's generic
+reader (`tfds.builder_from_directory`), no TensorFlow and no import of data_pipelines.
 """
 
 from __future__ import annotations
@@ -54,7 +55,7 @@ import threading
 import numpy as np
 import tensorflow_datasets as tfds
 
-from egomimic_jax.data import batch_overlay, schema
+from egomimic_jax.data import batch_overlay, record_decoder, schema
 from egomimic_jax.data.normalization import NormStats, normalize
 
 NORM_STATS = "norm_stats.json"
@@ -190,6 +191,12 @@ class DatasetSource:
     self.wrist_hw = (tuple(first["images"][schema.WRIST_CAMERAS[0]].shape[:2])
                      if embodiment == schema.ROBOT else self.head_hw)
     self._chunk_index = np.arange(chunk) * schema.CHUNK // chunk
+    paths = ([f"images/{c}" for c in _CAMERAS[embodiment]] + list(_BATCH_KEYS[embodiment])
+             + ["/".join(f) for f in batch_overlay.fields_needed(visual_mode)])
+    self._decoder = record_decoder.RecordDecoder(builder.info.features, paths)
+    self._raw = getattr(self.data, "data_source", None)  # array_record's: serialized records
+    if self._raw is None:
+      self._decoder.supports = False
     self.workers = int(workers) or min(8, os.cpu_count() or 1)
     depth = max(prefetch, self.workers) if prefetch > 0 else 0
     self._host = _Prefetcher(self._read, depth, self.workers)
@@ -200,8 +207,14 @@ class DatasetSource:
     start = step * self.global_batch + self.process_index * self.local_batch
     return sample_indices(self.num_records, self.seed, self.embodiment, start, self.local_batch)
 
+  def _records(self, indices: list) -> list:
+    """Decoded records `indices`: the fields a batch reads (record_decoder.py), else TFDS's."""
+    if self._decoder.supports:
+      return [self._decoder.decode(r) for r in self._raw.__getitems__(indices)]
+    return self.data.__getitems__(indices)
+
   def _read(self, step: int) -> dict:
-    records = self.data.__getitems__(self.indices(step).tolist())
+    records = self._records(self.indices(step).tolist())
     images = {k: np.stack([r["images"][k] for r in records]) for k in _CAMERAS[self.embodiment]}
     images["head"] = batch_overlay.overlay_batch(
         images["head"], *batch_overlay.from_records(records, self.visual_mode), self.visual_mode)
