@@ -6,7 +6,7 @@ several layers of Python per field; in the loader's threads that Python holds th
 zlib inflate of the images does not, so it is what limits how far reading scales with threads.
 This decoder handles the two kinds of field the datasets of data_pipelines/build.py hold, the same
 way TFDS decodes them (checked against it on every record of the test datasets,
-tests/test_record_decoder.py):
+tests/test_loader.py):
   fixed-shape numeric Tensor, no encoding:  float_list / int64_list -> np.array(dtype).reshape
                                             (a scalar: a Python number)
   dynamic-shape Tensor, zlib encoding:      '<name>/value' bytes (zlib) + '<name>/shape' int64s
