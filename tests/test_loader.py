@@ -8,6 +8,7 @@ import shutil
 import jax
 import numpy as np
 import pytest
+from tensorflow_datasets.core.utils.py_utils import flatten_nest_dict
 
 import robot_collection as rc
 from data_pipelines import build
@@ -208,26 +209,16 @@ def test_training_loop_reads_the_dataset_for_data_source_tfds(dataset):
     loop.make_sources(_tfds_config("egomimic", dataset), mesh)
 
 
-def _flat(tree, prefix=""):
-  out = {}
-  for k, v in tree.items():
-    if isinstance(v, dict):
-      out.update(_flat(v, f"{prefix}{k}/"))
-    else:
-      out[prefix + k] = v
-  return out
-
-
 def test_every_record_decodes_as_tfds_decodes_it(dataset):
   src = loader.DatasetSource(dataset, schema.ROBOT, 4, prefetch=0, visual_mode="mask_line")
   features = src.data.dataset_info.features
-  paths = sorted(_flat(src.data[0]))  # every field the dataset has
+  paths = sorted(flatten_nest_dict(src.data[0]))  # every field the dataset has
   dec = record_decoder.RecordDecoder(features, paths)
   assert dec.supports
   indices = list(range(src.num_records))
   for ours, theirs in zip((dec.decode(r) for r in src._raw.__getitems__(indices)),
                           src.data.__getitems__(indices)):
-    a, b = _flat(ours), _flat(theirs)
+    a, b = flatten_nest_dict(ours), flatten_nest_dict(theirs)
     assert sorted(a) == sorted(b) == paths
     for k in paths:
       assert type(a[k]) is type(b[k]), k  # noqa: E721 (a scalar is a Python number in both)
@@ -242,7 +233,7 @@ def test_the_loader_uses_it_and_its_batches_equal_tfds_decoded_ones(dataset):
   slow = loader.DatasetSource(dataset, schema.ROBOT, 4, prefetch=0, visual_mode="mask_line")
   slow._decoder.supports = False  # TFDS's decoder, as for a dataset with other kinds of field
   for step in (0, 3):
-    a, b = _flat(fast.get(step)), _flat(slow.get(step))
+    a, b = flatten_nest_dict(fast.get(step)), flatten_nest_dict(slow.get(step))
     assert sorted(a) == sorted(b)
     for k in a:
       np.testing.assert_array_equal(a[k], b[k], err_msg=k)

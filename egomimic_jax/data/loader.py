@@ -193,10 +193,9 @@ class DatasetSource:
     self._chunk_index = np.arange(chunk) * schema.CHUNK // chunk
     paths = ([f"images/{c}" for c in _CAMERAS[embodiment]] + list(_BATCH_KEYS[embodiment])
              + ["/".join(f) for f in batch_overlay.fields_needed(visual_mode)])
-    self._decoder = record_decoder.RecordDecoder(builder.info.features, paths)
     self._raw = getattr(self.data, "data_source", None)  # array_record's: serialized records
-    if self._raw is None:
-      self._decoder.supports = False
+    self._decoder = (record_decoder.RecordDecoder(builder.info.features, paths)
+                     if self._raw is not None else None)
     self.workers = int(workers) or min(8, os.cpu_count() or 1)
     depth = max(prefetch, self.workers) if prefetch > 0 else 0
     self._host = _Prefetcher(self._read, depth, self.workers)
@@ -209,7 +208,7 @@ class DatasetSource:
 
   def _records(self, indices: list) -> list:
     """Decoded records `indices`: the fields a batch reads (record_decoder.py), else TFDS's."""
-    if self._decoder.supports:
+    if self._decoder is not None and self._decoder.supports:
       return [self._decoder.decode(r) for r in self._raw.__getitems__(indices)]
     return self.data.__getitems__(indices)
 

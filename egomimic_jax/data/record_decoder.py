@@ -68,13 +68,13 @@ class RecordDecoder:
       if kind is None:
         self.supports = False
         return
-      self.fields.append((path.split("/"), kind, np.dtype(f._dtype), tuple(f._shape)))
+      *groups, leaf = path.split("/")
+      self.fields.append((path, tuple(groups), leaf, kind, np.dtype(f._dtype), tuple(f._shape)))
 
   def decode(self, serialized: bytes) -> dict:
     feats = _Example.FromString(serialized).features.feature
     out: dict = {}
-    for (*groups, leaf), kind, dtype, shape in self.fields:
-      path = "/".join(groups + [leaf])
+    for path, groups, leaf, kind, dtype, shape in self.fields:
       if kind == "plain":
         f = feats[path]
         values = f.float_list.value if f.HasField("float_list") else f.int64_list.value
