@@ -10,12 +10,10 @@ only when complete.
 
 from __future__ import annotations
 
-import os
 import pathlib
 import shutil
 import sys
 import time
-from concurrent import futures
 
 import jax
 import jax.numpy as jnp
@@ -29,7 +27,7 @@ from egomimic_jax.eval import conditions as cond_lib
 from egomimic_jax.sim import cameras as cam_lib
 from egomimic_jax.sim import env as env_lib
 from egomimic_jax.sim import garment, groceries_env, laundry_env, objects, scene, worlds
-from experiments import config_loading
+from experiments import config_loading, write_pool
 
 _CONFIG = config_flags.DEFINE_config_file("config", None,
                                           "Task config (bowl.py, laundry.py, groceries.py; [:smoke]).")
@@ -59,8 +57,7 @@ class RobotCollector:
       raise ValueError(f"collect.chunk_steps={self.chunk}: expected a multiple of 5 dividing the "
                        f"episode's {self.env.cfg.episode_steps} steps")
     self.render_chunk = int(cfg.collect.render_chunk)
-    threads = int(cfg.collect.write_threads) or os.cpu_count() or 1
-    self.pool = futures.ThreadPoolExecutor(threads) if threads > 1 else None  # frames' deflate
+    self.pool = write_pool.from_config(cfg)  # frames' deflate
     self._init = jax.jit(jax.vmap(self._init_one))
     self._sim = jax.jit(jax.vmap(self._sim_one), donate_argnums=0)
     self._render = jax.jit(self._render_frames)

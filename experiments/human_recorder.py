@@ -42,6 +42,7 @@ from egomimic_jax import geometry
 from egomimic_jax.sim import (aria_camera, garment, human_env, human_expert, human_groceries_env,
                               human_groceries_expert, human_laundry_env, human_laundry_expert,
                               objects, render)
+from experiments import write_pool
 
 T0_NS = 1_000_000_000
 FRAME_EVERY = 4  # control steps (120 Hz) per RGB frame (30 fps)
@@ -86,6 +87,16 @@ def is_complete(out: pathlib.Path, i: int) -> bool:
   return recording_layout(out, episode_name(i)).closed_loop_trajectory.is_file()
 
 
+def write_video_chunk(writers, rgb, t_ns, pool=None) -> None:
+  """Appends a chunk's frames to each episode's video: rgb (B', F, H, W, 3) uint8 and device
+  times t_ns (B', F) for the first len(writers) <= B' episodes (the rest are padding). One
+  episode per thread of `pool` (write_pool.for_each); each video gets its frames in order."""
+  def one(b):
+    for k in range(rgb.shape[1]):
+      writers[b].write(rgb[b, k], int(t_ns[b, k]))
+  write_pool.for_each(pool, one, range(len(writers)))
+
+
 class HumanCollector:
   """Batched simulation and recording of human episodes (config: the task and collect.hand)."""
 
@@ -101,6 +112,7 @@ class HumanCollector:
     self.chunk = chunk_steps(h.chunk_s, h.episode_s, self.env.cfg.control_hz)
     self._init = jax.jit(jax.vmap(self._init_one))
     self._run = jax.jit(jax.vmap(self._chunk_one), donate_argnums=0)
+    self.pool = write_pool.from_config(cfg)  # the videos' encoders, one episode per thread
 
   def _init_one(self, key):
     return self.expert.start(key)
@@ -149,14 +161,15 @@ class HumanCollector:
     tracks = [dict(T_world_rgb=[], landmarks=[], T_world_wrist=[], frame_step=[]) for _ in names]
     n_chunks = env.cfg.episode_steps // self.chunk
     try:
-      for _ in range(n_chunks):
-        carry, rec = self._run(carry)
+      pending = self._run(carry)
+      for k in range(n_chunks):
+        carry, rec = pending
+        if k + 1 < n_chunks:  # dispatched before this chunk is written: the two overlap
+          pending = self._run(carry)
         rec = jax.device_get(rec)
-        for b, w in enumerate(writers):
-          for k in range(rec["rgb"].shape[1]):
-            step = int(rec["t"][b, k])
-            w.write(rec["rgb"][b, k], T0_NS + round(step * 1e9 / env.cfg.control_hz))
-          tr = tracks[b]
+        frame_ns = T0_NS + np.round(rec["t"] * 1e9 / env.cfg.control_hz).astype(np.int64)
+        write_video_chunk(writers, rec["rgb"], frame_ns, self.pool)
+        for b, tr in enumerate(tracks):
           tr["T_world_rgb"].append(rec["T_world_rgb"][b].reshape(-1, 4, 4))
           tr["landmarks"].append(rec["landmarks"][b])
           tr["T_world_wrist"].append(rec["T_world_wrist"][b])

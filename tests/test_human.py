@@ -98,6 +98,36 @@ def recording(tmp_path_factory):
   return out, c, points, tracks[0]
 
 
+def test_videos_written_in_threads_are_the_videos_written_inline(tmp_path):
+  """A chunk's frames, one episode per thread, make byte for byte the files written one by one;
+  the padding episodes past the writers are not written."""
+  from concurrent import futures
+  from data_pipelines.aria.rgb_video import RgbVideoWriter
+  from experiments import human_recorder
+  rng = np.random.default_rng(0)
+  chunks = [rng.integers(0, 255, (4, 5, 32, 32, 3), dtype=np.uint8) for _ in range(2)]
+  times = [1_000_000_000 + 33_333_333 * (np.arange(5)[None] + 5 * c + np.zeros((4, 1), int))
+           for c in range(2)]
+
+  def write(folder, pool):
+    writers = [RgbVideoWriter(tmp_path / folder / f"e{b}.mp4") for b in range(3)]
+    (tmp_path / folder).mkdir()
+    for w in writers:
+      w.__enter__()
+    for rgb, t in zip(chunks, times):
+      human_recorder.write_video_chunk(writers, rgb, t, pool)
+    for w in writers:
+      w.__exit__(None, None, None)
+    return sorted(p.name for p in (tmp_path / folder).iterdir())
+
+  with futures.ThreadPoolExecutor(3) as pool:
+    names = write("threads", pool)
+  assert write("inline", None) == names == [f"e{b}{x}" for b in range(3)
+                                             for x in (".mp4", "_rgb_timestamps.csv")]
+  for n in names:
+    assert (tmp_path / "threads" / n).read_bytes() == (tmp_path / "inline" / n).read_bytes(), n
+
+
 def test_recording_reads_back_with_the_mps_readers(recording):
   out, c, _, tracks = recording
   rec = load_mps_recording(out / "mps_episode_000000_vrs")
