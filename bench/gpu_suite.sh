@@ -60,6 +60,9 @@
 #                                       iterations on top; the evaluation at E x P = 1024
 #                                       against both baselines, the renderer at batch 1 (about 8
 #                                       minutes)
+#   bash bench/gpu_suite.sh OUT_DIR 13  on an H100, for a nearly spent device budget: physics at
+#                                       4096 with the scenes' tolerance, then with MuJoCo's 1e-8
+#                                       (about 4 minutes; part 12's first rows)
 # The second H100 lease of 2026-12-21: the evaluation program at E x P = 1024 did not finish its
 # first episode in 450 s (XLA: a very slow compile of a loop_minimum_fusion), the profiled train
 # step not in 190 s, the robot collection not in 90 s: their boxes are longer now, each its own
@@ -221,5 +224,10 @@ case "$part" in
     run 50 render_b1 python3 bench/bench_render.py --batch 1 --res 120x160 240x320 --iters 10 \
         --out "$out/render_b1.json"
     ;;
-  *) echo "part $part: expected 0 to 12" >&2; exit 2 ;;
+  13)  # issue 2's physics target on the card it names, in the fewest seconds: the scene as it is
+       # and with the tolerance before 2026-12-22 (bench_physics.py rewrites its JSON per row)
+    run 200 physics_tol python3 bench/bench_physics.py --batches 4096 --steps 20 \
+        --opt tol8:tolerance=1e-8 --out "$out/physics_tol.json"
+    ;;
+  *) echo "part $part: expected 0 to 13" >&2; exit 2 ;;
 esac
