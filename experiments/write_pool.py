@@ -16,9 +16,5 @@ def from_config(cfg) -> futures.ThreadPoolExecutor | None:
 
 def for_each(pool: futures.Executor | None, fn, items) -> None:
   """fn(item) for every item, in the pool when there is one; the first error is raised."""
-  if pool is None:
-    for item in items:
-      fn(item)
-  else:
-    for f in [pool.submit(fn, item) for item in items]:
-      f.result()
+  for _ in (map if pool is None else pool.map)(fn, items):
+    pass

@@ -59,10 +59,9 @@ class RecordDecoder:
 
   def __init__(self, features, paths):
     flat = _flat_features(features)
-    self.paths = tuple(paths)
     self.fields = []
     self.supports = True
-    for path in self.paths:
+    for path in paths:
       f = flat.get(path)
       kind = _kind(f) if f is not None else None
       if kind is None:
