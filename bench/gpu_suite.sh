@@ -55,14 +55,16 @@
 #                                       (demos/min; about 7 minutes)
 #   bash bench/gpu_suite.sh OUT_DIR 11  the tolerance variant of part 9, physics at batch 1 and 64,
 #                                       the train step with flax's GroupNorm (about 7.5 minutes)
-#   bash bench/gpu_suite.sh OUT_DIR 12  on an H100: physics at 4096 (the scenes' tolerance 1e-6),
-#                                       with MuJoCo's 1e-8 as it was before, and with fewer
-#                                       iterations on top; the evaluation at E x P = 1024
-#                                       against both baselines, the renderer at batch 1 (about 8
-#                                       minutes)
+#   bash bench/gpu_suite.sh OUT_DIR 12  on an H100: the evaluation at E x P = 1024 against both
+#                                       baselines, physics at 1024 with and without XLA command
+#                                       buffers, the renderer at batch 1, physics at 4096 with
+#                                       fewer iterations (about 9 minutes)
 #   bash bench/gpu_suite.sh OUT_DIR 13  on an H100, for a nearly spent device budget: physics at
 #                                       4096 with the scenes' tolerance, then with MuJoCo's 1e-8
-#                                       (about 4 minutes; part 12's first rows)
+#                                       (about 4 minutes; measured on 2026-12-22)
+#   bash bench/gpu_suite.sh OUT_DIR 14  the evaluation at E x P = 1024 with XLA command buffers for
+#                                       the loops (about 4 minutes; after part 12, if its physics at
+#                                       1024 gained from them)
 # The second H100 lease of 2026-12-21: the evaluation program at E x P = 1024 did not finish its
 # first episode in 450 s (XLA: a very slow compile of a loop_minimum_fusion), the profiled train
 # step not in 190 s, the robot collection not in 90 s: their boxes are longer now, each its own
@@ -89,13 +91,14 @@ nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv | tee "$out
 python3 -c "import jax, mujoco; print(jax.__version__, mujoco.__version__, jax.devices())" | tee -a "$out/gpu.txt"
 entries=$(ls "$JAX_COMPILATION_CACHE_DIR" | wc -l)
 echo "compile cache $JAX_COMPILATION_CACHE_DIR: $entries entries at start" | tee -a "$out/gpu.txt"
-eval_1024() {  # eval_1024 SECONDS [PREFIX...]: issue 5's evaluation at E x P = 512 x 2, 10 s
-  # episodes, both one-at-a-time baselines first; PREFIX (e.g. env XLA_FLAGS=...) runs it
-  local secs="$1"
-  shift
-  run "$secs" eval "$@" python3 bench/bench_eval.py --config=bowl.py --envs=512 --policies=2 \
-      --episode_s=10 --cpu_episodes=1 --render_chunk 8 --programs split --out "$out/eval.json"
+eval_1024() {  # eval_1024 SECONDS NAME [PREFIX...]: issue 5's evaluation at E x P = 512 x 2, 10 s
+  # episodes, both one-at-a-time baselines first, into NAME.json; PREFIX (env XLA_FLAGS=...) runs it
+  local secs="$1" name="$2"
+  shift 2
+  run "$secs" "$name" "$@" python3 bench/bench_eval.py --config=bowl.py --envs=512 --policies=2 \
+      --episode_s=10 --cpu_episodes=1 --render_chunk 8 --programs split --out "$out/$name.json"
 }
+cmdbuf=--xla_gpu_enable_command_buffer=+WHILE,+CONDITIONAL  # the loops as CUDA graphs too
 case "$part" in
   0)  # issue 2's headline figures: physics at 4096, the renderer in chunks, the profile, then 1024
     run 100 physics python3 bench/bench_physics.py --batches 4096 --steps 20 \
@@ -121,7 +124,7 @@ case "$part" in
   1)  # issue 5's evaluation speedup (one-at-a-time baselines first, then the batched program as
       # two programs per period, each compile timed; the optimized HLO of the cameras-and-networks
       # program is dumped under LOG_DIR/xla_eval, to find a fusion that compiles slowly)
-    eval_1024 545 env XLA_FLAGS="--xla_dump_to=$logs/xla_eval --xla_dump_hlo_module_re=.*_infer.*"
+    eval_1024 545 eval env XLA_FLAGS="--xla_dump_to=$logs/xla_eval --xla_dump_hlo_module_re=.*_infer.*"
     ;;
   2)  # the two bimanual scenes' physics, a sim-default co-training run
     run 200 physics_tasks python3 bench/bench_physics.py --scenes laundry,groceries --batches 1,1024,4096 \
@@ -192,7 +195,7 @@ case "$part" in
     run 220 physics_solver python3 bench/bench_physics.py --batches 4096 --steps 20 \
         --opt it4:iterations=4,ls_iterations=4 --opt ls4:ls_iterations=4 --opt tol6:tolerance=1e-6 \
         --out "$out/physics_solver.json"
-    run 100 physics_cmdbuf env XLA_FLAGS=--xla_gpu_enable_command_buffer=+WHILE,+CONDITIONAL \
+    run 100 physics_cmdbuf env XLA_FLAGS="$cmdbuf" \
         python3 bench/bench_physics.py --batches 4096 --steps 20 --out "$out/physics_cmdbuf.json"
     run 110 physics_8192 python3 bench/bench_physics.py --batches 8192 --steps 20 \
         --out "$out/physics_8192.json"
@@ -214,20 +217,27 @@ case "$part" in
     run 240 train_group_flax python3 bench/bench_train.py --setting sim --steps 5 --warmup 2 \
         --set model.backbone_norm=group_flax --out "$out/train_group_flax.json"
     ;;
-  12)  # what an H100 still lacks after the H200 evening: the tolerance the scenes now use against
-       # the one before and fewer iterations on the card the physics target names, the evaluation
-       # speedup, the renderer at batch 1 (about 8 minutes)
-    run 230 physics_levers python3 bench/bench_physics.py --batches 4096 --steps 20 \
-        --opt tol8:tolerance=1e-8 --opt it4:iterations=4,ls_iterations=4 \
-        --out "$out/physics_levers.json"
-    eval_1024 200
+  12)  # what an H100 still lacks: the evaluation speedup at E x P = 1024 (physics-bound there), the
+       # physics at 1024 with XLA command buffers (4,687 kernels a control step at 1024
+       # environments in 16 ms, about 3.4 us each: launch-bound, where at 4096 buffers gained
+       # nothing), the renderer at batch 1, fewer iterations at 4096 (about 9 minutes)
+    eval_1024 200 eval
+    run 90 physics_1024 python3 bench/bench_physics.py --batches 1024 --steps 20 \
+        --out "$out/physics_1024.json"
+    run 90 physics_1024_cmdbuf env XLA_FLAGS="$cmdbuf" python3 bench/bench_physics.py \
+        --batches 1024 --steps 20 --out "$out/physics_1024_cmdbuf.json"
     run 50 render_b1 python3 bench/bench_render.py --batch 1 --res 120x160 240x320 --iters 10 \
         --out "$out/render_b1.json"
+    run 120 physics_it4 python3 bench/bench_physics.py --batches 4096 --steps 20 \
+        --opt it4:iterations=4,ls_iterations=4 --out "$out/physics_it4.json"
     ;;
   13)  # issue 2's physics target on the card it names, in the fewest seconds: the scene as it is
        # and with the tolerance before 2026-12-22 (bench_physics.py rewrites its JSON per row)
     run 200 physics_tol python3 bench/bench_physics.py --batches 4096 --steps 20 \
         --opt tol8:tolerance=1e-8 --out "$out/physics_tol.json"
     ;;
-  *) echo "part $part: expected 0 to 13" >&2; exit 2 ;;
+  14)  # the evaluation at E x P = 1024 with the loops in XLA command buffers (CUDA graphs)
+    eval_1024 240 eval_cmdbuf env XLA_FLAGS="$cmdbuf"
+    ;;
+  *) echo "part $part: expected 0 to 14" >&2; exit 2 ;;
 esac
