@@ -48,7 +48,11 @@ def robot_episodes(root) -> list[Episode]:
   """Every *.hdf5 episode of a robot collection folder with its collection_time_s attribute."""
   out = []
   for path in sorted(pathlib.Path(root).glob("*.hdf5")):
-    with h5py.File(path, "r") as f:
+    try:
+      f = h5py.File(path, "r")
+    except OSError as e:
+      raise RecordingError(path, "file", "a complete HDF5 file", f"unreadable ({e})") from None
+    with f:
       if "collection_time_s" not in f.attrs:
         raise RecordingError(path, "attrs/collection_time_s", "the episode's collection time (s)",
                              "missing")
@@ -67,8 +71,11 @@ def hand_episodes(root) -> list[Episode]:
     if not meta_path.is_file():
       raise RecordingError(meta_path, "file", "the recording's metadata with collection_time_s",
                            "missing")
-    meta = json.loads(meta_path.read_text())
-    if "collection_time_s" not in meta:
+    try:
+      meta = json.loads(meta_path.read_text(encoding="utf-8"))
+    except (json.JSONDecodeError, UnicodeDecodeError) as e:
+      raise RecordingError(meta_path, "file", "a JSON object", f"unreadable ({e})") from None
+    if not isinstance(meta, dict) or "collection_time_s" not in meta:
       raise RecordingError(meta_path, "collection_time_s", "the recording's collection time (s)",
                            "missing")
     s = _seconds(meta["collection_time_s"], meta_path, "collection_time_s")

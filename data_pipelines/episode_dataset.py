@@ -162,12 +162,14 @@ class EpisodeBuilder(tfds.core.GeneratorBasedBuilder, skip_registration=True):
 
   def _generate_examples(self, paths, split: str):
     r = self.report
+    errors = []
     for path in paths:
       try:
         ep = self.read_episode(path)
       except RecordingError as e:
         r["episodes_skipped"] += 1
         r["skipped"].append({"file": path.name, "field": e.field, "error": str(e)})
+        errors.append(str(e))
         if self.progress:
           self.progress(path, False)
         continue
@@ -186,3 +188,8 @@ class EpisodeBuilder(tfds.core.GeneratorBasedBuilder, skip_registration=True):
       if self.progress:
         self.progress(path, True)
       yield from ep.examples
+    if len(errors) == len(paths):  # TFDS would refuse the empty split without saying why
+      raise RecordingError(paths[0].parent, f"split '{split}'",
+                           f"at least one readable episode among its {len(paths)} ({self.EPISODES})",
+                           "every one skipped: " + "; ".join(errors[:3])
+                           + ("; ..." if len(errors) > 3 else ""))

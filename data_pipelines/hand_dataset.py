@@ -68,7 +68,7 @@ import tensorflow_datasets as tfds
 
 from data_pipelines import hand_frames
 from data_pipelines.aria import rotations, time_alignment, undistort
-from data_pipelines.aria.atomic_file import write_text_atomic
+from egomimic_jax.atomic_file import write_text_atomic
 from data_pipelines.aria.recording import load_mps_recording
 from data_pipelines.episode_dataset import (TASKS, EpisodeBuilder, EpisodeRecords, episode_id,
                                             overlay_features, stored_bytes, zlib_image)

@@ -30,7 +30,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from data_pipelines.aria import rotations, synthetic
-from data_pipelines.aria.atomic_file import write_text_atomic
+from egomimic_jax.atomic_file import write_text_atomic
 from data_pipelines.aria.calibration import write_device_calibration
 from data_pipelines.aria.hand_tracking_results import (HandTrackingResults, WRIST_LANDMARK,
                                                        write_hand_tracking_results, PALM_LANDMARK)

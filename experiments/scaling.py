@@ -32,6 +32,7 @@ import sys
 from absl import app, flags
 from ml_collections import config_flags
 
+from egomimic_jax.atomic_file import write_text_atomic
 from experiments import config_loading
 
 
@@ -124,7 +125,7 @@ def write_outputs(out: pathlib.Path, runs: list[dict], eval_dir) -> dict:
     cell.update({f"{label} (95% CI)": report.rate_cell(s, key)
                  for key, label in tasks.get(s["task"]).table if key not in ("points", "success")})
     cells.append({**cell, "episodes": s["n"]})
-  (out / "scaling.md").write_text(report.markdown(cells))
+  write_text_atomic(out / "scaling.md", report.markdown(cells))
   report.write_csv(out / "scaling.csv", rows)
   report.write_json(out / "scaling.json", rows)
   curve = [(r["human_hours"], r) for r in rows if r["method"] in ("egomimic", "egomimic_no_human")]

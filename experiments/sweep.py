@@ -41,6 +41,7 @@ import sys
 from absl import app, flags
 from ml_collections import config_flags
 
+from egomimic_jax.atomic_file import write_text_atomic
 from experiments import config_loading
 
 
@@ -163,7 +164,7 @@ def write_tables(out, eval_dirs: dict) -> dict:
     cells, records = report.method_table(columns, rows)
     if not cells:
       continue
-    (out / f"{key}.md").write_text(report.markdown(cells))
+    write_text_atomic(out / f"{key}.md", report.markdown(cells))
     report.write_csv(out / f"{key}.csv", records)
     report.write_json(out / f"{key}.json", records)
     paths[key] = out / f"{key}.md"

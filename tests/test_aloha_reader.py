@@ -90,6 +90,15 @@ def test_without_timestamps_steps_follow_control_hz(episode, tmp_path):
   np.testing.assert_array_equal(ep.head_index, np.arange(T))
 
 
+@pytest.mark.parametrize("hz", ["fifty", 0.0, -50.0, float("nan")])
+def test_bad_control_rate_without_timestamps(tmp_path, hz):
+  path = write_episode(tmp_path / "aloha.hdf5", head_offsets=range(5))
+  with h5py.File(path, "a") as f:
+    del f[reader.TIMESTAMP], f[reader.HEAD_TIMESTAMP]
+    f.attrs["control_hz"] = hz
+  expect_error(path, "attrs/control_hz", contains="expected a positive number (Hz)")
+
+
 def expect_error(path, field, *, contains="", calibration=None):
   with pytest.raises(RecordingError) as e:
     reader.read_episode(path, calibration=calibration)

@@ -175,3 +175,58 @@ def test_rgb_size_not_a_scaling_of_the_calibration(tmp_path):
   aria.write_device_calibration(layout.device_calibration, [off_size])
   with pytest.raises(aria.RecordingError, match=r"r.mp4: image size: expected a uniform scaling"):
     aria.load_mps_recording(layout.mps_dir)
+
+
+def test_non_finite_value_of_a_tracked_hand(tmp_path):
+  poses, _ = hand_tracks()
+  path = aria.write_wrist_and_palm_poses(tmp_path / "wrist_and_palm_poses.csv", poses)
+  cols = path.read_text().splitlines()[0].split(",")
+  row = 1 + int(np.flatnonzero(poses.valid[:, 1])[0])  # a line where the right hand is tracked
+  k = cols.index("ty_right_palm_device")
+
+  def put_nan(lines, row=row):
+    fields = lines[row].split(",")
+    fields[k] = "nan"
+    return lines[:row] + [",".join(fields)] + lines[row + 1:]
+
+  edit(path, put_nan)
+  with pytest.raises(aria.RecordingError, match=rf"column 'ty_right_palm_device' line {row + 1}: "
+                     "expected a finite number where the right hand is tracked"):
+    aria.read_wrist_and_palm_poses(path)
+  # The same value in a row where that hand is not tracked is ignored (and zeroed).
+  path = aria.write_wrist_and_palm_poses(tmp_path / "w2.csv", poses)
+  untracked = np.flatnonzero(~poses.valid[:, 1])
+  assert untracked.size, "the synthetic tracks have dropouts"
+  edit(path, lambda ls: put_nan(ls, 1 + int(untracked[0])))
+  got = aria.read_wrist_and_palm_poses(path)
+  np.testing.assert_array_equal(got.palm_device[untracked[0], 1], 0.0)
+
+
+def test_text_that_is_not_utf8(trajectory_csv):
+  trajectory_csv.write_bytes(trajectory_csv.read_bytes().replace(b"\n", b"\n\xff", 1))
+  with pytest.raises(aria.RecordingError, match=r"closed_loop_trajectory.csv: file: expected "
+                     r"UTF-8 text; found byte b'\\xff' at offset"):
+    aria.read_closed_loop_trajectory(trajectory_csv)
+
+
+@pytest.mark.parametrize("change, field", [
+    (lambda c, r: r.update(ImageSizes=[[1408]]), r"ImageSizes: expected \[width, height\]"),
+    (lambda c, r: r.update(ImageSizes=[["a", "b"]]), r"ImageSizes: expected \[width, height\]"),
+    (lambda c, r: c.update(TimeOffsetSec_Device_Camera="x"),
+     r"TimeOffsetSec_Device_Camera: expected a number \(s\); found 'x'"),
+    (lambda c, r: r.update(ReadoutTimesSec=[[2]]), r"ReadoutTimesSec: expected \[\[camera index"),
+    (lambda c, r: c["T_Device_Camera"].update(UnitQuaternion=[1.0, [0.0, 0.0]]),
+     "T_Device_Camera: expected a 3-vector translation and a unit quaternion"),
+    (lambda c, r: c["Projection"]["Params"].__setitem__(0, float("nan")),
+     "Projection.Params: expected a list of finite numbers"),
+    (lambda c, r: r.update(utc_timestamp_ns="abc"),
+     r"line 1.utc_timestamp_ns: expected an integer \(ns\), or -1; found 'abc'"),
+])
+def test_bad_calibration_values(tmp_path, change, field):
+  cam = aria.calibration.camera_to_json(rgb_camera())
+  rec = {"tracking_timestamp_us": 1, "utc_timestamp_ns": -1, "CameraCalibrations": [cam]}
+  change(cam, rec)
+  path = tmp_path / "online_calibration.jsonl"
+  path.write_text(json.dumps(rec))
+  with pytest.raises(aria.RecordingError, match=f"online_calibration.jsonl: .*{field}"):
+    aria.read_online_calibration(path)

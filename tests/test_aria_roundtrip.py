@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from data_pipelines import aria
-from data_pipelines.aria import atomic_file
+from egomimic_jax import atomic_file
 from data_pipelines.aria.synthetic import aria_rgb_calibration as rgb_camera
 from data_pipelines.aria.synthetic import hand_tracks, head_trajectory
 
@@ -149,6 +149,15 @@ def test_failed_writes_leave_nothing(tmp_path):
     aria.write_wrist_and_palm_poses(tmp_path / "w.csv", aria.WristAndPalmPoses(
         np.arange(3), np.ones((3, 2)), np.zeros((2, 2, 3)), np.zeros((3, 2, 3))))
   assert list(tmp_path.iterdir()) == []
+
+
+def test_atomic_files_get_the_permissions_of_a_plain_write(tmp_path):
+  plain = tmp_path / "plain.txt"
+  plain.write_text("x")
+  atomic = atomic_file.write_text_atomic(tmp_path / "atomic.txt", "x")
+  assert atomic.stat().st_mode & 0o777 == plain.stat().st_mode & 0o777
+  assert atomic_file.write_json_atomic(tmp_path / "a.json", {"a": [1]}).read_text() == (
+      '{\n "a": [\n  1\n ]\n}\n')
 
 
 def test_write_and_load_whole_recording(tmp_path):

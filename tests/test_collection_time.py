@@ -60,3 +60,16 @@ def test_missing_time_names_the_file(tmp_path):
     pass
   with pytest.raises(RecordingError, match=r"episode_000001.hdf5: attrs/collection_time_s"):
     collection_time.robot_episodes(root)
+
+
+def test_unreadable_files_name_the_file(tmp_path):
+  root = _robot_folder(tmp_path / "robot", [10.0, 12.0])
+  data = (root / "episode_000001.hdf5").read_bytes()
+  (root / "episode_000001.hdf5").write_bytes(data[:len(data) // 2])
+  with pytest.raises(RecordingError, match=r"episode_000001.hdf5: file: expected a complete HDF5"):
+    collection_time.robot_episodes(root)
+  root = _human_folder(tmp_path / "human", [5.0])
+  (root / "episode_000000_episode.json").write_text('{"collection_time_s": 5')
+  with pytest.raises(RecordingError, match=r"episode_000000_episode.json: file: expected a JSON "
+                     "object"):
+    collection_time.hand_episodes(root)

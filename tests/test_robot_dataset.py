@@ -13,6 +13,7 @@ import tensorflow_datasets as tfds
 import robot_collection as rc
 from data_pipelines import build, robot_dataset, robot_masks
 from data_pipelines.aloha import reader
+from data_pipelines.errors import RecordingError
 from egomimic_jax.data import masking, schema
 from egomimic_jax.robots import viperx
 from egomimic_jax.data.normalization import NormStats, StatsAccumulator
@@ -132,6 +133,21 @@ def test_failed_build_leaves_no_dataset(tmp_path):
   (tmp_path / "c" / "calibration.json").write_text("{not json")
   with pytest.raises(Exception, match="calibration.json"):
     build.build(tmp_path / "c", tmp_path / "tfds", "bowl", progress=False)
+  parent = build.dataset_dir(tmp_path / "tfds", "bowl").parent
+  assert not parent.exists() or not list(parent.iterdir())
+
+
+def test_split_whose_every_episode_is_bad_names_the_folder_and_the_errors(tmp_path):
+  got = rc.write_collection(tmp_path / "c", corrupt=False)
+  names = got["train"] + got["validation"]
+  for name in names:  # every episode truncated: each one a documented skip, the splits empty
+    path = tmp_path / "c" / name
+    path.write_bytes(path.read_bytes()[:1000])
+  with pytest.raises(RecordingError) as e:
+    build.build(tmp_path / "c", tmp_path / "tfds", "bowl", progress=False)
+  msg = str(e.value)
+  assert str(tmp_path / "c") in msg and "expected at least one readable episode among its" in msg
+  assert "every one skipped" in msg and "expected a complete HDF5 file" in msg and names[0] in msg
   parent = build.dataset_dir(tmp_path / "tfds", "bowl").parent
   assert not parent.exists() or not list(parent.iterdir())
 

@@ -31,6 +31,8 @@ from concurrent import futures
 import h5py
 import numpy as np
 
+from egomimic_jax.atomic_file import write_json_atomic  # noqa: F401  (the collector's calibration)
+
 IMAGE_KEYS = ("cam_high", "cam_left_wrist", "cam_right_wrist")
 
 
@@ -92,9 +94,3 @@ class EpisodeWriter:
     self.f.close()
     self.tmp.unlink(missing_ok=True)
 
-
-def write_json_atomic(path, obj):
-  path = pathlib.Path(path)
-  tmp = path.with_name(path.name + ".tmp")
-  tmp.write_text(json.dumps(obj, indent=1))
-  os.replace(tmp, path)

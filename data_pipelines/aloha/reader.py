@@ -213,7 +213,14 @@ def read_episode(path: str | os.PathLike, *, images: bool = True,
 
     ts = _dataset(f, path, TIMESTAMP, required=False)
     if ts is None:  # ALOHA's own recorder: fixed-rate steps
-      hz = float(attrs.get("control_hz", DEFAULT_CONTROL_HZ))
+      hz = attrs.get("control_hz", DEFAULT_CONTROL_HZ)
+      try:
+        hz = float(hz)
+      except (TypeError, ValueError):
+        hz = float("nan")
+      if not (np.isfinite(hz) and hz > 0):
+        raise RecordingError(path, "attrs/control_hz", f"a positive number (Hz) when there is no "
+                             f"{TIMESTAMP} dataset", repr(attrs.get("control_hz")))
       step_ns = np.round(np.arange(T) * 1e9 / hz).astype(np.int64)
     else:
       _check(path, TIMESTAMP, ts, (T,), "iu", "an integer (ns)")

@@ -103,11 +103,14 @@ def read_rig_calibration(path: str | os.PathLike) -> RigCalibration:
           and K[1, 0] == 0 and K[2, 0] == 0):
     raise RecordingError(path, "head_camera.K", "[[fx, s, cx], [0, fy, cy], [0, 0, 1]] with fx, "
                          "fy > 0", f"{K.tolist()}")
-  dist = np.asarray(cam.get("distortion", [0.0] * 5), np.float64)
+  try:
+    dist = np.asarray(cam.get("distortion", [0.0] * 5), np.float64)
+  except (TypeError, ValueError):
+    dist = np.full(1, np.nan)  # refused just below, with the file's own value quoted
   if dist.ndim != 1 or len(dist) not in DISTORTION_LENGTHS or not np.all(np.isfinite(dist)):
     raise RecordingError(path, "head_camera.distortion",
                          f"a list of {', '.join(map(str, DISTORTION_LENGTHS))} finite numbers",
-                         f"{dist.tolist()}")
+                         repr(cam.get("distortion")))
   hw = []
   for key in ("height", "width"):
     v = get(cam, key, f"head_camera.{key}")

@@ -27,7 +27,7 @@ from typing import Sequence
 import numpy as np
 
 from data_pipelines.aria import rotations
-from data_pipelines.aria.atomic_file import write_text_atomic
+from egomimic_jax.atomic_file import write_text_atomic
 from data_pipelines.aria.errors import RecordingError
 
 RGB = "camera-rgb"
@@ -118,10 +118,13 @@ def parse_camera(path, where: str, cam: dict, image_size=None,
     raise RecordingError(path, where, "Label, Projection {Name, Params} and T_Device_Camera "
                          "{Translation, UnitQuaternion [w, [x, y, z]]}",
                          f"missing or bad {e}") from None
+  if params.ndim != 1 or not np.isfinite(params).all():
+    raise RecordingError(path, f"{where}.Projection.Params", "a list of finite numbers",
+                         f"{params.tolist()}")
   if model == FISHEYE624 and params.shape != (15,):
     raise RecordingError(path, f"{where}.Projection.Params", f"15 {FISHEYE624} parameters "
                          "(f, cx, cy, k0..k5, p0, p1, s0..s3)", f"{params.size}")
-  if tr.shape != (3,) or abs(np.linalg.norm(q) - 1) > 1e-3:
+  if tr.shape != (3,) or q.shape != (4,) or abs(np.linalg.norm(q) - 1) > 1e-3:
     raise RecordingError(path, f"{where}.T_Device_Camera", "a 3-vector translation and a unit "
                          "quaternion [w, [x, y, z]]", f"{tr.tolist()}, {q.tolist()}")
   full = FULL_SENSOR_SIZE.get(label)
@@ -130,7 +133,18 @@ def parse_camera(path, where: str, cam: dict, image_size=None,
       raise RecordingError(path, f"{where}.ImageSizes", f"an image size for camera '{label}' "
                            "(no full-sensor default for this label)")
     image_size = full
-  image_size = (int(image_size[0]), int(image_size[1]))
+  try:
+    image_size = (int(image_size[0]), int(image_size[1]))
+    if min(image_size) <= 0:
+      raise ValueError
+  except (IndexError, TypeError, ValueError):
+    raise RecordingError(path, f"{where} ImageSizes", "[width, height], positive integers (px)",
+                         repr(image_size)) from None
+  try:
+    time_offset_s = float(cam.get("TimeOffsetSec_Device_Camera", 0.0))
+  except (TypeError, ValueError):
+    raise RecordingError(path, f"{where}.TimeOffsetSec_Device_Camera", "a number (s)",
+                         repr(cam.get("TimeOffsetSec_Device_Camera"))) from None
   radius = FULL_SENSOR_VALID_RADIUS.get(label)
   if radius is not None and full is not None:
     radius *= image_size[0] / full[0]
@@ -138,7 +152,7 @@ def parse_camera(path, where: str, cam: dict, image_size=None,
       label=label, model=model, params=params,
       T_device_camera=rotations.make_T(rotations.quat_xyzw_to_mat(q), tr),
       image_size=image_size, serial_number=str(cam.get("SerialNumber", "")),
-      time_offset_s=float(cam.get("TimeOffsetSec_Device_Camera", 0.0)),
+      time_offset_s=time_offset_s,
       readout_time_s=readout_time_s, valid_radius=radius)
 
 
@@ -152,7 +166,11 @@ def _parse_cameras(path, where: str, record: dict) -> dict[str, CameraCalibratio
   if sizes is not None and len(sizes) != len(cams):
     raise RecordingError(path, f"{where}.ImageSizes", f"one [width, height] per camera "
                          f"({len(cams)})", f"{len(sizes)}")
-  readout = {int(i): float(s) for i, s in record.get("ReadoutTimesSec", [])}
+  try:
+    readout = {int(i): float(s) for i, s in record.get("ReadoutTimesSec", [])}
+  except (TypeError, ValueError):
+    raise RecordingError(path, f"{where}.ReadoutTimesSec", "[[camera index, seconds], ...]",
+                         repr(record.get("ReadoutTimesSec"))) from None
   out = {}
   for i, cam in enumerate(cams):
     c = parse_camera(path, f"{where}.CameraCalibrations[{i}]", cam,
@@ -177,8 +195,12 @@ def read_online_calibration(path: str | os.PathLike) -> OnlineCalibrations:
       except (json.JSONDecodeError, KeyError, TypeError, ValueError) as e:
         raise RecordingError(path, f"line {n}", "a JSON object with tracking_timestamp_us",
                              str(e)) from None
+      try:
+        utcs.append(int(rec.get("utc_timestamp_ns", -1)))
+      except (TypeError, ValueError):
+        raise RecordingError(path, f"line {n}.utc_timestamp_ns", "an integer (ns), or -1",
+                             repr(rec.get("utc_timestamp_ns"))) from None
       times.append(t)
-      utcs.append(int(rec.get("utc_timestamp_ns", -1)))
       cameras.append(_parse_cameras(path, f"line {n}", rec))
   if not cameras:
     raise RecordingError(path, "lines", "at least one calibration record", "an empty file")

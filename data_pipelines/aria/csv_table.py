@@ -15,7 +15,7 @@ from typing import Sequence
 
 import numpy as np
 
-from data_pipelines.aria.atomic_file import write_text_atomic
+from egomimic_jax.atomic_file import write_text_atomic
 from data_pipelines.aria.errors import RecordingError
 
 
@@ -39,8 +39,7 @@ def read_columns(path: str | os.PathLike, required: Sequence[str], optional: Seq
   path = pathlib.Path(path)
   if not path.is_file():
     raise RecordingError(path, "file", "an existing CSV file")
-  with open(path, newline="", encoding="utf-8") as f:
-    rows = [r for r in csv.reader(f) if r]
+  rows = [r for r in _rows(path) if r]
   if not rows:
     raise RecordingError(path, "header", f"a CSV header line with columns {list(required)}",
                          "an empty file")
@@ -71,9 +70,19 @@ def read_header(path: str | os.PathLike) -> list[str]:
   path = pathlib.Path(path)
   if not path.is_file():
     raise RecordingError(path, "file", "an existing CSV file")
-  with open(path, newline="", encoding="utf-8") as f:
-    first = next(csv.reader(f), [])
+  first = next(iter(_rows(path, first_only=True)), [])
   return [h.strip() for h in first]
+
+
+def _rows(path: pathlib.Path, first_only: bool = False) -> list[list[str]]:
+  """The file's CSV rows (only the first with first_only); bytes that are not UTF-8 are an error."""
+  try:
+    with open(path, newline="", encoding="utf-8") as f:
+      reader = csv.reader(f)
+      return [next(reader, [])] if first_only else list(reader)
+  except UnicodeDecodeError as e:
+    raise RecordingError(path, "file", "UTF-8 text",
+                         f"byte {e.object[e.start:e.start + 1]!r} at offset {e.start}") from None
 
 
 def _parse(path, name, values, ints, strings) -> np.ndarray:

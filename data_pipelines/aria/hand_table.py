@@ -62,7 +62,24 @@ def read_hand_table(path: str | os.PathLike, v1_columns: list[str], normal_colum
     raise RecordingError(path, "/".join(CONFIDENCE_COLUMNS),
                          "at least one row with a tracked hand (confidence > 0)",
                          f"no tracked hand in {len(t)} rows")
+  _check_finite_where_tracked(path, cols, valid)
   return cols, conf, valid, bool(present)
+
+
+def _check_finite_where_tracked(path, cols: dict, valid: np.ndarray) -> None:
+  """A tracked hand's positions, rotations and normals must be numbers (NaN and inf refused);
+  an untracked hand's values are ignored (zeroed by the readers), whatever they hold."""
+  for h, hand in enumerate(HANDS):
+    rows = valid[:, h]
+    for name, x in cols.items():
+      if f"_{hand}_" not in name or name in CONFIDENCE_COLUMNS:
+        continue
+      bad = np.flatnonzero(rows & ~np.isfinite(x))
+      if bad.size:
+        k = int(bad[0])
+        raise RecordingError(path, f"column '{name}' line {k + 2}",
+                             f"a finite number where the {hand} hand is tracked (confidence > 0)",
+                             repr(str(x[k])))
 
 
 def zero_invalid(x: np.ndarray, valid: np.ndarray) -> np.ndarray:

@@ -22,7 +22,7 @@ from typing import Iterable, Iterator, Sequence
 import numpy as np
 
 from data_pipelines.aria import csv_table
-from data_pipelines.aria.atomic_file import temporary_sibling
+from egomimic_jax.atomic_file import temporary_sibling
 from data_pipelines.aria.errors import RecordingError
 
 TIMESTAMP_COLUMN = "capture_timestamp_ns"

@@ -21,12 +21,14 @@ paper's Table I: bowl points and success, Laundry points and SR, Groceries point
 from __future__ import annotations
 
 import csv
+import io
 import json
 import math
 import pathlib
 
 import numpy as np
 
+from egomimic_jax.atomic_file import write_json_atomic, write_text_atomic
 from egomimic_jax.eval import intervals, tasks
 
 SUCCESS_POINTS = tasks.BOWL_SUCCESS_POINTS
@@ -173,13 +175,14 @@ def markdown(rows: list[dict]) -> str:
 
 
 def write_csv(path, rows: list[dict]) -> None:
-  path = pathlib.Path(path)
+  """Rows (dicts; lists and dicts as JSON) as CSV with the union of their keys, written atomically."""
   keys = list(dict.fromkeys(k for r in rows for k in r))
-  with open(path, "w", newline="") as f:
-    w = csv.DictWriter(f, fieldnames=keys)
-    w.writeheader()
-    for r in rows:
-      w.writerow({k: (json.dumps(v) if isinstance(v, (list, dict)) else v) for k, v in r.items()})
+  f = io.StringIO(newline="")
+  w = csv.DictWriter(f, fieldnames=keys, lineterminator="\n")
+  w.writeheader()
+  for r in rows:
+    w.writerow({k: (json.dumps(v) if isinstance(v, (list, dict)) else v) for k, v in r.items()})
+  write_text_atomic(path, f.getvalue())
 
 
 def _json_default(x):
@@ -191,7 +194,8 @@ def _json_default(x):
 
 
 def write_json(path, obj) -> None:
-  pathlib.Path(path).write_text(json.dumps(obj, indent=1, default=_json_default))
+  """obj as JSON (numpy scalars and arrays as numbers and lists), written atomically."""
+  write_json_atomic(path, obj, default=_json_default)
 
 
 def episode_records(results) -> list[dict]:
@@ -231,7 +235,7 @@ def write(out_dir, results, info: dict, column: str | None = None,
   write_csv(out / "episodes.csv", episode_records(results))
   paths["episodes"] = out / "episodes.csv"
   prows = policy_rows(summaries)
-  (out / "policies.md").write_text(markdown(prows))
+  write_text_atomic(out / "policies.md", markdown(prows))
   write_csv(out / "policies.csv", [{k: v for k, v in s.items() if k != "per_condition"}
                                    for s in summaries])
   paths["policies"] = out / "policies.md"
@@ -244,13 +248,13 @@ def write(out_dir, results, info: dict, column: str | None = None,
     cells, records = method_table({column: results}, rows)
     if not cells:
       continue
-    (out / f"{key}.md").write_text(markdown(cells))
+    write_text_atomic(out / f"{key}.md", markdown(cells))
     write_csv(out / f"{key}.csv", records)
     write_json(out / f"{key}.json", records)
     paths[key] = out / f"{key}.md"
     page += [f"## {heading}", "", markdown(cells)]
   page += ["## Per condition", "", markdown(crows)]
-  (out / "report.md").write_text("\n".join(page))
+  write_text_atomic(out / "report.md", "\n".join(page))
   paths["report"] = out / "report.md"
   return paths
 

@@ -30,6 +30,7 @@ import jax
 import numpy as np
 from tqdm import tqdm
 
+from egomimic_jax.atomic_file import write_json_atomic, write_text_atomic
 from egomimic_jax.data import batch_overlay, batch_source, loader
 from egomimic_jax.data.schema import HAND, ROBOT
 from egomimic_jax.train import checkpoint as ckpt_lib
@@ -258,7 +259,7 @@ def train(config, workdir, sources: dict | None = None) -> dict:
     if config.data.source == "synthetic":
       log.warning(SYNTHETIC_WARNING)
   if jax.process_index() == 0:
-    (workdir / "config.json").write_text(json.dumps(_json_safe(config.to_dict()), indent=2))
+    write_json_atomic(workdir / "config.json", _json_safe(config.to_dict()), indent=2)
   log.info("method %s on %d %s device(s), mesh %s, compute dtype %s", config.method,
                jax.device_count(), jax.default_backend(), dict(mesh.shape), config.model.dtype)
   writer = _Writer(workdir, config.train.tensorboard)
@@ -273,7 +274,7 @@ def train(config, workdir, sources: dict | None = None) -> dict:
     writer.close()
   wall = time.perf_counter() - t_start
   if jax.process_index() == 0:
-    (workdir / "summary.md").write_text(_summary_md(config, results, wall))
+    write_text_atomic(workdir / "summary.md", _summary_md(config, results, wall))
   return {"stages": results, "config": config, "wall_s": wall}
 
 

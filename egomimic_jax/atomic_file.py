@@ -1,17 +1,29 @@
 """Write-then-rename, so that a final file name only ever holds a complete file.
 
-A reader that finds `closed_loop_trajectory.csv` can trust it: writers build the file under a hidden
-temporary name in the same directory and `os.replace` it into place (atomic on POSIX) only after the
-content was written and flushed. A failed write leaves nothing under the final name.
+A reader that finds `closed_loop_trajectory.csv`, `summary.json` or `config.json` can trust it:
+writers build the file under a hidden temporary name in the same directory and `os.replace` it into
+place (atomic on POSIX) only after the content was written and flushed. A failed write leaves
+nothing under the final name. The renamed file gets the permissions a plain `open(path, "w")`
+would have given it (0o666 less the process's umask), not the 0o600 of a temporary file.
 """
 
 from __future__ import annotations
 
 import contextlib
+import json
 import os
 import pathlib
 import tempfile
-from typing import Iterator
+from typing import Any, Callable, Iterator
+
+
+def _umask() -> int:
+  mask = os.umask(0o022)  # read once, at import: os.umask only reads by setting
+  os.umask(mask)
+  return mask
+
+
+_FILE_MODE = 0o666 & ~_umask()
 
 
 def temporary_sibling(final_path: str | os.PathLike) -> pathlib.Path:
@@ -37,6 +49,7 @@ def atomic_path(final_path: str | os.PathLike) -> Iterator[pathlib.Path]:
   tmp = temporary_sibling(final_path)
   try:
     yield tmp
+    os.chmod(tmp, _FILE_MODE)
     os.replace(tmp, final_path)
   finally:
     if tmp.exists():
@@ -51,3 +64,9 @@ def write_text_atomic(final_path: str | os.PathLike, text: str) -> pathlib.Path:
       f.flush()
       os.fsync(f.fileno())
   return pathlib.Path(final_path)
+
+
+def write_json_atomic(final_path: str | os.PathLike, obj: Any, indent: int | None = 1,
+                      default: Callable[[Any], Any] | None = None) -> pathlib.Path:
+  """`json.dumps(obj)` written through `write_text_atomic` (a trailing newline added)."""
+  return write_text_atomic(final_path, json.dumps(obj, indent=indent, default=default) + "\n")
