@@ -73,6 +73,23 @@ def test_step_finite_shapes_and_resting_objects(env, rolled):
   assert np.all(np.abs(np.asarray(obs["bowl_pose"][:, 2])) < 0.005)
 
 
+def test_toy_dropped_into_the_bowl_scores_one_point_through_step(env, fns, rolled):
+  """The points logic as `step` runs it: environment 0's toy let go 3 cm above its bowl's bottom
+  settles there and scores once; the other environments, toys on the table, score nothing."""
+  _, step = fns
+  _, s = rolled
+  bowl_xy = s.data.qpos[0, env.bowl_qadr:env.bowl_qadr + 2]
+  toy = s.data.qpos[0, env.toy_qadr:env.toy_qadr + 7]
+  toy = toy.at[:2].set(bowl_xy).at[2].set(0.025 + 0.03)
+  s = s.replace(data=s.data.replace(qpos=s.data.qpos.at[0, env.toy_qadr:env.toy_qadr + 7].set(toy),
+                                    qvel=s.data.qvel.at[0].set(0.0)))
+  a = jnp.tile(env.home_q14, (B, 1))
+  for _ in range(env.cfg.task.rest_steps + 30):
+    s = step(s, a)
+  assert np.asarray(s.task.points).tolist() == [1, 0, 0]
+  assert np.asarray(s.task.n_filled).tolist() == [1, 0, 0] and not np.any(np.asarray(s.blowup))
+
+
 def test_action_to_ctrl_drives_both_fingers(env):
   a = jnp.arange(14.0)
   c = env.action_to_ctrl(a)
@@ -92,6 +109,16 @@ def test_blowup_is_flagged_and_frozen(env, fns, rolled):
   assert np.all(np.isfinite(np.asarray(out.data.qpos)))
   for v in jax.tree.leaves(out.task):
     assert np.all(np.isfinite(np.asarray(v)))
+  # Frozen: the blown-up environment keeps its state and its task state, and stays flagged; the
+  # others step on.
+  again = step(out, jnp.tile(env.home_q14, (B, 1)))
+  for later in (out, again):
+    np.testing.assert_array_equal(np.asarray(later.data.qpos[1]), np.asarray(bad.data.qpos[1]))
+    for a, b in zip(jax.tree.leaves(later.task), jax.tree.leaves(bad.task)):
+      np.testing.assert_array_equal(np.asarray(a)[1], np.asarray(b)[1])
+  assert np.asarray(again.blowup).tolist() == [False, True, False]
+  assert np.asarray(again.t).tolist() == (np.asarray(s.t) + 2).tolist()
+  assert not np.array_equal(np.asarray(again.data.time[0]), np.asarray(s.data.time[0]))
 
 
 @pytest.mark.slow
@@ -108,15 +135,37 @@ def test_substep_data_ends_where_step_does(env, fns, rolled):
   assert np.abs(np.asarray(sub.qpos[:, 0] - sub.qpos[:, -1])).max() > 1e-4  # the substeps differ
 
 
+# Model fields in which MuJoCo's compiles of the object pairs differ but that the tables need not
+# carry, since MJX's JAX implementation does not read them in these scenes: the bounding-volume
+# hierarchy (MuJoCo C's mid-phase and ray casts), the camera and light offsets from the subtree
+# centre of mass (read only for "trackcom" modes; every camera and light here is fixed), the dofs'
+# length scales (C's sleep and sparse-Jacobian heuristics) and the geoms' same-frame flag (a
+# shortcut of C's kinematics).
+_UNREAD_BY_MJX = ("bvh_aabb", "bvh_nodeid", "cam_poscom0", "light_poscom0", "dof_length",
+                  "geom_sameframe")
+
+
+def _numeric_fields(m):
+  return {f: v for f in dir(m) if not f.startswith("_")
+          and isinstance(v := getattr(m, f), np.ndarray) and v.dtype.kind in "fiub"}
+
+
 def test_variant_fields_match_a_compiled_model():
-  """The (toy, bowl) model assembled from tables equals MuJoCo's compile of that pair."""
+  """The (toy, bowl) model assembled from tables equals MuJoCo's compile of that pair in every
+  numeric field MJX reads: the tables' fields where they have them, the shared model's elsewhere."""
   tables = variants.bowl_variant_tables()
   from egomimic_jax.sim import scene
-  for toy, bowl in [(1, 2), (4, 1)]:
-    ref = scene.bowl_model(toy, bowl)
+  shared = _numeric_fields(scene.bowl_model(0, 0))
+  for toy, bowl in [(1, 2), (4, 1), (2, 0)]:
+    ref = _numeric_fields(scene.bowl_model(toy, bowl))
     got = variants.select(tables, jnp.int32(toy), jnp.int32(bowl))
-    for f, v in got.items():
-      np.testing.assert_allclose(np.asarray(v), getattr(ref, f), rtol=1e-5, atol=1e-6,
+    assert set(got) <= set(ref)
+    for f, want in ref.items():
+      if f in _UNREAD_BY_MJX:
+        continue
+      have = np.asarray(got[f]) if f in got else shared[f]
+      assert have.shape == want.shape, f"field {f} of toy {toy} bowl {bowl}"
+      np.testing.assert_allclose(have, want, rtol=1e-5, atol=1e-6,
                                  err_msg=f"field {f} of toy {toy} bowl {bowl}")
 
 

@@ -87,8 +87,8 @@ def mj_renderer():
       made[key] = mujoco.Renderer(m, height, width)
     return made[key]
 
-  try:
-    get(scene.bowl_model(0, 0))
+  try:  # only the GL context is probed: an error of the scene or of a real render must fail
+    mujoco.Renderer(mujoco.MjModel.from_xml_string("<mujoco/>"), 8, 8).close()
   except Exception as e:  # no display, no EGL device, missing libraries
     pytest.skip(f"MuJoCo's OpenGL renderer is unavailable (MUJOCO_GL="
                 f"{os.environ.get('MUJOCO_GL')}): {e}")

@@ -11,7 +11,6 @@ import sys
 import textwrap
 
 import jax
-import pytest
 
 from egomimic_jax.train import sharding
 
@@ -23,6 +22,13 @@ _SCRIPT = textwrap.dedent("""
   from egomimic_jax.train import methods, sharding
   assert jax.device_count() == 8, jax.devices()
   assert jax.config.jax_threefry_partitionable
+  mesh8 = sharding.make_mesh(jax.devices())
+  assert sharding.local_batch_size(32, mesh8) == 32
+  try:
+    sharding.local_batch_size(9, mesh8)
+    raise AssertionError("a batch of 9 over 8 devices was accepted")
+  except ValueError as e:
+    assert "does not split" in str(e), e
   c = methods.resolve(train_setup.config("act"))
   prog = methods.program(c, methods.stages(c)[0])
   d = c.data
@@ -67,10 +73,9 @@ def test_eight_devices_equal_one():
   assert "OK" in r.stdout
 
 
-def test_batch_must_split_over_devices():
+def test_batch_size_on_this_process():
+  """The local batch on this process's devices (one CPU device here; a batch that does not split
+  over 8 devices is refused in the 8-device script above)."""
   mesh = sharding.make_mesh()
   n = jax.device_count()
   assert sharding.local_batch_size(4 * n, mesh) == 4 * n // jax.process_count()
-  if n > 1:
-    with pytest.raises(ValueError, match="does not split"):
-      sharding.local_batch_size(n + 1, mesh)
