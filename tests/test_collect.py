@@ -1,4 +1,5 @@
-"""Robot collection end to end: a tiny episode written as ALOHA HDF5, read back with h5py."""
+"""Robot collection end to end: a tiny episode written as ALOHA HDF5, read back with h5py and with
+the dataset reader."""
 
 import json
 
@@ -7,6 +8,7 @@ import ml_collections
 import numpy as np
 import pytest
 
+from data_pipelines.aloha import reader
 from experiments import collect, config_loading
 from experiments.configs import bowl, groceries, laundry
 
@@ -57,6 +59,18 @@ def test_aloha_layout_shapes_and_rates(collected):
     q = f["/observations/qpos"][:]
     assert np.all(np.isfinite(q)) and abs(q[0, 13] - 0.045) < 1e-3
     assert head[:].std() > 0  # something was rendered
+    stored = {k: f[k][:] for k in (reader.QPOS, reader.QVEL, reader.ACTION) + reader.IMAGE_KEYS}
+  # The dataset builders' reader accepts the file and returns what it holds.
+  ep = reader.read_episode(out / "episode_000000.hdf5")
+  assert ep.num_steps == T and ep.attrs["task"] == "bowl" and ep.attrs["scene"] == scene
+  for k, got in ((reader.QPOS, ep.qpos), (reader.QVEL, ep.qvel), (reader.ACTION, ep.action)):
+    np.testing.assert_array_equal(got, stored[k], err_msg=k)
+  for k in reader.IMAGE_KEYS:
+    np.testing.assert_array_equal(ep.images[k], stored[k], err_msg=k)
+  np.testing.assert_array_equal(ep.timestamp_ns, steps)
+  np.testing.assert_array_equal(np.diff(ep.timestamp_ns), round(1e9 / ep.attrs["control_hz"]))
+  np.testing.assert_array_equal(ep.head_timestamp_ns, ts)
+  assert ep.head_valid.all() and np.all(ep.head_timestamp_ns[ep.head_index] <= ep.timestamp_ns)
 
 
 def test_rig_calibration(collected):
@@ -78,7 +92,7 @@ def test_evaluation_sees_what_collection_recorded(collected):
   skew between training data and what a policy sees in evaluation."""
   import jax
 
-  from data_pipelines.aloha import hdf5_writer, reader, rig_calibration
+  from data_pipelines.aloha import hdf5_writer, rig_calibration
   from egomimic_jax.eval import conditions, observation, policies
 
   cfg, out, _, c = collected

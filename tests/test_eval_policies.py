@@ -31,6 +31,88 @@ def test_norm_arrays_from_dataset_and_synthetic_statistics():
     policies.norm_arrays({"joint_actions": synth["joint_actions"]}, where="run/x")
 
 
+def _far_from_identity(rng):
+  """Robot statistics with means far from 0 and stds far from 1 on either side (0.05-0.2 on even
+  dimensions, 5-20 on odd ones), as a dataset's NormStats."""
+  def gaussian(d):
+    mean = rng.uniform(2.0, 6.0, d) * rng.choice([-1.0, 1.0], d)
+    std = np.where(np.arange(d) % 2 == 0, rng.uniform(0.05, 0.2, d), rng.uniform(5.0, 20.0, d))
+    return normalization.Gaussian(mean.astype(np.float32), std.astype(np.float32),
+                                  np.full(d, 100, np.int64))
+  return normalization.NormStats("robot", {"proprio": gaussian(schema.ROBOT_PROPRIO),
+                                           "joint_actions": gaussian(schema.JOINT_DIM)})
+
+
+class _EchoPolicy:
+  """Stands in for ACTPolicy inside `predict`: records each batch it is applied to and returns,
+  as its raw (normalized) joint chunk, variables['params']['raw'] plus the first 14 proprio
+  dimensions it was given, so its output depends on the normalized input also under jit."""
+  calls = []
+
+  def __init__(self, config):
+    self.config = config
+
+  def apply(self, variables, batch, embodiment, train=True, plan=None):
+    self.calls.append(dict(batch=batch, embodiment=embodiment, train=train, plan=plan))
+    raw = variables["params"]["raw"]
+    return {"joints": raw + batch["proprio"][:, None, :schema.JOINT_DIM]}
+
+
+def _f64(g):
+  return np.asarray(g.mean, np.float64), np.asarray(g.std, np.float64)
+
+
+def test_predict_normalizes_proprio_and_unnormalizes_joints_with_the_checkpoint_statistics(
+    monkeypatch):
+  """The policy's model sees normalize(proprio) and the rollout gets unnormalize(model output),
+  with the statistics a checkpoint carries (not the identity of the synthetic sources); the
+  expectations are numpy float64 from the same mean and std arrays."""
+  monkeypatch.setattr(policies.act_lib, "ACTPolicy", _EchoPolicy)
+  monkeypatch.setattr(_EchoPolicy, "calls", [])
+  rng = np.random.default_rng(7)
+  E, chunk = 3, 8
+  spec = policies.PolicySpec(kind="act", head_hw=(8, 10), chunk=chunk)
+
+  def policy(stats):
+    pm, ps = _f64(stats.fields["proprio"])
+    proprio = (pm + 1.5 * ps * rng.normal(size=(E, schema.ROBOT_PROPRIO))).astype(np.float32)
+    raw = rng.normal(size=(E, chunk, schema.JOINT_DIM)).astype(np.float32)
+    obs = {"images": {"head": np.zeros((E, 8, 10, 3), np.uint8)}, "proprio": proprio,
+           "t": np.zeros(E, np.int32), "episode": np.arange(E, dtype=np.int32)}
+    # As from_checkpoint reads meta['norm_stats']['robot'].
+    params = {"variables": {"params": {"raw": raw}}, "norm": policies.norm_arrays(stats.to_json())}
+    seen = (proprio.astype(np.float64) - pm) / ps
+    jm, js = _f64(stats.fields["joint_actions"])
+    expected = (raw.astype(np.float64) + seen[:, None, :schema.JOINT_DIM]) * js + jm
+    return obs, params, seen, expected
+
+  stats = _far_from_identity(rng)
+  obs, params, seen, expected = policy(stats)
+  out = np.asarray(policies.predict(spec, params, obs))
+  (call,) = _EchoPolicy.calls
+  assert call["embodiment"] == schema.ROBOT and call["train"] is False and call["plan"] is None
+  got = np.asarray(call["batch"]["proprio"])
+  np.testing.assert_allclose(got, seen, rtol=1e-5, atol=1e-5)
+  np.testing.assert_allclose(
+      got, normalization.normalize({"proprio": obs["proprio"]}, stats)["proprio"], rtol=1e-6,
+      atol=1e-6)
+  assert out.shape == (E, chunk, schema.JOINT_DIM)
+  np.testing.assert_allclose(out, expected, rtol=1e-5, atol=1e-4)
+  model_out = params["variables"]["params"]["raw"] + got[:, None, :schema.JOINT_DIM]
+  np.testing.assert_allclose(
+      out, normalization.unnormalize({"joint_actions": model_out}, stats)["joint_actions"],
+      rtol=1e-6, atol=1e-5)
+  # Stacked under jit, as the rollout runs them: each policy with its own statistics.
+  other = policy(_far_from_identity(rng))
+  obs_p = jax.tree.map(lambda *x: np.stack(x), obs, other[0])
+  params_p = policies.stack([params, other[1]])
+  run = jax.jit(policies.predict_stacked, static_argnums=(0, 3))
+  for batching in policies.POLICY_BATCHING:
+    out_p = np.asarray(run(spec, params_p, obs_p, batching))
+    for j, want in enumerate((expected, other[3])):
+      np.testing.assert_allclose(out_p[j], want, rtol=1e-5, atol=1e-4, err_msg=batching)
+
+
 @pytest.fixture(scope="module")
 def mimicplay_run(tmp_path_factory):
   """A MimicPlay run folder with an initialized (untrained) low-level checkpoint."""

@@ -182,5 +182,10 @@ def test_scaling_table_and_curve(tmp_path):
       ("act", 0.0, 1), ("egomimic_no_human", 0.0, 1), ("egomimic", 1.0, 2)]
   assert rows[2]["points_mean"] == pytest.approx(26 / 6)
   assert "| act | 3.00 |" in paths["table"].read_text()
-  if paths["png"] is not None:
-    assert cv2.imread(str(paths["png"])) is not None
+  # The curve needs the optional `plots` extra (matplotlib); without it only the tables are written.
+  pytest.importorskip("matplotlib")
+  png = paths["png"]
+  assert png == tmp_path / "scaling.png" and png.stat().st_size > 0
+  assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+  img = cv2.imread(str(png))
+  assert img is not None and img.shape[0] > 100 and img.shape[1] > 100

@@ -20,6 +20,7 @@ from experiments import evaluate
 from train_setup import config
 
 EPISODE_S = 2.0
+PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 RCFG = rollout.RolloutConfig(video_episodes=1, video_hw=(48, 64))
 
 
@@ -63,9 +64,12 @@ def test_smoke_evaluation_writes_readable_reports(evaluated):
   assert "bowl0-toy2" in (out / "report.md").read_text()
   frames = video.read_mp4(out / "videos" / "act_a_ep0.mp4")
   assert frames.shape[0] == int(EPISODE_S * 10) and frames.shape[2] == 2 * 64
-  if "points_png" in r["paths"]:
-    assert r["paths"]["points_png"].stat().st_size > 1000
   assert r["info"]["robot_s"] == pytest.approx(2 * 3 * EPISODE_S)
+  # The plot needs the optional `plots` extra (matplotlib); without it the report has tables only.
+  pytest.importorskip("matplotlib")
+  png = r["paths"]["points_png"]
+  assert png == out / "points.png"
+  assert png.read_bytes()[:8] == PNG_SIGNATURE and png.stat().st_size > 1000
 
 
 def test_policies_and_episodes_are_independent(checkpoints, evaluated):

@@ -55,16 +55,25 @@ def test_task_metrics_come_back_per_episode(replayed):
   task, _, expert, r, _ = replayed
   for key in tasks.episode_keys(task):
     assert r.metrics[key].shape == (2,), key
+  m = expert.metrics
   if task == "laundry":
-    done = expert.metrics["stage_t"] >= 0
+    done = m["stage_t"] >= 0
     np.testing.assert_array_equal(done.sum(1), expert.points)
-    np.testing.assert_array_equal(expert.metrics["right_sleeve"], done[:, 0])
+    np.testing.assert_array_equal(m["right_sleeve"], done[:, 0])
+    rule = done.all(1)  # SR: all three stages folded
   else:
-    m = expert.metrics
     np.testing.assert_array_equal(m["open_bag"].astype(int) + m["packs"], expert.points)
     np.testing.assert_allclose(m["bag_xy"], conditions.GROCERIES_LAYOUTS[:2])
+    rule = m["packed"].all(1)  # SR: every pack in the bag
+  np.testing.assert_array_equal(m["success"], rule)
+  # The summary's rates are the recorded per-episode outcomes under the task's rule (a blow-up
+  # counts as a failure), not, say, the share of episodes that scored a point.
   s = report.summarize(expert)
-  assert s["task"] == task and s["n"] == 2 and 0 <= s["success_rate"] <= 1
+  assert s["task"] == task and s["n"] == 2
+  assert s["success_rate"] == pytest.approx(np.mean(rule & ~expert.blowup))
+  assert s["points_mean"] == pytest.approx(np.mean(np.where(expert.blowup, 0, expert.points)))
+  for key in tasks.get(task).flags:
+    assert s[f"{key}_rate"] == pytest.approx(np.mean(m[key] & ~expert.blowup)), key
 
 
 @pytest.mark.parametrize("task", ["laundry", "groceries"])

@@ -169,6 +169,37 @@ def test_recorded_hands_are_the_simulated_hands_in_the_device_frame(recording):
                              hands.landmarks_device[:, :, 20][valid], atol=1e-6)
 
 
+def test_recorded_camera_is_the_camera_that_rendered_the_video(recording):
+  """The files alone give the pose and lens of each video frame: the SLAM pose at the frame's
+  timestamp composed with the calibration's T_device_rgb is the camera the simulator rendered the
+  frame from, and the calibration's Fisheye624 parameters are the ones its rays came from. (The
+  test above checks the device-frame landmarks, which a wrong T_device_rgb would not disturb.)"""
+  out, c, _, tracks = recording
+  rec = load_mps_recording(out / "mps_episode_000000_vrs")
+  cal = rec.rgb_calibration
+  traj = rec.trajectory
+  idx = np.searchsorted(traj.tracking_timestamp_us, rec.rgb.capture_timestamp_ns // 1000)
+  np.testing.assert_array_equal(traj.tracking_timestamp_us[idx],
+                                rec.rgb.capture_timestamp_ns // 1000)
+  T_world_rgb_files = traj.T_world_device[idx] @ cal.T_device_camera
+  T_world_rgb_sim = tracks["T_world_rgb"][tracks["frame_step"]]
+  np.testing.assert_allclose(T_world_rgb_files, T_world_rgb_sim, atol=1e-5)
+  np.testing.assert_allclose(cal.params, c.calib.params, rtol=1e-6, atol=1e-6)
+  # A frame's rays, rebuilt from the files' intrinsics, are the rays the renderer cast.
+  rays = aria_camera.fisheye_rays(cal.params, *cal.image_size, cal.valid_radius)
+  np.testing.assert_array_equal(rays.valid, c.fisheye.valid)
+  np.testing.assert_allclose(rays.rays, c.fisheye.rays, atol=1e-5)
+  # The visible palms project inside the lens's image circle through the files' camera.
+  lm = rec.hand_tracking.landmarks_device[:, :, 20]  # (F, 2, 3) palm centres
+  T_rgb_device = np.linalg.inv(cal.T_device_camera)
+  p = lm @ T_rgb_device[:3, :3].T + T_rgb_device[:3, 3]
+  uv = np.asarray(geometry.fisheye624_project(jnp.asarray(p, jnp.float32),
+                                              jnp.asarray(cal.params, jnp.float32)))
+  seen = rec.hand_tracking.confidence > 0
+  assert seen.sum() >= 20 and np.all(p[seen][:, 2] > 0)
+  assert np.all(np.linalg.norm(uv[seen] - cal.params[1:3], axis=-1) < cal.valid_radius)
+
+
 def test_head_moves_and_looks_at_the_table(recording):
   out, _, _, _ = recording
   rec = load_mps_recording(out / "mps_episode_000000_vrs", rgb="none")

@@ -6,6 +6,7 @@ numeric checks compile once each, with XLA's cheap-compile options (2 shared CPU
 
 import functools
 import math
+import sys
 
 import flax
 import jax
@@ -220,6 +221,22 @@ def test_torch_import_errors_name_the_key(torchvision_npz, tmp_path):
                                                                                 jnp.uint8))
   with pytest.raises(ValueError, match="frozen_bn"):
     torch_import.resnet_variables(sd, gn_template)
+
+
+def test_torch_import_of_pth_without_torch_says_what_to_do(monkeypatch, tmp_path):
+  """torch is optional (not a dependency): a .pth file then fails naming the file, the missing
+  package and the two ways out (an .npz conversion, or installing torch); .npz needs no torch."""
+  monkeypatch.setitem(sys.modules, "torch", None)  # `import torch` raises ImportError
+  pth = tmp_path / "resnet18.pth"
+  pth.write_bytes(b"not read: the import fails first")
+  _, template = _frozen_template()
+  with pytest.raises(ImportError, match=r"resnet18\.pth: reading a \.pth state dict needs torch; "
+                     r"convert it to \.npz .* or install torch") as e:
+    torch_import.load_resnet18(str(pth), template, at=())
+  assert isinstance(e.value.__cause__, ImportError)
+  npz = tmp_path / "resnet18.npz"
+  np.savez(npz, w=np.ones(2, np.float32))
+  assert torch_import.load_state_dict(str(npz))["w"].tolist() == [1.0, 1.0]
 
 
 def test_torch_import_reads_pth(torchvision_npz, tmp_path):

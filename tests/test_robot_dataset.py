@@ -5,6 +5,7 @@ import dataclasses
 import json
 import sys
 
+import h5py
 import jax
 import numpy as np
 import pytest
@@ -12,7 +13,6 @@ import tensorflow_datasets as tfds
 
 import robot_collection as rc
 from data_pipelines import build, robot_dataset, robot_masks
-from data_pipelines.aloha import reader
 from data_pipelines.errors import RecordingError
 from egomimic_jax.data import masking, schema
 from egomimic_jax.robots import viperx
@@ -52,20 +52,61 @@ def test_reads_back_with_data_source_in_schema_shapes(built):
   assert len(val) == rc.T
 
 
+def _tcp_in_camera(q14, calibration_json):
+  """(n, 14) joints -> (n, 2, 3) left, right TCPs in the head-camera frame: FK in each arm's
+  base_link frame, then calibration.json's T_camera_base_<arm> applied here."""
+  cal = json.loads(calibration_json.read_text())
+  out = []
+  for arm, s in (("left", slice(0, 6)), ("right", slice(7, 13))):
+    p_base = np.asarray(viperx.fk(np.asarray(q14[:, s], np.float32), np.eye(4, dtype=np.float32))
+                        .tcp_pos, np.float64)
+    T = np.array(cal[f"T_camera_base_{arm}"])
+    out.append(p_base @ T[:3, :3].T + T[:3, 3])
+  return np.stack(out, 1)
+
+
 def test_records_match_the_episode(built):
+  """Every validation record against the episode file read with h5py: step t's chunk holds every
+  2nd command (25 Hz over 4 s) from t on, valid up to the episode's end and the last command
+  after it; the poses are FK of those commands; proprio is the measured joints of step t."""
   root, names, _ = built
+  path = root / "collection" / names["validation"][0]
   ds = tfds.builder_from_directory(str(build.dataset_dir(root / "tfds", "bowl"))).as_data_source(
       "validation")
-  cal = robot_dataset.read_rig_calibration(root / "collection" / "calibration.json")
-  ep = robot_dataset.episode_steps(root / "collection" / names["validation"][0], cal)
+  with h5py.File(path, "r") as f:
+    action, qpos = f["/action"][:], f["/observations/qpos"][:]
+    step_ns = f["/observations/timestamp_ns"][:]
+    head = f["/observations/images/cam_high"][:]
+    head_ns = f["/observations/images/cam_high_timestamp_ns"][:]
+    wrists = [f[f"/observations/images/cam_{side}_wrist"][:] for side in ("left", "right")]
+  n, C = len(action), schema.CHUNK
+  # The synthetic joints tell the command from the measurement and every column from the others.
+  assert np.all(np.abs(action - qpos).max(0) > 1e-3)
+  assert np.all(np.abs(action[:, :, None] - action[:, None, :]).max(0)[~np.eye(14, dtype=bool)]
+                > 1e-3)
+  cmd_tcp = _tcp_in_camera(action, root / "collection" / "calibration.json").reshape(n, 6)
+  qpos_tcp = _tcp_in_camera(qpos, root / "collection" / "calibration.json").reshape(n, 6)
   by_step = {int(ds[i]["step"]): ds[i] for i in range(len(ds))}
-  for key, want in ep.examples[::7]:
-    got = by_step[int(want["step"])]
-    np.testing.assert_array_equal(got["images"]["head"], want["images"]["head"])
-    np.testing.assert_allclose(got["pose_actions"], want["pose_actions"])
-    np.testing.assert_array_equal(got["joint_mask"], want["joint_mask"])
-    assert got["timestamp_ns"] == want["timestamp_ns"]
-  last = by_step[rc.T - 1]  # the last step's chunk is all past the end but its first step
+  assert sorted(by_step) == list(range(n))  # a head frame at step 0: every step is a record
+  for t, r in by_step.items():
+    k = len(action[t::2])  # chunk steps inside the episode
+    valid = np.arange(C) < k
+    np.testing.assert_array_equal(r["joint_mask"], valid)
+    np.testing.assert_array_equal(r["pose_mask"], np.stack([valid, valid], 1))
+    np.testing.assert_array_equal(r["joint_actions"][:k], action[t::2])
+    np.testing.assert_array_equal(r["joint_actions"][k:], np.broadcast_to(action[-1], (C - k, 14)))
+    np.testing.assert_allclose(r["pose_actions"][:k], cmd_tcp[t::2], rtol=0, atol=1e-5)
+    np.testing.assert_allclose(r["pose_actions"][k:], np.broadcast_to(cmd_tcp[-1], (C - k, 6)),
+                               rtol=0, atol=1e-5)
+    np.testing.assert_array_equal(r["proprio"][:14], qpos[t])
+    np.testing.assert_allclose(r["proprio"][14:], qpos_tcp[t], rtol=0, atol=1e-5)
+    frame = np.searchsorted(head_ns, step_ns[t], side="right") - 1  # latest at or before step t
+    np.testing.assert_array_equal(r["images"]["head"], head[frame])  # no distortion: unchanged
+    np.testing.assert_array_equal(r["images"]["left_wrist"], wrists[0][t])
+    np.testing.assert_array_equal(r["images"]["right_wrist"], wrists[1][t])
+    assert r["timestamp_ns"] == step_ns[t]
+    assert int(r["episode_id"]) == robot_dataset.episode_id(names["validation"][0])
+  last = by_step[n - 1]  # the last step's chunk is all past the end but its first step
   assert last["joint_mask"].sum() == 1 and last["pose_mask"][:, 0].sum() == 1
 
 
@@ -191,7 +232,8 @@ def test_stored_masks_and_lines_follow_the_kinematics(built):
   ds = tfds.builder_from_directory(str(build.dataset_dir(root / "tfds", "bowl"))).as_data_source(
       "validation")
   cal = robot_dataset.read_rig_calibration(root / "collection" / "calibration.json")
-  ep = reader.read_episode(root / "collection" / names["validation"][0], images=False)
+  with h5py.File(root / "collection" / names["validation"][0], "r") as f:
+    qpos, head_ns = f["/observations/qpos"][:], f["/observations/images/cam_high_timestamp_ns"][:]
   T_cb = cal.T_camera_base.astype(np.float32)
   geom = robot_masks.arm_geometry()
   mask_fn = jax.jit(lambda q, f: masking.robot_mask(geom, q, f, T_cb, np.eye(4), cal.K,
@@ -200,9 +242,10 @@ def test_stored_masks_and_lines_follow_the_kinematics(built):
   covered = 0
   for t in (1, 4, 9, 22, rc.T - 1):  # steps 1, 4, 9 show the frames of steps 0, 3, 8
     r = by_step[t]
-    captured = int(ep.head_timestamp_ns[ep.head_index[t]] // rc.STEP_NS)
+    frame = np.searchsorted(head_ns, t * rc.STEP_NS, side="right") - 1  # latest at or before t
+    captured = int(head_ns[frame] // rc.STEP_NS)
     assert captured < t or t == 22  # 22 % 5 == 2: a frame of its own
-    q14 = ep.qpos[captured]
+    q14 = qpos[captured]
     q, finger = np.stack([q14[0:6], q14[7:13]]), q14[[6, 13]]
     np.testing.assert_array_equal(r["masks"]["head"], np.asarray(mask_fn(q, finger)))
     covered += int(r["masks"]["head"].sum())

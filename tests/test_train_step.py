@@ -70,7 +70,18 @@ class _PoisonedSource:
     raise AssertionError("robot-only method read the hand fingerprint")
 
 
-@pytest.mark.parametrize("method", ["egomimic_no_human"])
+# Every method that trains without hand data; read from the registry so a new one is covered.
+ROBOT_ONLY = [name for name, m in methods.METHODS.items() if not m.hand]
+
+
+def test_robot_only_methods_are_read_from_the_registry():
+  assert {"egomimic_no_human", "act", "no_hand_data"} <= set(ROBOT_ONLY)
+  assert not {"egomimic", "mimicplay"} & set(ROBOT_ONLY)
+
+
+# no_hand_data resolves to egomimic_no_human's program and reuses its compiled step (the cache of
+# methods.compiled_step); act compiles one more.
+@pytest.mark.parametrize("method", ROBOT_ONLY)
 def test_robot_only_methods_never_touch_hand_data(method, tmp_path):
   c = train_setup.config(method)
   sources = _sources(methods.resolve(c))
@@ -82,7 +93,7 @@ def test_robot_only_methods_never_touch_hand_data(method, tmp_path):
     assert (tmp_path / name).exists()
 
 
-@pytest.mark.parametrize("method", ["egomimic_no_human", "act", "no_hand_data"])
+@pytest.mark.parametrize("method", ROBOT_ONLY)
 def test_robot_only_methods_have_one_robot_stage(method):
   c = methods.resolve(train_setup.config(method))
   (stage,) = methods.stages(c)
