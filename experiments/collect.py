@@ -23,6 +23,7 @@ from ml_collections import config_flags
 from tqdm import tqdm
 
 from data_pipelines.aloha import hdf5_writer
+from egomimic_jax import cpu_runtime
 from egomimic_jax.eval import conditions as cond_lib
 from egomimic_jax.sim import cameras as cam_lib
 from egomimic_jax.sim import env as env_lib
@@ -230,6 +231,7 @@ def run_batches(collector, todo, out: pathlib.Path, seed: int, batch: int, what:
   human collector: `collect(ids, out, seed, n_real, bar) -> points`)."""
   print(f"{len(todo)} {what} to collect into {out} (batch {batch}, "
         f"{jax.devices()[0].platform})", flush=True)
+  cpu_runtime.warn_large_batch(batch, f"collect ({what})")
   t0 = time.time()
   points = []
   with tqdm(total=len(todo), unit="ep", dynamic_ncols=True, bar_format=_BAR) as bar:

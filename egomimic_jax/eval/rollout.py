@@ -50,6 +50,7 @@ import numpy as np
 from flax import struct
 from jax.sharding import NamedSharding, PartitionSpec as P
 
+from egomimic_jax import cpu_runtime
 from egomimic_jax.eval import conditions as cond_lib
 from egomimic_jax.eval import env_map, observation, policies, tasks
 from egomimic_jax.sim import cameras
@@ -419,6 +420,7 @@ def evaluate(env_cfg: env_lib.EnvConfig, pols: list, conds: cond_lib.Conditions,
     prog = program(env, spec, rcfg, mesh)
     params = policies.stack([pols[i].params for i in idx])
     B = _pad(min(batch_envs or N, N), prog.devices)
+    cpu_runtime.warn_large_batch(len(idx) * B, f"evaluate ({spec.kind}, {len(idx)} policies)")
     V = rcfg.video_episodes
     acc: dict = {}
     videos = [[] for _ in idx]
