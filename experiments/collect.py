@@ -216,14 +216,24 @@ def main(argv):
   out = pathlib.Path(_OUT.value)
   if _EMBODIMENT.value == "hand":
     return collect_hand(cfg, out, _EPISODES.value)
+  collect_robot(cfg, out, _EPISODES.value)
+
+
+def collect_robot(cfg, out: pathlib.Path, episodes: int, collector=None) -> list[int]:
+  """Robot episodes 0..episodes-1 of the config's task into `out` (ALOHA HDF5 + calibration.json)
+  -> the ids collected now. Episodes already under their final names are kept; what an
+  interrupted run left (`*.tmp`) is removed first. An episode's content depends on (seed, id)
+  alone, so a resumed collection holds what an uninterrupted one would. `collector`: a
+  RobotCollector of `cfg` to reuse (one is built otherwise)."""
   out.mkdir(parents=True, exist_ok=True)
   for stale in out.glob("*.tmp"):
     stale.unlink()
-  todo = [i for i in range(_EPISODES.value) if not (out / f"episode_{i:06d}.hdf5").exists()]
-  collector = RobotCollector(cfg)
+  todo = [i for i in range(episodes) if not (out / f"episode_{i:06d}.hdf5").exists()]
+  collector = collector or RobotCollector(cfg)
   hdf5_writer.write_json_atomic(out / "calibration.json",
                                 rig_calibration(collector.env, tuple(cfg.collect.head_hw)))
   run_batches(collector, todo, out, cfg.seed, int(cfg.collect.batch), "episodes")
+  return todo
 
 
 def run_batches(collector, todo, out: pathlib.Path, seed: int, batch: int, what: str) -> None:
@@ -247,16 +257,19 @@ def run_batches(collector, todo, out: pathlib.Path, seed: int, batch: int, what:
           f"points mean {np.mean(points):.2f}, min {min(points)}, max {max(points)}")
 
 
-def collect_hand(cfg, out: pathlib.Path, episodes: int) -> None:
+def collect_hand(cfg, out: pathlib.Path, episodes: int, collector=None) -> list[int]:
   """Human recordings (experiments/human_recorder.py) of the config's task (bowl, laundry or
-  groceries) for episodes 0..episodes-1 into `out`."""
+  groceries) for episodes 0..episodes-1 into `out` -> the ids recorded now. A recording counts as
+  complete once its trajectory is written (the last file); what an interrupted run left of the
+  others is removed first. `collector`: a HumanCollector of `cfg` to reuse."""
   from experiments import human_recorder  # noqa: PLC0415 (the robot path does not need it)
   out.mkdir(parents=True, exist_ok=True)
   todo = [i for i in range(episodes) if not human_recorder.is_complete(out, i)]
   for i in todo:
     human_recorder.remove_partial(out, i)
-  collector = human_recorder.HumanCollector(cfg)
+  collector = collector or human_recorder.HumanCollector(cfg)
   run_batches(collector, todo, out, cfg.seed, int(cfg.collect.hand.batch), "human recordings")
+  return todo
 
 
 if __name__ == "__main__":

@@ -73,6 +73,29 @@ def test_aloha_layout_shapes_and_rates(collected):
   assert ep.head_valid.all() and np.all(ep.head_timestamp_ns[ep.head_index] <= ep.timestamp_ns)
 
 
+def test_a_rerun_collects_only_what_is_missing_and_matches_a_straight_run(collected, tmp_path):
+  """Collection stopped after episode 0 (with a half-written episode 1 left behind) and run again
+  collects episode 1 only, keeps episode 0's file as it was, and ends with the files of an
+  uninterrupted run: an episode depends on (seed, id), not on the batch it was simulated in."""
+  cfg, _, _, c = collected
+  straight, resumed = tmp_path / "straight", tmp_path / "resumed"
+  assert collect.collect_robot(cfg, straight, 2, collector=c) == [0, 1]  # one batch of two
+  assert collect.collect_robot(cfg, resumed, 1, collector=c) == [0]  # episode 0 beside padding
+  kept = (resumed / "episode_000000.hdf5").stat().st_mtime_ns
+  (resumed / "episode_000001.hdf5.tmp").write_bytes(b"cut short")
+  assert collect.collect_robot(cfg, resumed, 2, collector=c) == [1]
+  assert sorted(p.name for p in resumed.iterdir()) == sorted(p.name for p in straight.iterdir()) \
+      == ["calibration.json", "episode_000000.hdf5", "episode_000001.hdf5"]
+  assert (resumed / "episode_000000.hdf5").stat().st_mtime_ns == kept
+  assert collect.collect_robot(cfg, resumed, 2, collector=c) == []  # complete: nothing to do
+  for name in ("episode_000000.hdf5", "episode_000001.hdf5"):
+    with h5py.File(straight / name) as a, h5py.File(resumed / name) as b:
+      for k in ("/observations/qpos", "/action", "/observations/images/cam_high"):
+        np.testing.assert_array_equal(a[k][:], b[k][:], err_msg=f"{name} {k}")
+      assert a.attrs["episode"] == b.attrs["episode"] == int(name[8:14])
+  assert (resumed / "calibration.json").read_text() == (straight / "calibration.json").read_text()
+
+
 def test_rig_calibration(collected):
   _, _, _, c = collected
   cal = collect.rig_calibration(c.env, (480, 640))

@@ -98,6 +98,27 @@ def recording(tmp_path_factory):
   return out, c, points, tracks[0]
 
 
+def test_a_rerun_records_only_what_is_missing_and_matches_a_straight_run(recording, tmp_path):
+  """Recording stopped inside episode 1 (its video and hand files written, no trajectory yet) and
+  run again re-records episode 1 only and ends with the files of an uninterrupted run."""
+  from experiments import collect, human_recorder
+  _, c, _, _ = recording
+  straight, resumed = tmp_path / "straight", tmp_path / "resumed"
+  assert collect.collect_hand(c.cfg, straight, 2, collector=c) == [0, 1]
+  assert collect.collect_hand(c.cfg, resumed, 2, collector=c) == [0, 1]
+  lay = human_recorder.recording_layout(resumed, human_recorder.episode_name(1))
+  lay.closed_loop_trajectory.unlink()  # as a run killed before the last file leaves it
+  lay.video.write_bytes(b"cut short")
+  kept = lay.video.parent / f"{human_recorder.episode_name(0)}.mp4"
+  kept_ns = kept.stat().st_mtime_ns
+  assert collect.collect_hand(c.cfg, resumed, 2, collector=c) == [1]
+  assert kept.stat().st_mtime_ns == kept_ns
+  files = lambda d: sorted(str(p.relative_to(d)) for p in d.rglob("*") if p.is_file())
+  assert files(resumed) == files(straight)
+  for rel in files(straight):
+    assert (resumed / rel).read_bytes() == (straight / rel).read_bytes(), rel
+
+
 def test_videos_written_in_threads_are_the_videos_written_inline(tmp_path):
   """A chunk's frames, one episode per thread, make byte for byte the files written one by one;
   the padding episodes past the writers are not written."""
