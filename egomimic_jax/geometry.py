@@ -13,9 +13,12 @@ Every function works on numpy inputs too and is differentiable under jax.
 from __future__ import annotations
 
 import jax.numpy as jnp
+import numpy as np
 
 # OpenCV camera frame (x right, y down, z forward) expressed in MuJoCo's (x right, y up, z backward).
-T_MJCAM_CV = jnp.array([[1.0, 0, 0, 0], [0, -1, 0, 0], [0, 0, -1, 0], [0, 0, 0, 1]])
+# numpy, not jax: a module-level jax array would start the XLA backend at import, before a
+# multi-host run's jax.distributed.initialize() may run.
+T_MJCAM_CV = np.array([[1.0, 0, 0, 0], [0, -1, 0, 0], [0, 0, -1, 0], [0, 0, 0, 1]])
 
 
 def quat_mul(a, b):

@@ -11,6 +11,7 @@ import sys
 import textwrap
 
 import jax
+import pytest
 
 from egomimic_jax.train import sharding
 
@@ -79,3 +80,42 @@ def test_batch_size_on_this_process():
   mesh = sharding.make_mesh()
   n = jax.device_count()
   assert sharding.local_batch_size(4 * n, mesh) == 4 * n // jax.process_count()
+
+
+def test_distributed_initialization_reads_the_launch_environment(monkeypatch):
+  """The coordinator and this process's rank come from the environment a hand launch sets; a
+  half-set or malformed one is refused with the variable's name. (The launch itself:
+  tests/test_multiprocess.py, slow.)"""
+  calls = []
+  monkeypatch.setattr(jax.distributed, "is_initialized", lambda: False)
+  monkeypatch.setattr(jax.distributed, "initialize", lambda *a, **k: calls.append((a, k)))
+  for k in ("JAX_COORDINATOR_ADDRESS", "JAX_NUM_PROCESSES", "JAX_PROCESS_ID"):
+    monkeypatch.delenv(k, raising=False)
+  assert not sharding.maybe_initialize_distributed("auto") and not calls
+  monkeypatch.setenv("JAX_COORDINATOR_ADDRESS", "host0:12355")
+  assert not sharding.maybe_initialize_distributed(False) and not calls
+  monkeypatch.setenv("JAX_NUM_PROCESSES", "4")
+  with pytest.raises(ValueError, match="JAX_NUM_PROCESSES and JAX_PROCESS_ID"):
+    sharding.maybe_initialize_distributed("auto")
+  monkeypatch.setenv("JAX_PROCESS_ID", "two")
+  with pytest.raises(ValueError, match="JAX_PROCESS_ID='two': expected an integer"):
+    sharding.maybe_initialize_distributed("auto")
+  monkeypatch.setenv("JAX_PROCESS_ID", "2")
+  assert sharding.maybe_initialize_distributed("auto")
+  assert calls == [(("host0:12355",), {"num_processes": 4, "process_id": 2})]
+  monkeypatch.setattr(jax.distributed, "is_initialized", lambda: True)
+  assert sharding.maybe_initialize_distributed(True) and len(calls) == 1  # once per process
+
+
+def test_importing_the_training_code_starts_no_backend():
+  """jax.distributed.initialize() must come before the XLA backend starts; a module-level jax
+  array in anything the trainer imports would start it at import and break every multi-host run."""
+  code = ("import jax._src.xla_bridge as xb\n"
+          "import experiments.cotrain, egomimic_jax.train.loop, data_pipelines.build\n"
+          "assert not xb.backends_are_initialized(), 'the XLA backend started at import'\n")
+  here = os.path.dirname(__file__)
+  env = dict(os.environ, JAX_PLATFORMS="cpu",
+             PYTHONPATH=os.pathsep.join([os.path.dirname(here), os.environ.get("PYTHONPATH", "")]))
+  r = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
+                     timeout=300)
+  assert r.returncode == 0, r.stderr[-3000:]

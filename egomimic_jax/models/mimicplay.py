@@ -12,6 +12,7 @@ is the frozen planner's latent (`plan_latent`, stop-gradiented); `train.losses.m
 from __future__ import annotations
 
 import dataclasses
+import math
 from typing import Mapping
 
 import flax.linen as nn
@@ -22,7 +23,7 @@ from egomimic_jax.data.schema import POSE_DIM, ROBOT
 from egomimic_jax.models.act import ACTConfig, pose_valid
 from egomimic_jax.models.resnet import ResNet
 
-_LOG_2PI = jnp.log(2 * jnp.pi)
+_LOG_2PI = math.log(2 * math.pi)
 
 
 @dataclasses.dataclass(frozen=True)

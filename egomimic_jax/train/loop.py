@@ -184,8 +184,10 @@ def run_stage(config, stage: methods.Stage, stage_index: int, workdir: pathlib.P
   specs = {e: s.spec() for e, s in sources.items()}
   init_fn = methods.make_init_fn(prog, specs)
   init_key = jax.random.fold_in(jax.random.key(config.seed), 1000 + stage_index)
-  rng = jax.device_put(jax.random.fold_in(jax.random.key(config.seed), stage_index),
-                       sharding.replicated(mesh))
+  # Made inside a jit with a replicated output, not device_put: on many hosts the mesh holds
+  # devices this process cannot address, and every process computes the same key.
+  rng = jax.jit(lambda: jax.random.fold_in(jax.random.key(config.seed), stage_index),
+                out_shardings=sharding.replicated(mesh))()
   ckpt = ckpt_lib.Checkpointer(workdir / "checkpoints" / stage.name, config.train.keep_checkpoints,
                                config.train.async_checkpoints)
   args = (init_key,) if planner_variables is None else (init_key, planner_variables)

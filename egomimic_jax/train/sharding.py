@@ -22,19 +22,39 @@ from jax.sharding import Mesh, NamedSharding, PartitionSpec as P
 DATA_AXIS = "data"
 
 
+def _env_int(name: str) -> int | None:
+  value = os.environ.get(name)
+  if value is None or value == "":
+    return None
+  try:
+    return int(value)
+  except ValueError:
+    raise ValueError(f"environment variable {name}={value!r}: expected an integer") from None
+
+
 def maybe_initialize_distributed(enabled: bool | str = "auto") -> bool:
   """`jax.distributed.initialize()` for multi-host runs; True if it ran.
 
-  enabled=True always initializes (the coordinator address and process ids come from the cluster's
-  environment: SLURM, Cloud TPU, or JAX_COORDINATOR_ADDRESS/JAX_NUM_PROCESSES/JAX_PROCESS_ID);
-  "auto" initializes only when JAX_COORDINATOR_ADDRESS is set; False never.
-  Must run before anything touches a device.
+  enabled=True always initializes; "auto" initializes only when JAX_COORDINATOR_ADDRESS is set;
+  False never. The coordinator address and process ids come from JAX_COORDINATOR_ADDRESS,
+  JAX_NUM_PROCESSES and JAX_PROCESS_ID where they are set (a hand launch: the same command on
+  every host, each with its own JAX_PROCESS_ID), else from the cluster's environment (SLURM, Open
+  MPI, Kubernetes, Cloud TPU), which jax detects. Must run before anything touches a device;
+  a second call in an initialized process does nothing and returns True.
   """
+  address = os.environ.get("JAX_COORDINATOR_ADDRESS") or None
   if enabled == "auto":
-    enabled = bool(os.environ.get("JAX_COORDINATOR_ADDRESS"))
+    enabled = bool(address)
   if not enabled:
     return False
-  jax.distributed.initialize()
+  if jax.distributed.is_initialized():
+    return True
+  num_processes, process_id = _env_int("JAX_NUM_PROCESSES"), _env_int("JAX_PROCESS_ID")
+  if address and (num_processes is None) != (process_id is None):
+    raise ValueError("JAX_NUM_PROCESSES and JAX_PROCESS_ID: set both (a hand launch) or neither "
+                     f"(a detected cluster); found JAX_NUM_PROCESSES={num_processes}, "
+                     f"JAX_PROCESS_ID={process_id}")
+  jax.distributed.initialize(address, num_processes=num_processes, process_id=process_id)
   logging.info("jax.distributed: process %d of %d, %d global devices", jax.process_index(),
                jax.process_count(), jax.device_count())
   return True

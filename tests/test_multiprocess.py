@@ -1,0 +1,109 @@
+"""Training over two processes (jax.distributed, 2 fake CPU devices each) equals one process with
+4 devices, through the real loop: the coordinator from JAX_COORDINATOR_ADDRESS / JAX_NUM_PROCESSES
+/ JAX_PROCESS_ID, each process feeding its own rows of the global batch, orbax saving from both,
+the run killed at step 2 and resumed to 4, metrics and summary written by process 0 alone.
+
+Each run is a fresh interpreter (XLA_FLAGS and the distributed client must come before JAX
+starts); tests/multiprocess_train.py is the process.
+"""
+
+import json
+import os
+import pathlib
+import socket
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+pytestmark = pytest.mark.slow
+
+HERE = pathlib.Path(__file__).parent
+SCRIPT = HERE / "multiprocess_train.py"
+
+
+def _env(devices: int, **extra) -> dict:
+  env = {k: v for k, v in os.environ.items() if not k.startswith("JAX_")}
+  flags = env.get("XLA_FLAGS", "") + f" --xla_force_host_platform_device_count={devices}"
+  env.update(JAX_PLATFORMS="cpu", XLA_FLAGS=flags, **extra)
+  env["PYTHONPATH"] = os.pathsep.join([str(HERE), str(HERE.parent), env.get("PYTHONPATH", "")])
+  return env
+
+
+def _free_port() -> int:
+  with socket.socket() as s:
+    s.bind(("localhost", 0))
+    return s.getsockname()[1]
+
+
+def _launch(workdir, steps: int, out, processes: int, devices: int):
+  """Runs the training script in `processes` processes; returns their stdout texts."""
+  port = _free_port()
+  procs = []
+  for i in range(processes):
+    extra = {}
+    if processes > 1:
+      extra = dict(JAX_COORDINATOR_ADDRESS=f"localhost:{port}", JAX_NUM_PROCESSES=str(processes),
+                   JAX_PROCESS_ID=str(i))
+    procs.append(subprocess.Popen(
+        [sys.executable, str(SCRIPT), str(workdir), str(steps), str(out)],
+        env=_env(devices, **extra), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True))
+  outs = []
+  try:
+    for p in procs:
+      so, se = p.communicate(timeout=900)
+      assert p.returncode == 0, se[-4000:]
+      outs.append(so)
+  finally:
+    for p in procs:
+      if p.poll() is None:
+        p.kill()
+  return outs
+
+
+def _lines(workdir):
+  return [json.loads(l) for l in (pathlib.Path(workdir) / "metrics.jsonl").read_text().splitlines()]
+
+
+@pytest.fixture(scope="module")
+def runs(tmp_path_factory):
+  root = tmp_path_factory.mktemp("multiprocess")
+  one = root / "one"
+  _launch(one, 4, root / "one.npz", processes=1, devices=4)
+  two = root / "two"
+  first = _launch(two, 2, root / "two_first.npz", processes=2, devices=2)
+  again = _launch(two, 4, root / "two.npz", processes=2, devices=2)
+  return root, one, two, first + again
+
+
+def test_each_process_joined_the_run(runs):
+  _, _, _, outs = runs
+  for i, out in enumerate(outs):
+    assert f"OK process {i % 2} of 2, 4 devices" in out, out
+
+
+def test_two_processes_train_what_one_process_trains(runs):
+  root, _, _, _ = runs
+  one, two = np.load(root / "one.npz"), np.load(root / "two.npz")
+  assert sorted(one.files) == sorted(two.files)
+  diff = np.concatenate([np.abs(one[k] - two[k]).ravel() for k in one.files])
+  # As in test_sharding: the gradient all-reduce sums in another order; Adam can turn a ~0
+  # gradient's noise into a full-size update, bounded by the steps' learning rates.
+  import train_setup
+  lr = train_setup.config("egomimic").train.optimizer.lr
+  assert diff.max() <= 4 * lr * 1.01, diff.max()
+  assert (diff <= 1e-5).mean() > 0.99, (diff <= 1e-5).mean()
+
+
+def test_process_zero_alone_writes_the_run_files_and_the_resume_continues(runs):
+  _, one, two, _ = runs
+  a, b = _lines(one), _lines(two)
+  assert [l["step"] for l in a] == [1, 2, 3, 4]
+  assert [l["step"] for l in b] == [1, 2, 3, 4]  # once each: not one line per process
+  np.testing.assert_allclose([l["loss"] for l in b], [l["loss"] for l in a], rtol=1e-4)
+  steps = sorted(int(p.name) for p in (two / "checkpoints").glob("*/*") if p.name.isdigit())
+  assert steps == [2, 4], steps
+  summary = (two / "summary.md").read_text()
+  assert "| 4 | 2 |" in summary, summary  # 4 steps, resumed from 2
+  assert "devices: 4 x cpu" in summary
