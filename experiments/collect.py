@@ -19,6 +19,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 from absl import app, flags
+from jax.sharding import PartitionSpec as P
 from ml_collections import config_flags
 from tqdm import tqdm
 
@@ -28,6 +29,7 @@ from egomimic_jax.eval import conditions as cond_lib
 from egomimic_jax.sim import cameras as cam_lib
 from egomimic_jax.sim import env as env_lib
 from egomimic_jax.sim import garment, groceries_env, laundry_env, objects, scene, worlds
+from egomimic_jax.train import sharding
 from experiments import config_loading, write_pool
 
 _CONFIG = config_flags.DEFINE_config_file("config", None,
@@ -46,8 +48,16 @@ def rig_calibration(env: env_lib.BowlEnv, head_hw) -> dict:
 
 
 class RobotCollector:
-  def __init__(self, cfg):
+  """Batched robot episodes: the teleoperator in MJX, the cameras rendered, ALOHA HDF5 written.
+
+  The batch's episodes are split over the mesh's data axis (default: every device of the
+  process), so one GPU or all GPUs of a host collect; a batch must be a multiple of the device
+  count (`run_batches` rounds it up). Nothing moves between devices: each simulates and renders
+  its own episodes."""
+
+  def __init__(self, cfg, mesh=None):
     self.cfg = cfg
+    self.mesh = sharding.make_mesh() if mesh is None else mesh
     # The config's `env` fields are the task's env config fields (laundry: also shirt_colors).
     self.env = worlds.make(worlds.env_config(cfg.task, **cfg.env.to_dict()))
     self.expert = worlds.make_expert(self.env)
@@ -59,9 +69,17 @@ class RobotCollector:
                        f"episode's {self.env.cfg.episode_steps} steps")
     self.render_chunk = int(cfg.collect.render_chunk)
     self.pool = write_pool.from_config(cfg)  # frames' deflate
-    self._init = jax.jit(jax.vmap(self._init_one))
-    self._sim = jax.jit(jax.vmap(self._sim_one), donate_argnums=0)
-    self._render = jax.jit(self._render_frames)
+    data = sharding.data_sharding(self.mesh)  # every leaf's leading axis is the batch
+    self._init = jax.jit(jax.vmap(self._init_one), in_shardings=(data, data), out_shardings=data)
+    self._sim = jax.jit(jax.vmap(self._sim_one), donate_argnums=0, out_shardings=data)
+    # Per device, so that its lax.map over (episode, frame) items walks its own episodes only.
+    spec = P(sharding.DATA_AXIS)
+    self._render = jax.jit(jax.shard_map(self._render_frames, mesh=self.mesh, in_specs=spec,
+                                         out_specs=spec))
+
+  @property
+  def devices(self) -> int:
+    return self.mesh.devices.size
 
   def _init_one(self, k_env, k_expert):
     s = self.env.reset(k_env)
@@ -239,8 +257,14 @@ def collect_robot(cfg, out: pathlib.Path, episodes: int, collector=None) -> list
 def run_batches(collector, todo, out: pathlib.Path, seed: int, batch: int, what: str) -> None:
   """Collects episode ids `todo` in compiled batches of `batch` with a progress bar (robot or
   human collector: `collect(ids, out, seed, n_real, bar) -> points`)."""
-  print(f"{len(todo)} {what} to collect into {out} (batch {batch}, "
-        f"{jax.devices()[0].platform})", flush=True)
+  devices = getattr(collector, "devices", 1)
+  if batch % devices:
+    rounded = -(-batch // devices) * devices
+    print(f"batch {batch} -> {rounded}: a multiple of the {devices} devices it is split over "
+          "(the extra episodes are simulated as padding, not written)", flush=True)
+    batch = rounded
+  print(f"{len(todo)} {what} to collect into {out} (batch {batch}, {devices} "
+        f"{jax.devices()[0].platform} device{'s' if devices > 1 else ''})", flush=True)
   cpu_runtime.warn_large_batch(batch, f"collect ({what})")
   t0 = time.time()
   points = []

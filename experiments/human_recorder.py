@@ -42,6 +42,7 @@ from egomimic_jax import geometry
 from egomimic_jax.sim import (aria_camera, garment, human_env, human_expert, human_groceries_env,
                               human_groceries_expert, human_laundry_env, human_laundry_expert,
                               objects, render)
+from egomimic_jax.train import sharding
 from experiments import write_pool
 
 T0_NS = 1_000_000_000
@@ -98,10 +99,12 @@ def write_video_chunk(writers, rgb, t_ns, pool=None) -> None:
 
 
 class HumanCollector:
-  """Batched simulation and recording of human episodes (config: the task and collect.hand)."""
+  """Batched simulation and recording of human episodes (config: the task and collect.hand), the
+  batch split over the mesh's data axis as RobotCollector's."""
 
-  def __init__(self, cfg):
+  def __init__(self, cfg, mesh=None):
     self.cfg = cfg
+    self.mesh = sharding.make_mesh() if mesh is None else mesh
     h = cfg.collect.hand
     self.env, self.expert = human_world(cfg)
     self.calib = synthetic.aria_rgb_calibration(int(h.rgb_size))
@@ -110,9 +113,16 @@ class HumanCollector:
     self.fisheye = aria_camera.fisheye_rays(self.calib.params, size, size, self.calib.valid_radius)
     self.rm = render.build(self.env.mj_model, size, size)
     self.chunk = chunk_steps(h.chunk_s, h.episode_s, self.env.cfg.control_hz)
-    self._init = jax.jit(jax.vmap(self._init_one))
-    self._run = jax.jit(jax.vmap(self._chunk_one), donate_argnums=0)
+    # The batch split over the mesh's data axis (a multiple of its devices), each device
+    # simulating and rendering its own episodes.
+    data = sharding.data_sharding(self.mesh)
+    self._init = jax.jit(jax.vmap(self._init_one), in_shardings=data, out_shardings=data)
+    self._run = jax.jit(jax.vmap(self._chunk_one), donate_argnums=0, out_shardings=data)
     self.pool = write_pool.from_config(cfg)  # the videos' encoders, one episode per thread
+
+  @property
+  def devices(self) -> int:
+    return self.mesh.devices.size
 
   def _init_one(self, key):
     return self.expert.start(key)
