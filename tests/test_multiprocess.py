@@ -107,3 +107,19 @@ def test_process_zero_alone_writes_the_run_files_and_the_resume_continues(runs):
   summary = (two / "summary.md").read_text()
   assert "| 4 | 2 |" in summary, summary  # 4 steps, resumed from 2
   assert "devices: 4 x cpu" in summary
+
+
+def test_the_checkpoint_of_four_devices_loads_for_evaluation_on_one(runs):
+  """What the two processes saved together is one checkpoint: the evaluation's loader reads it on
+  this single-device process, with the parameters process 0 held."""
+  import jax
+  from egomimic_jax.train import checkpoint
+  root, _, two, _ = runs
+  _, variables, meta = checkpoint.load_policy(two / "checkpoints" / "policy")
+  assert meta["step"] == 4
+  saved = np.load(root / "two.npz")
+  loaded = {jax.tree_util.keystr(p): np.asarray(x)
+            for p, x in jax.tree_util.tree_flatten_with_path(variables["params"])[0]}
+  assert sorted(loaded) == sorted(saved.files)
+  for k in saved.files:
+    np.testing.assert_array_equal(loaded[k], saved[k], err_msg=k)
