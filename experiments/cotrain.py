@@ -1,7 +1,7 @@
 """Train a policy: EgoMimic co-training, its baselines and ablations, by config switch.
 
   python -m experiments.cotrain --config=bowl.py --workdir=runs/bowl_egomimic
-  python -m experiments.cotrain --config=bowl.py:smoke --workdir=/tmp/smoke      # CPU, ~1 minute
+  python -m experiments.cotrain --config=bowl.py:smoke --workdir=/tmp/smoke      # CPU, 1-2 minutes
   python -m experiments.cotrain --config=bowl.py --config.method=mimicplay --config.train.steps=2000
 
 Methods: egomimic_jax/train/methods.py; the loop and the run directory: egomimic_jax/train/loop.py.

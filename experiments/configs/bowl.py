@@ -8,7 +8,7 @@ A CPU-sized run (2 short episodes at small images, about 5 minutes on 2 cores, m
 Train a policy (methods: egomimic, egomimic_no_human, act, mimicplay, no_line, no_line_no_mask,
 no_action_norm, no_hand_data; see egomimic_jax/train/methods.py):
   python -m experiments.cotrain --config=bowl.py --config.method=egomimic --workdir=runs/egomimic
-A CPU-sized run (tiny model, 32x32 images, 20 steps; about a minute on 2 cores, mostly compilation):
+A CPU-sized run (tiny model, 32x32 images, 300 steps; 1-2 minutes on 2 cores, half compiling):
   python -m experiments.cotrain --config=bowl.py:smoke --workdir=/tmp/smoke
 By default training reads synthetic batches (data.source="synthetic"): the run exercises the whole
 pipeline but learns nothing about the task. To train on the robot demonstrations, build the dataset
@@ -181,5 +181,5 @@ def _shrink_training(c: ml_collections.ConfigDict) -> None:
                  backbone_widths=(8, 16), backbone_blocks=(1, 1), backbone_groups=8)
   c.model.planner.update(modes=2, waypoints=4, mlp=(32, 32))
   c.data.update(chunk=8, robot_batch=4, hand_batch=4)
-  c.train.update(steps=20, planner_steps=10, log_every=5, checkpoint_every=10)
-  c.train.optimizer.lr = 1e-3  # a visible loss drop within 20 steps
+  c.train.update(steps=300, planner_steps=100, log_every=25, checkpoint_every=100)
+  c.train.optimizer.lr = 1e-3  # a visible loss drop within a few hundred steps
