@@ -142,12 +142,8 @@ for mesh in (sharding.make_mesh(), jax.make_mesh((8,), ("data",), axis_types=(Ax
 def test_a_batch_sharded_over_devices_is_packed_on_each_device():
   """8 fake CPU devices, the batch on them: the values are the select's and the packing moves no
   environment between devices (no all-gather or all-to-all in the compiled program)."""
-  import os
-  import subprocess
-  import sys
+  import fake_devices
 
-  flags = os.environ.get("XLA_FLAGS", "") + " --xla_force_host_platform_device_count=8"
-  r = subprocess.run([sys.executable, "-c", _SHARDED], capture_output=True, text=True, timeout=300,
-                     env=dict(os.environ, JAX_PLATFORMS="cpu", XLA_FLAGS=flags))
+  r = fake_devices.run(_SHARDED, devices=8, timeout=300)
   assert r.returncode == 0, r.stderr[-3000:]
   assert r.stdout.split() == ["gathers", "0", "gathers", "0"], r.stdout

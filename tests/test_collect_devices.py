@@ -3,11 +3,7 @@ human, with the episodes one device collects. The two-device run is a fresh inte
 fake CPU devices (the device count is fixed when JAX starts); slow: it compiles both collectors
 twice. Batch rounding to the device count is checked here without compiling anything."""
 
-import os
-import pathlib
-import subprocess
-import sys
-
+import fake_devices
 import pytest
 
 from experiments import collect
@@ -70,12 +66,7 @@ print("ok")
 
 @pytest.mark.slow
 def test_two_devices_collect_what_one_device_collects():
-  env = dict(os.environ, JAX_PLATFORMS="cpu",
-             XLA_FLAGS=(os.environ.get("XLA_FLAGS", "")
-                        + " --xla_force_host_platform_device_count=2").strip())
-  root = pathlib.Path(__file__).resolve().parents[1]
-  out = subprocess.run([sys.executable, "-c", CODE], cwd=root, env=env, capture_output=True,
-                       text=True, timeout=1500)
+  out = fake_devices.run(CODE, devices=2, timeout=1500)
   assert out.returncode == 0 and "ok" in out.stdout, out.stderr[-4000:]
 
 

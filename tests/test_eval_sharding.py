@@ -2,11 +2,7 @@
 to a multiple of the device count, with the results of one device. Slow: two compilations of the
 replay program in a subprocess (the device count is fixed when JAX starts)."""
 
-import os
-import pathlib
-import subprocess
-import sys
-
+import fake_devices
 import pytest
 
 CODE = r"""
@@ -37,10 +33,5 @@ print("ok")
 
 @pytest.mark.slow
 def test_rollout_shards_episodes_over_two_devices():
-  env = dict(os.environ, JAX_PLATFORMS="cpu",
-             XLA_FLAGS=(os.environ.get("XLA_FLAGS", "")
-                        + " --xla_force_host_platform_device_count=2").strip())
-  root = pathlib.Path(__file__).resolve().parents[1]
-  out = subprocess.run([sys.executable, "-c", CODE], cwd=root, env=env, capture_output=True,
-                       text=True, timeout=900)
+  out = fake_devices.run(CODE, devices=2)
   assert out.returncode == 0 and "ok" in out.stdout, out.stderr[-3000:]

@@ -8,12 +8,12 @@ starts); tests/multiprocess_train.py is the process.
 """
 
 import json
-import os
 import pathlib
 import socket
 import subprocess
 import sys
 
+import fake_devices
 import numpy as np
 import pytest
 
@@ -21,14 +21,6 @@ pytestmark = pytest.mark.slow
 
 HERE = pathlib.Path(__file__).parent
 SCRIPT = HERE / "multiprocess_train.py"
-
-
-def _env(devices: int, **extra) -> dict:
-  env = {k: v for k, v in os.environ.items() if not k.startswith("JAX_")}
-  flags = env.get("XLA_FLAGS", "") + f" --xla_force_host_platform_device_count={devices}"
-  env.update(JAX_PLATFORMS="cpu", XLA_FLAGS=flags, **extra)
-  env["PYTHONPATH"] = os.pathsep.join([str(HERE), str(HERE.parent), env.get("PYTHONPATH", "")])
-  return env
 
 
 def _free_port() -> int:
@@ -48,7 +40,7 @@ def _launch(workdir, steps: int, out, processes: int, devices: int):
                    JAX_PROCESS_ID=str(i))
     procs.append(subprocess.Popen(
         [sys.executable, str(SCRIPT), str(workdir), str(steps), str(out)],
-        env=_env(devices, **extra), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True))
+        env=fake_devices.env(devices, **extra), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True))
   outs = []
   try:
     for p in procs:

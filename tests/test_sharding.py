@@ -5,11 +5,9 @@ latent noise stay on: with jax_threefry_partitionable (the default) random bits 
 and the global shape only, not on how the batch is split, so both runs draw the same masks.
 """
 
-import os
-import subprocess
-import sys
 import textwrap
 
+import fake_devices
 import jax
 import pytest
 
@@ -64,12 +62,7 @@ _SCRIPT = textwrap.dedent("""
 
 
 def test_eight_devices_equal_one():
-  flags = os.environ.get("XLA_FLAGS", "") + " --xla_force_host_platform_device_count=8"
-  env = dict(os.environ, JAX_PLATFORMS="cpu", XLA_FLAGS=flags)
-  here = os.path.dirname(__file__)
-  env["PYTHONPATH"] = os.pathsep.join([here, os.path.dirname(here), env.get("PYTHONPATH", "")])
-  r = subprocess.run([sys.executable, "-c", _SCRIPT], env=env, capture_output=True, text=True,
-                     timeout=600)
+  r = fake_devices.run(_SCRIPT, devices=8, timeout=600)
   assert r.returncode == 0, r.stderr[-4000:]
   assert "OK" in r.stdout
 
@@ -113,9 +106,5 @@ def test_importing_the_training_code_starts_no_backend():
   code = ("import jax._src.xla_bridge as xb\n"
           "import experiments.cotrain, egomimic_jax.train.loop, data_pipelines.build\n"
           "assert not xb.backends_are_initialized(), 'the XLA backend started at import'\n")
-  here = os.path.dirname(__file__)
-  env = dict(os.environ, JAX_PLATFORMS="cpu",
-             PYTHONPATH=os.pathsep.join([os.path.dirname(here), os.environ.get("PYTHONPATH", "")]))
-  r = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
-                     timeout=300)
+  r = fake_devices.run(code, devices=1, timeout=300)
   assert r.returncode == 0, r.stderr[-3000:]
