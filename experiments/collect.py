@@ -53,7 +53,9 @@ class RobotCollector:
   The batch's episodes are split over the mesh's data axis (default: every device of the
   process), so one GPU or all GPUs of a host collect; a batch must be a multiple of the device
   count (`run_batches` rounds it up). Nothing moves between devices: each simulates and renders
-  its own episodes."""
+  its own episodes. An episode is a function of (seed, id) for a given batch size and device
+  count; another split changes the physics at float-rounding level (1e-8 m after a step), which
+  contacts can grow into another outcome (tests/test_collect_devices.py)."""
 
   def __init__(self, cfg, mesh=None):
     self.cfg = cfg
