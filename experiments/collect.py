@@ -32,11 +32,16 @@ from egomimic_jax.sim import garment, groceries_env, laundry_env, objects, scene
 from egomimic_jax.train import sharding
 from experiments import config_loading, write_pool
 
-_CONFIG = config_flags.DEFINE_config_file("config", None,
-                                          "Task config (bowl.py, laundry.py, groceries.py; [:smoke]).")
-_EMBODIMENT = flags.DEFINE_enum("embodiment", "robot", ["robot", "hand"], "Who demonstrates.")
-_EPISODES = flags.DEFINE_integer("episodes", 10, "Number of episodes (ids 0..N-1).")
-_OUT = flags.DEFINE_string("out", None, "Output folder.")
+
+def define_flags() -> None:
+  """The command line's flags; defined only when this module runs as a program, so that other
+  entry points (experiments.cotrain through sim_data) can import its functions."""
+  config_flags.DEFINE_config_file("config", None,
+                                  "Task config (bowl.py, laundry.py, groceries.py; [:smoke]).")
+  flags.DEFINE_enum("embodiment", "robot", ["robot", "hand"], "Who demonstrates.")
+  flags.DEFINE_integer("episodes", 10, "Number of episodes (ids 0..N-1).")
+  flags.DEFINE_string("out", None, "Output folder.")
+
 
 _BAR = "{l_bar}{bar}| {n:.1f}/{total} episodes [{elapsed}<{remaining}{postfix}]"
 HEAD_OFFSETS = (0, 2, 3)  # head frames in each 5-step (100 ms) block: 30 fps on the 50 Hz clock
@@ -230,13 +235,14 @@ def _episode_meta(env, s, x, b, info) -> dict:
 
 def main(argv):
   del argv
-  cfg = _CONFIG.value
-  if _OUT.value is None:
+  F = flags.FLAGS
+  cfg = F.config
+  if F.out is None:
     raise app.UsageError("--out is required")
-  out = pathlib.Path(_OUT.value)
-  if _EMBODIMENT.value == "hand":
-    return collect_hand(cfg, out, _EPISODES.value)
-  collect_robot(cfg, out, _EPISODES.value)
+  out = pathlib.Path(F.out)
+  if F.embodiment == "hand":
+    return collect_hand(cfg, out, F.episodes)
+  collect_robot(cfg, out, F.episodes)
 
 
 def collect_robot(cfg, out: pathlib.Path, episodes: int, collector=None) -> list[int]:
@@ -299,5 +305,6 @@ def collect_hand(cfg, out: pathlib.Path, episodes: int, collector=None) -> list[
 
 
 if __name__ == "__main__":
+  define_flags()
   sys.argv = config_loading.resolve_argv(sys.argv)
   app.run(main)

@@ -1,7 +1,7 @@
 """Train a policy: EgoMimic co-training, its baselines and ablations, by config switch.
 
   python -m experiments.cotrain --config=bowl.py --workdir=runs/bowl_egomimic
-  python -m experiments.cotrain --config=bowl.py:smoke --workdir=/tmp/smoke      # CPU, 1-2 minutes
+  python -m experiments.cotrain --config=bowl.py:smoke --workdir=/tmp/smoke  # CPU; builds its data
   python -m experiments.cotrain --config=bowl.py --config.method=mimicplay --config.train.steps=2000
 
 Methods: egomimic_jax/train/methods.py; the loop and the run directory: egomimic_jax/train/loop.py.
@@ -28,7 +28,8 @@ def main(argv):
   # The run's own messages at INFO; orbax's per-file INFO lines would bury them.
   logging.getLogger().setLevel(logging.WARNING)
   logging.getLogger("egomimic_jax").setLevel(logging.INFO)
-  summary = loop.train(_CONFIG.value, _WORKDIR.value)
+  from experiments import sim_data  # noqa: PLC0415
+  summary = loop.train(sim_data.resolve(_CONFIG.value), _WORKDIR.value)
   for r in summary["stages"]:
     final = r["final"]
     sps = f"{r['steps_per_s']:.2f} steps/s" if r["steps_per_s"] else "n/a"

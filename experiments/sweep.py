@@ -4,7 +4,7 @@
     --seeds=0,1 --data=all:data/tfds/robot_dataset/bowl/1.1.0:data/tfds/hand_dataset/bowl/1.0.0 \
     --scenes=default,new --episodes=45 --out=sweeps/table1
   python -m experiments.sweep --config=bowl.py:smoke --methods=act,egomimic --seeds=0 \
-    --episodes=3 --episode_s=2 --out=/tmp/sweep_smoke          # CPU-sized, synthetic data
+    --episodes=3 --episode_s=2 --out=/tmp/sweep_smoke    # CPU-sized, simulated data built first
   python -m experiments.sweep --config=laundry.py --data=all:ROBOT_DATASET:HAND_DATASET \
     --out=sweeps/laundry          # add --config.env.shirt_colors=heldout for the unseen colors
 
@@ -104,6 +104,9 @@ def run_config(base, method: str, seed: int, data):
     if methods.get(method).hand and c.data.get("hand") is not False and not hand:
       raise ValueError(f"method {method!r} trains on human data: data amount {data} has no hand "
                        "dataset (LABEL:ROBOT:HAND)")
+  else:
+    from experiments import sim_data  # noqa: PLC0415
+    c = sim_data.resolve(c)  # data.source=sim: the simulated datasets, built once, shared
   return c
 
 

@@ -16,5 +16,6 @@ def config(method: str = "egomimic_no_human", steps: int = 4, **train):
   c.train.checkpoint_every = 2
   c.train.async_checkpoints = False
   c.train.tensorboard = False
+  c.data.source = "synthetic"  # the smoke variant's "sim" would collect and build datasets
   c.train.update(train)
   return c

@@ -8,10 +8,13 @@ A CPU-sized run (2 short episodes at small images, about 5 minutes on 2 cores, m
 Train a policy (methods: egomimic, egomimic_no_human, act, mimicplay, no_line, no_line_no_mask,
 no_action_norm, no_hand_data; see egomimic_jax/train/methods.py):
   python -m experiments.cotrain --config=bowl.py --config.method=egomimic --workdir=runs/egomimic
-A CPU-sized run (tiny model, 32x32 images, 300 steps; 1-2 minutes on 2 cores, half compiling):
+A CPU-sized run (tiny model, 48x64 head images, 300 steps): its first run collects 4 robot
+episodes and 4 human recordings into data/smoke_sim/bowl and builds them (data.source="sim",
+experiments/sim_data.py; 3 to 5 minutes on 2 cores), later runs reuse them (1-2 minutes):
   python -m experiments.cotrain --config=bowl.py:smoke --workdir=/tmp/smoke
-By default training reads synthetic batches (data.source="synthetic"): the run exercises the whole
-pipeline but learns nothing about the task. To train on the robot demonstrations, build the dataset
+The full-size config reads synthetic batches by default (data.source="synthetic"): that exercises
+the pipeline but learns nothing about the task; --config.data.source=sim collects and builds
+data.sim.robot_episodes (100) first. To train on demonstrations of your own, build the dataset
 and point the config at it (a method without human data):
   python -m data_pipelines.build --config=bowl.py --robot=data/bowl/robot --out=data/tfds
   python -m experiments.cotrain --config=bowl.py --config.method=act --config.data.source=tfds \
@@ -78,8 +81,12 @@ def get_config(arg: str | None = None) -> ml_collections.ConfigDict:
     c.collect.wrist_hw = (32, 40)
     c.collect.hand.update(batch=2, episode_s=4.0, chunk_s=2.0, rgb_size=96)
     _shrink_training(c)
+    c.data.source = "sim"  # a first run collects and builds its tiny datasets, then trains
+    c.data.sim.update(root="data/smoke_sim", robot_episodes=4, hand_episodes=4)
   elif arg == "cpu":
     _cpu_sized(c)
+    c.data.source = "sim"  # the CPU pilots' 24 + 24 (README "Results")
+    c.data.sim.update(root="data/cpu_sim", robot_episodes=24, hand_episodes=24)
   elif arg not in (None, ""):
     raise ValueError(f"bowl.py: unknown variant {arg!r}; expected '', 'smoke' or 'cpu'")
   # The loader does not resize: training reads the collected sizes. One shared value each, so a
@@ -123,7 +130,14 @@ def _add_training(c: ml_collections.ConfigDict) -> None:
   c.loss.hand_weight = 1.0
 
   c.data = ml_collections.ConfigDict()
-  c.data.source = "synthetic"  # "tfds": the built datasets below (egomimic_jax/data/loader.py)
+  # "synthetic": random batches of the documented shapes; "tfds": the built datasets below
+  # (egomimic_jax/data/loader.py); "sim": the simulated lab's, collected and built into
+  # data.sim.root first if missing (experiments/sim_data.py; the smoke and cpu variants' default).
+  c.data.source = "synthetic"
+  c.data.sim = ml_collections.ConfigDict()
+  c.data.sim.root = "data/sim"  # <root>/<task>/{robot,aria,tfds}
+  c.data.sim.robot_episodes = 100
+  c.data.sim.hand_episodes = 100  # recorded only for methods that train on human data
   c.data.robot_dataset = ""  # data.source=tfds: a built dataset folder (data_pipelines.build)
   c.data.hand_dataset = ""  # the hand dataset's folder, for methods with human data
   c.data.chunk = 100

@@ -1,0 +1,101 @@
+"""data.source=sim: the smoke variant's first run collects and builds its datasets, later runs
+reuse them. The logic with stand-in collectors and builder (fast); the real first run of
+`experiments.cotrain --config=bowl.py:smoke`, collection to checkpoint (slow)."""
+
+import json
+import pathlib
+import subprocess
+import sys
+
+import pytest
+
+from data_pipelines import build as build_lib
+from experiments import sim_data
+from experiments.configs import bowl
+
+
+class _Recorder:
+  """Stand-ins for collect_robot, collect_hand and build that record their calls; build makes
+  the dataset folder, as the real one does at its end."""
+
+  def __init__(self):
+    self.calls = []
+
+  def collect_robot(self, config, out, episodes):
+    self.calls.append(("robot", pathlib.Path(out), episodes))
+
+  def collect_hand(self, config, out, episodes):
+    self.calls.append(("hand", pathlib.Path(out), episodes))
+
+  def build(self, source, out, task, embodiment, **options):
+    self.calls.append(("build", embodiment, pathlib.Path(source), options))
+    build_lib.dataset_dir(out, task, embodiment).mkdir(parents=True)
+
+  def kwargs(self):
+    return dict(collect_robot=self.collect_robot, collect_hand=self.collect_hand, build=self.build)
+
+
+def _config(tmp_path, method):
+  c = bowl.get_config("smoke")
+  c.method = method
+  c.data.sim.root = str(tmp_path)
+  return c
+
+
+def test_other_sources_are_left_alone(tmp_path):
+  c = _config(tmp_path, "act")
+  c.data.source = "synthetic"
+  assert sim_data.resolve(c, **_Recorder().kwargs()) is c
+
+
+def test_a_robot_only_method_collects_and_builds_robot_data_once(tmp_path):
+  c = _config(tmp_path, "act")
+  rec = _Recorder()
+  out = sim_data.resolve(c, **rec.kwargs())
+  root = tmp_path / "bowl"
+  assert rec.calls == [("robot", root / "robot", 4), ("build", "robot", root / "robot", {})]
+  assert out.data.source == "tfds" and c.data.source == "sim"  # a copy; the config is untouched
+  assert out.data.robot_dataset == str(build_lib.dataset_dir(root / "tfds", "bowl", "robot"))
+  assert out.data.hand_dataset == ""
+  again = _Recorder()
+  assert sim_data.resolve(c, **again.kwargs()).data.robot_dataset == out.data.robot_dataset
+  assert again.calls == []  # reused as it is
+
+
+def test_a_method_with_human_data_also_records_and_builds_the_hand_dataset(tmp_path):
+  c = _config(tmp_path, "egomimic")
+  rec = _Recorder()
+  out = sim_data.resolve(c, **rec.kwargs())
+  root = tmp_path / "bowl"
+  assert [x[:2] for x in rec.calls] == [("robot", root / "robot"), ("build", "robot"),
+                                        ("hand", root / "aria"), ("build", "hand")]
+  assert rec.calls[2][2] == 4
+  assert rec.calls[3][3] == {"image_hw": tuple(c.data.head_hw), "point": "palm"}
+  assert out.data.hand_dataset == str(build_lib.dataset_dir(root / "tfds", "bowl", "hand"))
+
+
+def test_several_hosts_need_the_datasets_built_first(tmp_path, monkeypatch):
+  monkeypatch.setenv("JAX_COORDINATOR_ADDRESS", "host0:12355")
+  with pytest.raises(FileNotFoundError, match="robot_dataset/bowl.*build them once first"):
+    sim_data.resolve(_config(tmp_path, "act"), **_Recorder().kwargs())
+
+
+@pytest.mark.slow
+def test_the_smoke_configs_first_run_builds_its_data_and_trains_on_it(tmp_path):
+  root = pathlib.Path(__file__).resolve().parents[1]
+  cmd = [sys.executable, "-m", "experiments.cotrain", "--config=bowl.py:smoke",
+         "--config.method=egomimic", f"--config.data.sim.root={tmp_path / 'sim'}",
+         "--config.train.steps=10", "--config.train.checkpoint_every=10",
+         f"--workdir={tmp_path / 'run'}"]
+  r = subprocess.run(cmd, cwd=root, capture_output=True, text=True, timeout=1800)
+  assert r.returncode == 0, r.stderr[-4000:]
+  sim = tmp_path / "sim" / "bowl"
+  assert len(list((sim / "robot").glob("episode_*.hdf5"))) == 4
+  for emb in ("robot", "hand"):
+    report = json.loads((build_lib.dataset_dir(sim / "tfds", "bowl", emb) / "build_report.json")
+                        .read_text())
+    assert report["steps"] > 0, report
+  summary = (tmp_path / "run" / "summary.md").read_text()
+  assert "data source: tfds" in summary, summary
+  last = json.loads((tmp_path / "run" / "metrics.jsonl").read_text().splitlines()[-1])
+  assert last["step"] == 10 and "hand/l1_pose" in last and "robot/l1_joints" in last
