@@ -10,7 +10,7 @@ no_action_norm, no_hand_data; see egomimic_jax/train/methods.py):
   python -m experiments.cotrain --config=bowl.py --config.method=egomimic --workdir=runs/egomimic
 A CPU-sized run (tiny model, 48x64 head images, 300 steps): its first run collects 4 robot
 episodes and 4 human recordings into data/smoke_sim/bowl and builds them (data.source="sim",
-experiments/sim_data.py; 3 to 5 minutes on 2 cores), later runs reuse them (1-2 minutes):
+experiments/sim_data.py; about 6 minutes on 2 cores), later runs reuse them (about 1 minute):
   python -m experiments.cotrain --config=bowl.py:smoke --workdir=/tmp/smoke
 The full-size config reads synthetic batches by default (data.source="synthetic"): that exercises
 the pipeline but learns nothing about the task; --config.data.source=sim collects and builds
