@@ -264,8 +264,9 @@ def collect_robot(cfg, out: pathlib.Path, episodes: int, collector=None) -> list
 
 def run_batches(collector, todo, out: pathlib.Path, seed: int, batch: int, what: str) -> None:
   """Collects episode ids `todo` in compiled batches of `batch` with a progress bar (robot or
-  human collector: `collect(ids, out, seed, n_real, bar) -> points`)."""
-  devices = getattr(collector, "devices", 1)
+  human collector: `devices` and `collect(ids, out, seed, n_real, bar) -> points`); a batch is
+  rounded up to a multiple of the collector's device count."""
+  devices = collector.devices
   if batch % devices:
     rounded = -(-batch // devices) * devices
     print(f"batch {batch} -> {rounded}: a multiple of the {devices} devices it is split over "

@@ -3,7 +3,8 @@
 With data.source="sim" (the smoke variants' default) training reads the simulated lab's own
 recordings, so a first run needs nothing else:
 
-  <data.sim.root>/<task>/robot/   data.sim.robot_episodes teleoperator episodes (experiments.collect)
+  <data.sim.root>/<task>/robot/   data.sim.robot_episodes teleoperator episodes
+                                  (experiments.collect)
   <data.sim.root>/<task>/aria/    data.sim.hand_episodes human recordings, only for a method that
                                   trains on human data
   <data.sim.root>/<task>/tfds/    both built (data_pipelines.build), what the loader reads
@@ -40,31 +41,29 @@ def resolve(config, collect_robot=None, collect_hand=None, build=None):
   from egomimic_jax.train import methods  # noqa: PLC0415
 
   uses_hand = bool(methods.resolve(config).data.hand)
-  where = folders(config)
+  where, s = folders(config), config.data.sim
   robot_ds = build_lib.dataset_dir(where["tfds"], config.task, "robot")
   hand_ds = build_lib.dataset_dir(where["tfds"], config.task, "hand")
-  missing = [p for p, needed in ((robot_ds, True), (hand_ds, uses_hand)) if needed and not p.is_dir()]
-  if missing and os.environ.get("JAX_COORDINATOR_ADDRESS"):
+  need_robot, need_hand = not robot_ds.is_dir(), uses_hand and not hand_ds.is_dir()
+  if (need_robot or need_hand) and os.environ.get("JAX_COORDINATOR_ADDRESS"):
+    missing = [str(p) for p, need in ((robot_ds, need_robot), (hand_ds, need_hand)) if need]
     raise FileNotFoundError(
-        f"data.source=sim on several hosts: {', '.join(map(str, missing))} missing; build them "
-        f"once first (the same command on one host, without JAX_COORDINATOR_ADDRESS)")
-  if missing:
+        f"data.source=sim on several hosts: {', '.join(missing)} missing; build them once first "
+        "(the same command on one host, without JAX_COORDINATOR_ADDRESS)")
+  if need_robot or need_hand:
     from experiments import collect  # noqa: PLC0415
-    collect_robot = collect_robot or collect.collect_robot
-    collect_hand = collect_hand or collect.collect_hand
     build = build or build_lib.build
-    s = config.data.sim
-    if not robot_ds.is_dir():
-      print(f"data.source=sim: collecting {s.robot_episodes} robot episodes into "
-            f"{where['robot']}, then building {robot_ds}", flush=True)
-      collect_robot(config, where["robot"], int(s.robot_episodes))
-      build(where["robot"], where["tfds"], config.task, embodiment="robot")
-    if uses_hand and not hand_ds.is_dir():
-      print(f"data.source=sim: recording {s.hand_episodes} human episodes into {where['aria']}, "
-            f"then building {hand_ds}", flush=True)
-      collect_hand(config, where["aria"], int(s.hand_episodes))
-      build(where["aria"], where["tfds"], config.task, embodiment="hand",
-            image_hw=tuple(config.data.head_hw), point="palm")
+  if need_robot:
+    print(f"data.source=sim: collecting {s.robot_episodes} robot episodes into {where['robot']}, "
+          f"then building {robot_ds}", flush=True)
+    (collect_robot or collect.collect_robot)(config, where["robot"], int(s.robot_episodes))
+    build(where["robot"], where["tfds"], config.task, embodiment="robot")
+  if need_hand:
+    print(f"data.source=sim: recording {s.hand_episodes} human episodes into {where['aria']}, "
+          f"then building {hand_ds}", flush=True)
+    (collect_hand or collect.collect_hand)(config, where["aria"], int(s.hand_episodes))
+    build(where["aria"], where["tfds"], config.task, embodiment="hand",
+          image_hw=tuple(config.data.head_hw), point="palm")
   out = ml_collections.ConfigDict(config.to_dict())
   out.data.source = "tfds"
   out.data.robot_dataset = str(robot_ds)

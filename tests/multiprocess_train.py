@@ -56,8 +56,7 @@ def config(steps: int):
 def main(workdir: str, steps: int, out: str) -> None:
   c = config(steps)
   d = c.data
-  # train() joins the other processes; the sources only need the process index, so they are
-  # built after it through the loop's own initialization.
+  # Joined here, before train() (which finds it joined), because the sources need the index.
   from egomimic_jax.train import sharding
   sharding.maybe_initialize_distributed(c.train.distributed)
   sources = {}
