@@ -65,6 +65,17 @@
 #   bash bench/gpu_suite.sh OUT_DIR 14  the evaluation at E x P = 1024 with XLA command buffers for
 #                                       the loops (about 4 minutes; after part 12, if its physics at
 #                                       1024 gained from them)
+#   bash bench/gpu_suite.sh OUT_DIR 15  one lease in three calls, first: the renderer at batch 1 (both
+#                                       resolutions), a sim-default robot collection of 96 episodes
+#                                       in batches of 32 (demos/min, compile apart from the steady
+#                                       rate), the loader on 2 of them (needs .wheels_tfds; about
+#                                       8 minutes)
+#   bash bench/gpu_suite.sh OUT_DIR 16  second: the train step at the paper's setting, the Laundry
+#                                       and Groceries physics at 1024 and 4096 (about 8.5 minutes)
+#   bash bench/gpu_suite.sh OUT_DIR 17  third: the evaluation at E x P = 1024 against both baselines,
+#                                       then the paper-setting step profiled (its compile a cache
+#                                       hit on the machine of part 16) and its kernels summed
+#                                       (about 7.5 minutes)
 # The second H100 lease of 2026-12-21: the evaluation program at E x P = 1024 did not finish its
 # first episode in 450 s (XLA: a very slow compile of a loop_minimum_fusion), the profiled train
 # step not in 190 s, the robot collection not in 90 s: their boxes are longer now, each its own
@@ -239,5 +250,31 @@ case "$part" in
   14)  # the evaluation at E x P = 1024 with the loops in XLA command buffers (CUDA graphs)
     eval_1024 240 eval_cmdbuf env XLA_FLAGS="$cmdbuf"
     ;;
-  *) echo "part $part: expected 0 to 14" >&2; exit 2 ;;
+  15)  # issues 2 and 3 on the GPU: renderer at batch 1, collection demos/min, the loader
+    run 50 render_b1 python3 bench/bench_render.py --batch 1 --res 120x160 240x320 --iters 10 \
+        --out "$out/render_b1.json"
+    run 270 collect_robot python3 -m experiments.collect --config=bowl.py --embodiment=robot \
+        --episodes=96 --out=/tmp/bench_robot
+    du -sh /tmp/bench_robot | tee -a "$logs/collect_robot.log"
+    ls /tmp/bench_robot | grep -c hdf5 | tee -a "$logs/collect_robot.log"
+    mkdir -p /tmp/bench_loader_raw
+    ln -sf /tmp/bench_robot/calibration.json /tmp/bench_robot/episode_00000[01].hdf5 \
+        /tmp/bench_loader_raw/
+    run 140 loader python3 bench/bench_loader.py --robot /tmp/bench_loader_raw --batch 64 --steps 30 \
+        --out "$out/loader.json"
+    ;;
+  16)  # issue 4's paper-setting step, issue 7's scenes on the GPU
+    run 300 train_paper python3 bench/bench_train.py --setting paper --steps 5 --warmup 2 \
+        --out "$out/train_paper.json"
+    run 190 physics_tasks python3 bench/bench_physics.py --scenes laundry,groceries \
+        --batches 1024,4096 --steps 20 --out "$out/physics_tasks.json"
+    ;;
+  17)  # issue 5's evaluation speedup on an H100, then where the paper-setting step's time goes
+    eval_1024 220 eval
+    run 170 train_paper_profile python3 bench/bench_train.py --setting paper --steps 3 --warmup 2 \
+        --profile "$logs/profile_paper" --out "$out/train_paper_profile.json"
+    run 40 train_paper_kernels python3 bench/trace_summary.py "$logs/profile_paper" --steps 3 \
+        --out "$out/train_paper_kernels.json"
+    ;;
+  *) echo "part $part: expected 0 to 17" >&2; exit 2 ;;
 esac
