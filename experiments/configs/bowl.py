@@ -33,8 +33,10 @@ Whole tables and the scaling experiment: experiments/sweep.py, experiments/scali
 bowl.py:cpu is the same pipeline sized for a 2-core CPU (48x64 head and 32x40 wrist images, a 1.7 M
 parameter model, 4000 steps): collect, build and train with --config=bowl.py:cpu throughout.
 
-Expected: the teleoperator scores 4.76 points per 40 s episode on average (100 MJX episodes, 95%
-interval 4.48-5.03; docs/PERFORMANCE.md). GPU collection throughput is not yet measured.
+Expected: the teleoperator scores 5.04 points per 40 s episode on average (100 MJX episodes in
+the scene as it is, solver tolerance 1e-6; 95% bootstrap 4.79-5.28, median 6;
+docs/results/expert_quality_mjx_cpu_tol1e-6_seed*.json, docs/PERFORMANCE.md). GPU collection
+throughput: docs/PERFORMANCE.md, section "Collection".
 """
 
 from __future__ import annotations
@@ -101,7 +103,9 @@ def _add_training(c: ml_collections.ConfigDict) -> None:
 
   The paper trains 120k steps at batch 128 on 480x640 Aria frames; the simulated lab's budget is
   about 5 minutes of one H100 per policy (DESIGN.md 3.3), hence smaller images, batch and steps
-  here. These sim sizes are a first guess, not yet timed on the GPU.
+  here. The sim-default step (240x320 head, 120x160 wrists, 64 + 64) runs 14.4 steps/s on one
+  H100 and 15.9 on one H200 (docs/PERFORMANCE.md, "Training"), so 5 minutes hold about 4,300
+  steps.
   """
   placeholder = ml_collections.config_dict.placeholder
   c.method = "egomimic"

@@ -24,9 +24,10 @@ handle, the right packs; Aria MPS folders):
 Whole tables: python -m experiments.sweep --config=groceries.py ... (Table I's Groceries points,
 SR, Open Bag).
 
-Expected: the teleoperator packs all three (SR) in 99 of 100 MJX episodes of 30 s (99%, Wilson
-95% 95-100%), opens the bag in all 100, 3.99 points per episode, all packs in at 15 s (median;
-docs/results/groceries_quality_mjx_cpu_n100.json, bench/expert_quality.py --task groceries).
+Expected: the teleoperator packs all three (SR) in 98 of 100 MJX episodes of 30 s in the scene
+as it is (solver tolerance 1e-6; Wilson 95% 93-99%), opens the bag in all 100, 3.98 points per
+episode (docs/results/groceries_quality_mjx_cpu_n100_tol1e-6.json, bench/expert_quality.py --task
+groceries).
 The bag stands at one of the paper's 10 positions (sim/groceries_env.BAG_POSITIONS), drawn per
 episode; evaluation visits all 10.
 """

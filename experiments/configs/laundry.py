@@ -27,9 +27,10 @@ on the unseen shirt colors:
     --checkpoints=runs/laundry_act --out=results/laundry_heldout_colors
 Whole tables: python -m experiments.sweep --config=laundry.py ... (Table I's Laundry points, SR).
 
-Expected: the teleoperator folds the shirt (all 3 stages) in 84 of 100 MJX episodes of 30 s (84%,
-Wilson 95% 76-90%; docs/results/laundry_quality_mjx_cpu_n40.json and ..._seed1_n60.json,
-bench/expert_quality.py --task laundry); the simulated person in 88 of 88 recordings of 7.5 s.
+Expected: the teleoperator folds the shirt (all 3 stages) in 99 of 100 MJX episodes of 30 s in
+the scene as it is (solver tolerance 1e-6; Wilson 95% 95-100%;
+docs/results/laundry_quality_mjx_cpu_{n40,seed1_n60}_tol1e-6.json, bench/expert_quality.py --task
+laundry); the simulated person in 88 of 88 recordings of 7.5 s.
 
 Collect human demonstrations (the simulated person folding with both hands, Aria MPS folders);
 the hand dataset has a laundry config (hand_dataset/laundry):
