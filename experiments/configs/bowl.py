@@ -104,8 +104,8 @@ def _add_training(c: ml_collections.ConfigDict) -> None:
   The paper trains 120k steps at batch 128 on 480x640 Aria frames; the simulated lab's budget is
   about 5 minutes of one H100 per policy (DESIGN.md 3.3), hence smaller images, batch and steps
   here. The sim-default step (240x320 head, 120x160 wrists, 64 + 64) runs 14.4 steps/s on one
-  H100 and 15.9 on one H200 (docs/PERFORMANCE.md, "Training"), so 5 minutes hold about 4,300
-  steps.
+  H100 and 15.9 on one H200 (docs/PERFORMANCE.md, "Training"): the 5000 steps below take about
+  6 minutes of one H100 after a compile of about 2 minutes.
   """
   placeholder = ml_collections.config_dict.placeholder
   c.method = "egomimic"
