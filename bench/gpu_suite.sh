@@ -66,10 +66,10 @@
 #                                       the loops (about 4 minutes; after part 12, if its physics at
 #                                       1024 gained from them)
 #   bash bench/gpu_suite.sh OUT_DIR 15  one lease in three calls, first: the renderer at batch 1 (both
-#                                       resolutions), a sim-default robot collection of 96 episodes
-#                                       in batches of 32 (demos/min, compile apart from the steady
-#                                       rate), the loader on 2 of them (needs .wheels_tfds; about
-#                                       8 minutes)
+#                                       resolutions), a sim-default robot collection of 64 episodes
+#                                       in batches of 32 (demos/min, the second batch without
+#                                       compile), the loader on 2 of them, the robot dataset's build
+#                                       rate (needs .wheels_tfds; about 8.5 minutes)
 #   bash bench/gpu_suite.sh OUT_DIR 16  second: the train step at the paper's setting, the Laundry
 #                                       and Groceries physics at 1024 and 4096 (about 8.5 minutes)
 #   bash bench/gpu_suite.sh OUT_DIR 17  third: the evaluation at E x P = 1024 against both baselines,
@@ -253,8 +253,8 @@ case "$part" in
   15)  # issues 2 and 3 on the GPU: renderer at batch 1, collection demos/min, the loader
     run 50 render_b1 python3 bench/bench_render.py --batch 1 --res 120x160 240x320 --iters 10 \
         --out "$out/render_b1.json"
-    run 270 collect_robot python3 -m experiments.collect --config=bowl.py --embodiment=robot \
-        --episodes=96 --out=/tmp/bench_robot
+    run 230 collect_robot python3 -m experiments.collect --config=bowl.py --embodiment=robot \
+        --episodes=64 --out=/tmp/bench_robot
     du -sh /tmp/bench_robot | tee -a "$logs/collect_robot.log"
     ls /tmp/bench_robot | grep -c hdf5 | tee -a "$logs/collect_robot.log"
     mkdir -p /tmp/bench_loader_raw
@@ -262,6 +262,8 @@ case "$part" in
         /tmp/bench_loader_raw/
     run 140 loader python3 bench/bench_loader.py --robot /tmp/bench_loader_raw --batch 64 --steps 30 \
         --out "$out/loader.json"
+    run 90 build_robot python3 -m data_pipelines.build --config=bowl.py --robot=/tmp/bench_robot \
+        --out=/tmp/bench_tfds
     ;;
   16)  # issue 4's paper-setting step, issue 7's scenes on the GPU
     run 300 train_paper python3 bench/bench_train.py --setting paper --steps 5 --warmup 2 \
