@@ -55,16 +55,6 @@ from egomimic_jax.train import sharding  # noqa: E402
 from experiments import config_loading  # noqa: E402
 
 
-def load_config(value: str):
-  import importlib.util  # noqa: PLC0415
-
-  path, _, variant = config_loading.resolve(value).partition(":")
-  spec = importlib.util.spec_from_file_location("_bench_config", path)
-  module = importlib.util.module_from_spec(spec)
-  spec.loader.exec_module(module)
-  return module.get_config(variant or None)
-
-
 def bench_batched(env, pols, conds, rcfg) -> dict:
   prog = rollout.program(env, pols[0].spec, rcfg, None)
   params = jax.device_put(policies.stack([p.params for p in pols]))
@@ -235,7 +225,7 @@ def main(argv=None):
   for r in renders:
     if r not in BASELINE_RENDER:
       p.error(f"--baseline_render: {r!r} is not one of {sorted(BASELINE_RENDER)}")
-  config = load_config(a.config)
+  config = config_loading.load(a.config)
   if a.method:
     config.method = a.method
   env = env_lib.make(env_lib.EnvConfig(episode_s=a.episode_s))

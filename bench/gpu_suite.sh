@@ -76,6 +76,10 @@
 #                                       then the paper-setting step profiled (its compile a cache
 #                                       hit on the machine of part 16) and its kernels summed
 #                                       (about 7.5 minutes)
+#   bash bench/gpu_suite.sh OUT_DIR 18  why the collection's camera program compiles for minutes on
+#                                       an H100 (2026-12-23): the program and five variants of it,
+#                                       each in its own process and 80 s box
+#                                       (bench_collect_render.py; about 8.5 minutes)
 # The second H100 lease of 2026-12-21: the evaluation program at E x P = 1024 did not finish its
 # first episode in 450 s (XLA: a very slow compile of a loop_minimum_fusion), the profiled train
 # step not in 190 s, the robot collection not in 90 s: their boxes are longer now, each its own
@@ -278,5 +282,10 @@ case "$part" in
     run 40 train_paper_kernels python3 bench/trace_summary.py "$logs/profile_paper" --steps 3 \
         --out "$out/train_paper_kernels.json"
     ;;
-  *) echo "part $part: expected 0 to 17" >&2; exit 2 ;;
+  18)  # the collection's slow camera compile: which part of its program makes it slow
+    run 500 collect_render python3 bench/bench_collect_render.py --config=bowl.py --batch 32 \
+        --variants collect,no_shard_map,expanded,all_outputs,head_only,wrists_only --timeout 80 \
+        --out "$out/collect_render.json"
+    ;;
+  *) echo "part $part: expected 0 to 18" >&2; exit 2 ;;
 esac

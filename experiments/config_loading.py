@@ -36,3 +36,14 @@ def resolve_argv(argv: list[str]) -> list[str]:
     else:
       out.append(a)
   return out
+
+
+def load(value: str):
+  """`bowl.py[:variant]` (or a path) -> the config its get_config returns, without absl flags."""
+  import importlib.util  # noqa: PLC0415
+
+  path, _, variant = resolve(value).partition(":")
+  spec = importlib.util.spec_from_file_location("_loaded_config", path)
+  module = importlib.util.module_from_spec(spec)
+  spec.loader.exec_module(module)
+  return module.get_config(variant or None)

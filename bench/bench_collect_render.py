@@ -1,0 +1,192 @@
+"""Compile and run time of the robot collection's camera program, and of variants of it.
+
+  python bench/bench_collect_render.py --config=bowl.py --variants all --timeout 150 \
+      --out collect_render.json
+  python bench/bench_collect_render.py --config=bowl.py:smoke --variants collect,expanded
+
+On one H100 the sim-default collection's camera program (experiments/collect.py,
+`RobotCollector._render`: the head camera at 240x320 and both wrists at 120x160 for every frame of
+a 250-step chunk of B episodes) was still compiling after 3 minutes, XLA reporting a very slow
+compile of a `loop_minimum_fusion`, where bench_render.py's chunked program of the same cameras
+compiles in 28 s. Each variant below changes one thing of the collection's program, so the one
+that compiles fast names the cause:
+
+  collect       the collector's program as it runs (shard_map over the mesh, lax.map over
+                (episode, frame) items in batches of collect.render_chunk, each item gathering its
+                episode's geom fields and light by index, rgb only)
+  no_shard_map  the same function jitted on one device without shard_map
+  expanded      the fields and light repeated per item before the map (no gather in its body)
+  all_outputs   rgb, depth and segmentation returned, as bench_render.py does
+  head_only     the head camera's frames only
+  wrists_only   the wrist cameras' frames only
+  chunk8        lax.map in batches of 8 items
+
+Every variant but `collect` runs without shard_map. Each runs in its own process with its own
+time box (`--timeout`), so one that compiles for minutes costs only its box; the JSON is rewritten
+after each. Inputs: B reset states of the config's task (the collector's own reset), their camera
+poses repeated over the chunk's steps. Reported: lower_s (tracing), compile_s (XLA), call_s (the
+median of `--iters` calls after one warm-up, blocked until ready), frames per call.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+VARIANTS = ("collect", "no_shard_map", "expanded", "all_outputs", "head_only", "wrists_only",
+            "chunk8")
+
+
+def _program(collector, variant: str):
+  """(jitted fn(pose, t, fields, light), its outputs' frame count per episode and step)."""
+  import jax  # noqa: PLC0415
+  import jax.numpy as jnp  # noqa: PLC0415
+
+  from egomimic_jax.sim import cameras as cam_lib  # noqa: PLC0415
+  from experiments import collect  # noqa: PLC0415
+
+  if variant == "collect":
+    return collector._render
+  if variant == "no_shard_map":
+    return jax.jit(collector._render_frames)
+  rig = collector.rig
+  chunk = 8 if variant == "chunk8" else collector.render_chunk
+  expand = variant == "expanded"
+  keep_all = variant == "all_outputs"
+
+  def frames(render, poses, fields, light):
+    B, n = poses.geom_xpos.shape[:2]
+    flat = jax.tree.map(lambda v: v.reshape((B * n,) + v.shape[2:]), poses)
+    if expand:  # every item carries its own episode's fields and light
+      rep = lambda v: jnp.repeat(v, n, axis=0)
+      items = (flat, jax.tree.map(rep, fields), jax.tree.map(rep, light))
+
+      def one(item):
+        p, f, li = item
+        out = render(cam_lib.Snapshot(p, f, li))
+        return out if keep_all else out[0]
+    else:
+      items = (flat, jnp.repeat(jnp.arange(B), n))
+
+      def one(item):
+        p, b = item
+        at = lambda v: v[b]
+        out = render(cam_lib.Snapshot(p, jax.tree.map(at, fields), jax.tree.map(at, light)))
+        return out if keep_all else out[0]
+
+    out = jax.lax.map(one, items, batch_size=chunk)
+    return jax.tree.map(lambda v: v.reshape((B, n) + v.shape[1:]), out)
+
+  def program(pose, t, fields, light):
+    T = t.shape[1]
+    head_idx = np.array([b + k for b in range(0, T, 5) for k in collect.HEAD_OFFSETS])
+    out = {}
+    if variant != "head_only":
+      out["wrists"] = frames(rig.render_wrists, pose, fields, light)
+    if variant != "wrists_only":
+      out["head"] = frames(rig.render_head, jax.tree.map(lambda v: v[:, head_idx], pose), fields,
+                           light)
+    return out
+
+  return jax.jit(program)
+
+
+def child(a) -> dict:
+  """One variant in this process: lower, compile, time."""
+  import jax  # noqa: PLC0415
+  import jax.numpy as jnp  # noqa: PLC0415
+
+  from egomimic_jax.eval import conditions as cond_lib  # noqa: PLC0415
+  from egomimic_jax.sim import cameras as cam_lib  # noqa: PLC0415
+  from experiments import collect, config_loading  # noqa: PLC0415
+
+  cfg = config_loading.load(a.config)
+  cfg.collect.batch = a.batch
+  collector = collect.RobotCollector(cfg)
+  B, T = a.batch, collector.chunk
+  state, _ = collector._init(*cond_lib.collection_keys(0, list(range(B))))
+  snap = cam_lib.snapshot(state)
+  pose = jax.tree.map(lambda v: jnp.broadcast_to(v[:, None], (B, T) + v.shape[1:]), snap.data)
+  t = jnp.broadcast_to(jnp.arange(T, dtype=jnp.int32)[None], (B, T))
+  args = (pose, t, snap.fields, snap.light)
+  jax.block_until_ready(args)
+  fn = _program(collector, a.variant)
+  t0 = time.perf_counter()
+  lowered = fn.lower(*args)
+  t1 = time.perf_counter()
+  compiled = lowered.compile()
+  t2 = time.perf_counter()
+  jax.block_until_ready(compiled(*args))  # warm-up
+  times = []
+  for _ in range(a.iters):
+    s = time.perf_counter()
+    jax.block_until_ready(compiled(*args))
+    times.append(time.perf_counter() - s)
+  head_frames = B * (T // 5) * len(collect.HEAD_OFFSETS)
+  frames = {"wrists_only": 2 * B * T, "head_only": head_frames}.get(a.variant,
+                                                                     2 * B * T + head_frames)
+  return dict(variant=a.variant, batch=B, steps=T, head_hw=list(cfg.collect.head_hw),
+              wrist_hw=list(cfg.collect.wrist_hw), render_chunk=8 if a.variant == "chunk8"
+              else collector.render_chunk, lower_s=t1 - t0, compile_s=t2 - t1,
+              call_s=float(np.median(times)), frames=frames,
+              frames_per_s=frames / float(np.median(times)))
+
+
+def main(argv=None) -> int:
+  p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
+  p.add_argument("--config", default="bowl.py")
+  p.add_argument("--batch", type=int, default=32, help="episodes (the collection's batch)")
+  p.add_argument("--variants", default="all", help=f"comma-separated of {', '.join(VARIANTS)}")
+  p.add_argument("--timeout", type=float, default=150.0, help="seconds per variant")
+  p.add_argument("--iters", type=int, default=3)
+  p.add_argument("--out", default="")
+  p.add_argument("--variant", default="", help=argparse.SUPPRESS)  # the child's one variant
+  a = p.parse_args(argv)
+  if a.variant:
+    print("RESULT " + json.dumps(child(a)), flush=True)
+    return 0
+  names = VARIANTS if a.variants == "all" else tuple(a.variants.split(","))
+  bad = [n for n in names if n not in VARIANTS]
+  if bad:
+    p.error(f"--variants: unknown {bad}; expected some of {', '.join(VARIANTS)}")
+  import jax  # noqa: PLC0415
+
+  dev = jax.devices()[0]
+  meta = dict(device=getattr(dev, "device_kind", str(dev)), backend=dev.platform,
+              jax=jax.__version__, host=platform.node(), config=a.config,
+              date=time.strftime("%Y-%m-%d"))
+  rows = []
+  for name in names:
+    cmd = [sys.executable, __file__, f"--config={a.config}", f"--batch={a.batch}",
+           f"--iters={a.iters}", f"--variant={name}"]
+    t0 = time.perf_counter()
+    try:
+      out = subprocess.run(cmd, capture_output=True, text=True, timeout=a.timeout)
+      found = [ln[7:] for ln in out.stdout.splitlines() if ln.startswith("RESULT ")]
+      row = (json.loads(found[-1]) if found else
+             dict(variant=name, error=f"exit {out.returncode}: {out.stderr[-600:]}"))
+    except subprocess.TimeoutExpired:
+      row = dict(variant=name, error=f"not done in its {a.timeout:.0f} s box")
+    row["process_s"] = time.perf_counter() - t0
+    rows.append(row)
+    if "error" in row:
+      print(f"{name:13s} {row['error']}", flush=True)
+    else:
+      print(f"{name:13s} lower {row['lower_s']:6.1f} s  compile {row['compile_s']:7.1f} s  "
+            f"call {1e3 * row['call_s']:8.1f} ms  {row['frames_per_s']:10.0f} frames/s", flush=True)
+    if a.out:
+      Path(a.out).write_text(json.dumps(dict(meta=meta, rows=rows), indent=1))
+  return 0
+
+
+if __name__ == "__main__":
+  sys.exit(main())
