@@ -105,7 +105,9 @@ def _add_training(c: ml_collections.ConfigDict) -> None:
   about 5 minutes of one H100 per policy (DESIGN.md 3.3), hence smaller images, batch and steps
   here. The sim-default step (240x320 head, 120x160 wrists, 64 + 64) runs 14.4 steps/s on one
   H100 and 15.9 on one H200 (docs/PERFORMANCE.md, "Training"): the 5000 steps below take about
-  6 minutes of one H100 after a compile of about 2 minutes.
+  6 minutes of one H100 after a compile of about 2 minutes. At the paper's setting (480x640 head
+  and wrist cameras, 64 + 64) the step runs 4.7 steps/s on one H100, so the paper's 120k steps take
+  about 7 hours there (bench/bench_train.py --setting paper).
   """
   placeholder = ml_collections.config_dict.placeholder
   c.method = "egomimic"
