@@ -20,6 +20,8 @@ that compiles fast names the cause:
   head_only     the head camera's frames only
   wrists_only   the wrist cameras' frames only
   chunk8        lax.map in batches of 8 items
+  barrier       the per-pixel nearest-hit key written out before shading
+                (RenderModel.key_barrier: XLA cannot fuse the ray tests into its consumers)
 
 Every variant but `collect` runs without shard_map. Each runs in its own process with its own
 time box (`--timeout`), so one that compiles for minutes costs only its box; the JSON is rewritten
@@ -31,6 +33,7 @@ median of `--iters` calls after one warm-up, blocked until ready), frames per ca
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import platform
 import subprocess
@@ -43,7 +46,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 VARIANTS = ("collect", "no_shard_map", "expanded", "all_outputs", "head_only", "wrists_only",
-            "chunk8")
+            "chunk8", "barrier")
 
 
 def _program(collector, variant: str):
@@ -59,6 +62,9 @@ def _program(collector, variant: str):
   if variant == "no_shard_map":
     return jax.jit(collector._render_frames)
   rig = collector.rig
+  if variant == "barrier":
+    rig = dataclasses.replace(rig, head=dataclasses.replace(rig.head, key_barrier=True),
+                              wrist=dataclasses.replace(rig.wrist, key_barrier=True))
   chunk = 8 if variant == "chunk8" else collector.render_chunk
   expand = variant == "expanded"
   keep_all = variant == "all_outputs"

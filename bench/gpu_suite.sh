@@ -77,8 +77,8 @@
 #                                       hit on the machine of part 16) and its kernels summed
 #                                       (about 7.5 minutes)
 #   bash bench/gpu_suite.sh OUT_DIR 18  why the collection's camera program compiles for minutes on
-#                                       an H100 (2026-12-23): the program and six variants of it,
-#                                       each in its own process and 68 s box
+#                                       an H100 (2026-12-23): the program and seven variants of
+#                                       it, each in its own process and 60 s box
 #                                       (bench_collect_render.py; about 8.5 minutes)
 # The second H100 lease of 2026-12-21: the evaluation program at E x P = 1024 did not finish its
 # first episode in 450 s (XLA: a very slow compile of a loop_minimum_fusion), the profiled train
@@ -284,8 +284,8 @@ case "$part" in
     ;;
   18)  # the collection's slow camera compile: which part of its program makes it slow
     run 500 collect_render python3 bench/bench_collect_render.py --config=bowl.py --batch 32 \
-        --variants collect,no_shard_map,expanded,all_outputs,head_only,wrists_only,chunk8 \
-        --timeout 68 \
+        --variants collect,barrier,all_outputs,expanded,head_only,no_shard_map,wrists_only,chunk8 \
+        --timeout 60 \
         --out "$out/collect_render.json"
     ;;
   *) echo "part $part: expected 0 to 18" >&2; exit 2 ;;

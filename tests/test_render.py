@@ -6,6 +6,7 @@ MuJoCo's (top: RGB ours | MuJoCo; bottom: segmentation ours | MuJoCo).
 
 from __future__ import annotations
 
+import dataclasses
 import os
 
 os.environ.setdefault("MUJOCO_GL", "egl")
@@ -170,6 +171,15 @@ def test_shapes_and_ranges(small_rm, base_model):
   hit = seg >= 0
   assert np.all(depth[hit] > small_rm.znear) and np.all(depth[~hit] == small_rm.zfar)
   assert rgb[hit].max() > 100  # lit, not black
+
+
+def test_key_barrier_changes_nothing(small_rm, base_model):
+  """RenderModel.key_barrier only keeps XLA from fusing across the nearest-hit key."""
+  d = posed_data(base_model)
+  plain = ours(small_rm, base_model, d)
+  barrier = ours(dataclasses.replace(small_rm, key_barrier=True), base_model, d)
+  for a, b in zip(plain, barrier):
+    np.testing.assert_array_equal(a, b)
 
 
 def test_batch_overrides(small_rm, base_model):

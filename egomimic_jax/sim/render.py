@@ -88,6 +88,10 @@ class RenderModel:
   light: tuple  # default Light as nested tuples
   background: tuple[float, float, float] = (0.0, 0.0, 0.0)
   shadows: bool = False
+  # Write the per-pixel nearest-hit key to memory before shading (jax.lax.optimization_barrier):
+  # XLA then cannot fuse the ray-geom tests into each of the key's consumers. Same images; a
+  # candidate for the GPU's slow compile of the collection's cameras (bench_collect_render.py).
+  key_barrier: bool = False
 
   @property
   def id_bits(self) -> int:
@@ -278,6 +282,8 @@ def render(rm: RenderModel, geoms: Geoms, cam: Camera, light=None, rays=None):
     gid = np.arange(a, b, dtype=np.int32)[:, None]
     k = jnp.min((jax.lax.bitcast_convert_type(t, jnp.int32) & ~id_mask) | gid, axis=0)
     key = k if key is None else jnp.minimum(key, k)
+  if rm.key_barrier:
+    key = jax.lax.optimization_barrier(key)
 
   r = jnp.minimum(key & id_mask, len(ids) - 1)
   depth = jax.lax.bitcast_convert_type(key & ~id_mask, jnp.float32)
