@@ -66,35 +66,22 @@ def _program(collector, variant: str):
     rig = dataclasses.replace(rig, head=dataclasses.replace(rig.head, key_barrier=True),
                               wrist=dataclasses.replace(rig.wrist, key_barrier=True))
   chunk = 8 if variant == "chunk8" else collector.render_chunk
-  expand = variant == "expanded"
-  keep_all = variant == "all_outputs"
+  keep = (lambda render: render) if variant == "all_outputs" else (
+      lambda render: (lambda snap: render(snap)[0]))
 
   def frames(render, poses, fields, light):
+    if variant != "expanded":
+      return collect.render_items(keep(render), poses, fields, light, chunk)
+    # Every item carries its own episode's fields and light: no gather in the map's body.
     B, n = poses.geom_xpos.shape[:2]
-    flat = jax.tree.map(lambda v: v.reshape((B * n,) + v.shape[2:]), poses)
-    if expand:  # every item carries its own episode's fields and light
-      rep = lambda v: jnp.repeat(v, n, axis=0)
-      items = (flat, jax.tree.map(rep, fields), jax.tree.map(rep, light))
-
-      def one(item):
-        p, f, li = item
-        out = render(cam_lib.Snapshot(p, f, li))
-        return out if keep_all else out[0]
-    else:
-      items = (flat, jnp.repeat(jnp.arange(B), n))
-
-      def one(item):
-        p, b = item
-        at = lambda v: v[b]
-        out = render(cam_lib.Snapshot(p, jax.tree.map(at, fields), jax.tree.map(at, light)))
-        return out if keep_all else out[0]
-
-    out = jax.lax.map(one, items, batch_size=chunk)
+    rep = lambda v: jnp.repeat(v, n, axis=0)
+    items = (jax.tree.map(lambda v: v.reshape((B * n,) + v.shape[2:]), poses),
+             jax.tree.map(rep, fields), jax.tree.map(rep, light))
+    out = jax.lax.map(lambda it: keep(render)(cam_lib.Snapshot(*it)), items, batch_size=chunk)
     return jax.tree.map(lambda v: v.reshape((B, n) + v.shape[1:]), out)
 
   def program(pose, t, fields, light):
-    T = t.shape[1]
-    head_idx = np.array([b + k for b in range(0, T, 5) for k in collect.HEAD_OFFSETS])
+    head_idx = collect.head_indices(t.shape[1])
     out = {}
     if variant != "head_only":
       out["wrists"] = frames(rig.render_wrists, pose, fields, light)

@@ -47,6 +47,28 @@ _BAR = "{l_bar}{bar}| {n:.1f}/{total} episodes [{elapsed}<{remaining}{postfix}]"
 HEAD_OFFSETS = (0, 2, 3)  # head frames in each 5-step (100 ms) block: 30 fps on the 50 Hz clock
 
 
+def head_indices(steps: int) -> np.ndarray:
+  """The control steps (of a chunk of `steps`, a multiple of 5) the head camera is rendered at."""
+  return np.array([b + k for b in range(0, steps, 5) for k in HEAD_OFFSETS])
+
+
+def render_items(render, poses, fields, light, chunk: int):
+  """render(cameras.Snapshot) of every (episode, frame) item: poses' leaves (B, n, ...), fields and
+  light (B, ...) per episode, `chunk` items at a time (lax.map), each gathering its episode's
+  fields and light -> render's outputs with leading axes (B, n)."""
+  B, n = poses.geom_xpos.shape[:2]
+  items = (jax.tree.map(lambda v: v.reshape((B * n,) + v.shape[2:]), poses),
+           jnp.repeat(jnp.arange(B), n))
+
+  def one(item):
+    p, b = item
+    at = lambda v: v[b]
+    return render(cam_lib.Snapshot(p, jax.tree.map(at, fields), jax.tree.map(at, light)))
+
+  out = jax.lax.map(one, items, batch_size=chunk)
+  return jax.tree.map(lambda v: v.reshape((B, n) + v.shape[1:]), out)
+
+
 def rig_calibration(env: env_lib.BowlEnv, head_hw) -> dict:
   """Nominal rig calibration (the per-episode mount perturbation is, as in a lab, not in it)."""
   return cam_lib.rig_calibration(env.mj_model, head_hw)
@@ -112,24 +134,11 @@ class RobotCollector:
     environments' geom fields and lights (B, ...): the wrist cameras at every step, the head camera
     at HEAD_OFFSETS of every 5-step block, `render_chunk` frames' environments at a time.
     -> dict(left_wrist, right_wrist (B, T, h, w, 3)), dict(rgb (B, F, H, W, 3), t (B, F))."""
-    B, T = t.shape
-    head_idx = np.array([b + k for b in range(0, T, 5) for k in HEAD_OFFSETS])
-
-    def frames(render, poses):  # poses (B, n, ...) -> (B, n, ...) render()'s rgb
-      n = poses.geom_xpos.shape[1]
-      items = (jax.tree.map(lambda v: v.reshape((B * n,) + v.shape[2:]), poses),
-               jnp.repeat(jnp.arange(B), n))
-
-      def one(item):
-        p, b = item
-        at = lambda v: v[b]
-        return render(cam_lib.Snapshot(p, jax.tree.map(at, fields), jax.tree.map(at, light)))[0]
-
-      out = jax.lax.map(one, items, batch_size=self.render_chunk)
-      return out.reshape((B, n) + out.shape[1:])
-
-    wrists = frames(self.rig.render_wrists, pose)
-    head = frames(self.rig.render_head, jax.tree.map(lambda v: v[:, head_idx], pose))
+    head_idx = head_indices(t.shape[1])
+    rgb = lambda render: (lambda snap: render(snap)[0])
+    wrists = render_items(rgb(self.rig.render_wrists), pose, fields, light, self.render_chunk)
+    head = render_items(rgb(self.rig.render_head), jax.tree.map(lambda v: v[:, head_idx], pose),
+                        fields, light, self.render_chunk)
     return (dict(left_wrist=wrists[:, :, 0], right_wrist=wrists[:, :, 1]),
             dict(rgb=head, t=t[:, head_idx]))
 
