@@ -261,13 +261,17 @@ case "$part" in
         --episodes=64 --out=/tmp/bench_robot
     du -sh /tmp/bench_robot | tee -a "$logs/collect_robot.log"
     ls /tmp/bench_robot | grep -c hdf5 | tee -a "$logs/collect_robot.log"
-    mkdir -p /tmp/bench_loader_raw
-    ln -sf /tmp/bench_robot/calibration.json /tmp/bench_robot/episode_00000[01].hdf5 \
-        /tmp/bench_loader_raw/
-    run 140 loader python3 bench/bench_loader.py --robot /tmp/bench_loader_raw --batch 64 --steps 30 \
-        --out "$out/loader.json"
-    run 90 build_robot python3 -m data_pipelines.build --config=bowl.py --robot=/tmp/bench_robot \
-        --out=/tmp/bench_tfds
+    if [ ! -f /tmp/bench_robot/episode_000001.hdf5 ]; then
+      echo "no two finished episodes: the loader and the build are skipped" | tee -a "$logs/loader.log"
+    else
+      mkdir -p /tmp/bench_loader_raw
+      ln -sf /tmp/bench_robot/calibration.json /tmp/bench_robot/episode_00000[01].hdf5 \
+          /tmp/bench_loader_raw/
+      run 140 loader python3 bench/bench_loader.py --robot /tmp/bench_loader_raw --batch 64 \
+          --steps 30 --out "$out/loader.json"
+      run 90 build_robot python3 -m data_pipelines.build --config=bowl.py --robot=/tmp/bench_robot \
+          --out=/tmp/bench_tfds
+    fi
     ;;
   16)  # issue 4's paper-setting step, issue 7's scenes on the GPU
     run 300 train_paper python3 bench/bench_train.py --setting paper --steps 5 --warmup 2 \
