@@ -80,6 +80,9 @@
 #                                       an H100 (2026-12-23): the program and seven variants of
 #                                       it, each in its own process and 60 s box
 #                                       (bench_collect_render.py; about 8.5 minutes)
+#   bash bench/gpu_suite.sh OUT_DIR 19  the evaluation at E x P = 1024 against both baselines on
+#                                       an H100, then the Groceries physics at 1024 and 4096
+#                                       (about 8.5 minutes; what part 18's lease runs second)
 # The second H100 lease of 2026-12-21: the evaluation program at E x P = 1024 did not finish its
 # first episode in 450 s (XLA: a very slow compile of a loop_minimum_fusion), the profiled train
 # step not in 190 s, the robot collection not in 90 s: their boxes are longer now, each its own
@@ -292,5 +295,10 @@ case "$part" in
         --timeout 60 \
         --out "$out/collect_render.json"
     ;;
-  *) echo "part $part: expected 0 to 18" >&2; exit 2 ;;
+  19)  # issue 5's evaluation speedup on an H100, issue 7's Groceries physics on the GPU
+    eval_1024 250 eval
+    run 250 physics_groceries python3 bench/bench_physics.py --scenes groceries \
+        --batches 1024,4096 --steps 20 --out "$out/physics_groceries.json"
+    ;;
+  *) echo "part $part: expected 0 to 19" >&2; exit 2 ;;
 esac
