@@ -28,6 +28,10 @@ time box (`--timeout`), so one that compiles for minutes costs only its box; the
 after each. Inputs: B reset states of the config's task (the collector's own reset), their camera
 poses repeated over the chunk's steps. Reported: lower_s (tracing), compile_s (XLA), call_s (the
 median of `--iters` calls after one warm-up, blocked until ready), frames per call.
+`--dump=collect --dump_dir=DIR` writes XLA's HLO of the named variants' programs as text into
+DIR/<variant>/ (XLA_FLAGS --xla_dump_to), after optimization too: that file is written before code
+generation, so a variant whose compile outlasts its box still leaves the fused program it was
+compiling.
 """
 
 from __future__ import annotations
@@ -35,6 +39,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import os
 import platform
 import subprocess
 import sys
@@ -142,6 +147,8 @@ def main(argv=None) -> int:
   p.add_argument("--timeout", type=float, default=150.0, help="seconds per variant")
   p.add_argument("--iters", type=int, default=3)
   p.add_argument("--out", default="")
+  p.add_argument("--dump", default="", help="comma-separated variants whose HLO is written out")
+  p.add_argument("--dump_dir", default="xla_dump", help="HLO of --dump's variants: DIR/<variant>/")
   p.add_argument("--variant", default="", help=argparse.SUPPRESS)  # the child's one variant
   a = p.parse_args(argv)
   if a.variant:
@@ -151,6 +158,10 @@ def main(argv=None) -> int:
   bad = [n for n in names if n not in VARIANTS]
   if bad:
     p.error(f"--variants: unknown {bad}; expected some of {', '.join(VARIANTS)}")
+  dump = tuple(v for v in a.dump.split(",") if v)
+  bad = [n for n in dump if n not in names]
+  if bad:
+    p.error(f"--dump: {bad} not among --variants {', '.join(names)}")
   import jax  # noqa: PLC0415
 
   dev = jax.devices()[0]
@@ -161,9 +172,14 @@ def main(argv=None) -> int:
   for name in names:
     cmd = [sys.executable, __file__, f"--config={a.config}", f"--batch={a.batch}",
            f"--iters={a.iters}", f"--variant={name}"]
+    env = dict(os.environ)
+    if name in dump:
+      flags = (f"--xla_dump_to={Path(a.dump_dir) / name} --xla_dump_hlo_as_text "
+               "--xla_dump_hlo_module_re=.*(program|render).*")  # the camera program alone
+      env["XLA_FLAGS"] = f"{env.get('XLA_FLAGS', '')} {flags}".strip()
     t0 = time.perf_counter()
     try:
-      out = subprocess.run(cmd, capture_output=True, text=True, timeout=a.timeout)
+      out = subprocess.run(cmd, capture_output=True, text=True, timeout=a.timeout, env=env)
       found = [ln[7:] for ln in out.stdout.splitlines() if ln.startswith("RESULT ")]
       row = (json.loads(found[-1]) if found else
              dict(variant=name, error=f"exit {out.returncode}: {out.stderr[-600:]}"))

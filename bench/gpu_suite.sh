@@ -79,7 +79,8 @@
 #   bash bench/gpu_suite.sh OUT_DIR 18  why the collection's camera program compiles for minutes on
 #                                       an H100 (2026-12-23): the program and seven variants of
 #                                       it, each in its own process and 60 s box
-#                                       (bench_collect_render.py; about 8.5 minutes)
+#                                       (bench_collect_render.py; about 8.5 minutes), the
+#                                       collection's program's HLO (collect_render_hlo.tar.gz)
 #   bash bench/gpu_suite.sh OUT_DIR 19  the evaluation at E x P = 1024 against both baselines on
 #                                       an H100, then the Groceries physics at 1024 and 4096
 #                                       (about 8.5 minutes; what part 18's lease runs second)
@@ -292,8 +293,11 @@ case "$part" in
   18)  # the collection's slow camera compile: which part of its program makes it slow
     run 500 collect_render python3 bench/bench_collect_render.py --config=bowl.py --batch 32 \
         --variants collect,barrier,all_outputs,expanded,head_only,no_shard_map,wrists_only,chunk8 \
-        --timeout 60 \
+        --timeout 60 --dump collect --dump_dir "$logs/xla_dump" \
         --out "$out/collect_render.json"
+    # the collection's camera program before and after XLA's passes, as text, in one file
+    (cd "$logs/xla_dump" && find . -name "*optimizations.txt" -size +20k | head -8 |
+        tar czf "$out/collect_render_hlo.tar.gz" -T -) && ls -la "$out/collect_render_hlo.tar.gz"
     ;;
   19)  # issue 5's evaluation speedup on an H100, issue 7's Groceries physics on the GPU
     eval_1024 250 eval

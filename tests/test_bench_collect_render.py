@@ -35,3 +35,10 @@ def test_unknown_variant_is_refused():
   run = subprocess.run([sys.executable, str(BENCH), "--variants=nope"], capture_output=True,
                        text=True, timeout=120, env=dict(os.environ, JAX_PLATFORMS="cpu"))
   assert run.returncode == 2 and "nope" in run.stderr
+
+
+def test_dump_of_a_variant_not_run_is_refused():
+  run = subprocess.run([sys.executable, str(BENCH), "--variants=collect", "--dump=head_only"],
+                       capture_output=True, text=True, timeout=120,
+                       env=dict(os.environ, JAX_PLATFORMS="cpu"))
+  assert run.returncode == 2 and "head_only" in run.stderr and "--dump" in run.stderr
