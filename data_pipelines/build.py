@@ -109,7 +109,7 @@ def build(source_dir, out, task: str = "bowl", val_fraction: float = DEFAULT_VAL
   shutil.rmtree(tmp, ignore_errors=True)
   t0 = time.perf_counter()
   tfds.disable_progress_bar()  # one bar over episodes instead of TFDS's per-shard ones
-  bar = None
+  bar = builder = None
   try:
     builder = BUILDERS[embodiment](config=task, data_dir=tmp, file_format="array_record",
                                    val_fraction=val_fraction, **options)
@@ -140,6 +140,8 @@ def build(source_dir, out, task: str = "bowl", val_fraction: float = DEFAULT_VAL
     built.rename(final)
     shutil.rmtree(old, ignore_errors=True)
   finally:
+    if builder is not None:
+      builder.close()
     if bar is not None:
       bar.close()
     shutil.rmtree(tmp, ignore_errors=True)

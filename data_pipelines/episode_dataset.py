@@ -23,9 +23,12 @@ saves the statistics beside the dataset.
 from __future__ import annotations
 
 import abc
+import collections
+import concurrent.futures
 import dataclasses
 import hashlib
 import inspect
+import os
 import pathlib
 import zlib
 
@@ -64,9 +67,67 @@ def zlib_image(channels: int | None = 3) -> tfds.features.Tensor:
   return tfds.features.Tensor(shape=shape, dtype=np.uint8, encoding="zlib")
 
 
-def stored_bytes(array: np.ndarray) -> int:
-  """zlib bytes of an array at the level TFDS compresses with: what the report says a frame costs."""
-  return len(zlib.compress(np.ascontiguousarray(array).tobytes()))
+@dataclasses.dataclass(frozen=True)
+class Compressed:
+  """A uint8 image compressed ahead of TFDS: `value` is what a `zlib_image` feature stores for it
+  (zlib.compress of the array's C-order bytes at zlib's default level, as TFDS's own encoding
+  does), `shape` its shape. Builders compress in threads (zlib lets go of the GIL) and each
+  distinct frame once, and read the report's byte counts off `value`."""
+  value: bytes
+  shape: tuple
+
+  @property
+  def nbytes(self) -> int:
+    return len(self.value)
+
+
+def compress(array: np.ndarray) -> Compressed:
+  """(H, W[, C]) uint8 -> Compressed (the bytes TFDS would store for it)."""
+  a = np.asarray(array)
+  if a.dtype != np.uint8:
+    raise TypeError(f"compress: {a.dtype} array; expected uint8 (a zlib_image feature)")
+  return Compressed(zlib.compress(a.tobytes()), tuple(int(n) for n in a.shape))
+
+
+def compress_all(arrays, pool=None, ahead: int = 64) -> list[Compressed]:
+  """compress over `arrays` (an iterable of arrays, or of callables returning one), in order, in
+  `pool` (a concurrent.futures executor) when given, with at most `ahead` items in flight: a long
+  recording's frames are decoded as they are compressed, not all held at once."""
+  fn = lambda a: compress(a() if callable(a) else a)  # noqa: E731
+  if pool is None:
+    return [fn(a) for a in arrays]
+  done, pending = [], collections.deque()
+  for a in arrays:
+    pending.append(pool.submit(fn, a))
+    if len(pending) >= ahead:
+      done.append(pending.popleft().result())
+  return done + [f.result() for f in pending]
+
+
+def accept_compressed(features: tfds.features.FeaturesDict) -> tfds.features.FeaturesDict:
+  """Lets every zlib uint8 Tensor feature in `features` (nested too) take a Compressed in place
+  of its array and store its bytes as they are; arrays are encoded as before. The features'
+  classes, hence the dataset's features.json and its records, stay TFDS's own: a reader needs
+  nothing of this module."""
+  for feature in features.values():
+    if isinstance(feature, tfds.features.FeaturesDict):
+      accept_compressed(feature)
+    elif (isinstance(feature, tfds.features.Tensor) and feature.np_dtype == np.uint8
+          and getattr(feature, "_encoding", None) == tfds.features.Encoding.ZLIB):
+      feature.encode_example = _passing_compressed(feature)
+  return features
+
+
+def _passing_compressed(feature: tfds.features.Tensor):
+  encode = feature.encode_example
+
+  def encode_example(example):
+    if not isinstance(example, Compressed):
+      return encode(example)
+    tfds.core.utils.assert_shape_match(example.shape, feature.shape)
+    return {"value": example.value, "shape": example.shape}
+
+  return encode_example
 
 
 def overlay_features() -> dict:
@@ -117,10 +178,14 @@ class EpisodeBuilder(tfds.core.GeneratorBasedBuilder, skip_registration=True):
     # an optional part of etils); the file is all it needs (for checksums beside it: none here).
     return epath.Path(inspect.getfile(cls))
 
-  def __init__(self, *, val_fraction: float = DEFAULT_VAL_FRACTION, progress=None, **kwargs):
-    """progress: optional callable(episode_path, ok) called after each episode (a progress bar)."""
+  def __init__(self, *, val_fraction: float = DEFAULT_VAL_FRACTION, progress=None,
+               threads: int = 0, **kwargs):
+    """progress: optional callable(episode_path, ok) called after each episode (a progress bar).
+    threads: threads compressing an episode's images (0: one per core, at most 16; 1: none)."""
     self.val_fraction = val_fraction
     self.progress = progress
+    self.threads = int(threads) or min(16, os.cpu_count() or 1)
+    self.pool = None  # made when the splits are generated; close() ends it
     self.train_stats = StatsAccumulator()
     tfds_spill.use_local_files()  # splits over TFDS's 1 GB shuffle buffer, without TensorFlow
     self.report = dict(episodes_read=0, episodes_skipped=0, skipped=[], steps=0,
@@ -130,7 +195,7 @@ class EpisodeBuilder(tfds.core.GeneratorBasedBuilder, skip_registration=True):
 
   def _info(self) -> tfds.core.DatasetInfo:
     return self.dataset_info_from_configs(
-        features=self.record_features(), supervised_keys=None,
+        features=accept_compressed(self.record_features()), supervised_keys=None,
         homepage="https://egomimic.github.io/", description=self.DESCRIPTION)
 
   @abc.abstractmethod
@@ -151,7 +216,16 @@ class EpisodeBuilder(tfds.core.GeneratorBasedBuilder, skip_registration=True):
   def write_beside(self, dataset_dir: pathlib.Path, root: pathlib.Path) -> None:
     """Writes the files a dataset needs beside its records (build.py calls it once built)."""
 
+  def close(self) -> None:
+    """Ends the compressing threads (build.py calls it when the build ends, however it ends)."""
+    if self.pool is not None:
+      self.pool.shutdown(wait=True)
+      self.pool = None
+
   def _split_generators(self, dl_manager):
+    if self.pool is None and self.threads > 1:
+      self.pool = concurrent.futures.ThreadPoolExecutor(self.threads,
+                                                        thread_name_prefix="compress")
     root = pathlib.Path(dl_manager.manual_dir)
     self.prepare(root)
     paths = self.episode_paths(root)

@@ -71,7 +71,7 @@ from data_pipelines.aria import rotations, time_alignment, undistort
 from egomimic_jax.atomic_file import write_text_atomic
 from data_pipelines.aria.recording import load_mps_recording
 from data_pipelines.episode_dataset import (TASKS, EpisodeBuilder, EpisodeRecords, episode_id,
-                                            overlay_features, stored_bytes, zlib_image)
+                                            overlay_features, compress_all, zlib_image)
 from data_pipelines.errors import RecordingError
 from egomimic_jax.data import chunking, schema
 
@@ -140,11 +140,12 @@ def _frame_selection(has_pose, now_valid, chunk_mask, min_chunk_valid):
 
 
 def recording_steps(mps_dir, options: HandOptions, undistort_maps=None,
-                    task: str | None = None) -> EpisodeRecords:
+                    task: str | None = None, pool=None) -> EpisodeRecords:
   """Reads, validates and converts one recording (module docstring). Raises RecordingError.
 
   undistort_maps: optional callable(CameraCalibration) -> cv2 maps (a cache shared by recordings
   of one device); by default the maps are built for this recording.
+  pool: an executor whose threads compress the images and masks (episode_dataset.compress_all).
   """
   mps_dir = pathlib.Path(mps_dir)
   rec = load_mps_recording(mps_dir, require_hands=False)
@@ -174,17 +175,26 @@ def recording_steps(mps_dir, options: HandOptions, undistort_maps=None,
   maps = (undistort_maps or (lambda c: undistort.build_undistort_map(c, pin)))(rec.rgb_calibration)
   eid = episode_id(mps_dir)
   idx = np.flatnonzero(keep)
-  examples, head_bytes, mask_bytes = [], 0, 0
-  for i, frame in rec.rgb.frames(idx):
-    image = undistort.undistort_image(frame, maps)
-    mask, line, line_valid = hand_frames.hand_overlay(pin.K, pin.height, pin.width, now, i)
-    head_bytes += stored_bytes(image)
-    mask_bytes += stored_bytes(mask)
+  steps, masks = [], []
+
+  def frames():  # decoded as the compressing threads take them
+    for i, frame in rec.rgb.frames(idx):
+      mask, line, line_valid = hand_frames.hand_overlay(pin.K, pin.height, pin.width, now, i)
+      steps.append((i, line, line_valid))
+      masks.append(mask)
+      yield lambda frame=frame: undistort.undistort_image(frame, maps)
+
+  images = compress_all(frames(), pool)
+  masks = compress_all(masks, pool)
+  examples = []
+  for (i, line, line_valid), image, mask in zip(steps, images, masks):
     examples.append((f"{eid}_{i}", {
         "images": {"head": image}, "masks": {"head": mask},
         "line": {"head": line, "valid": line_valid}, "proprio": proprio[i],
         "pose_actions": pose[i], "pose_mask": pose_mask[i], "timestamp_ns": frame_ns[i],
         "episode_id": eid, "step": np.int32(i)}))
+  head_bytes = sum(z.nbytes for z in images)
+  mask_bytes = sum(z.nbytes for z in masks)
   stats_fields = {"proprio": proprio[idx], "proprio_mask": now.valid[idx],
                   "pose_actions": pose[idx], "pose_mask": pose_mask[idx]}
   info = {"name": rec.name, "frames": len(frame_ns),
@@ -242,7 +252,8 @@ class HandDataset(EpisodeBuilder):
     return self._maps[key]
 
   def read_episode(self, path):
-    return recording_steps(path, self.options, self._undistort_maps, self.builder_config.task)
+    return recording_steps(path, self.options, self._undistort_maps, self.builder_config.task,
+                           self.pool)
 
   def write_beside(self, dataset_dir, root):
     pin = self.options.pinhole

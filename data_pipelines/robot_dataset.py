@@ -61,8 +61,8 @@ from data_pipelines import robot_masks
 from data_pipelines.aloha import reader
 from data_pipelines.aloha.rig_calibration import RigCalibration, read_rig_calibration
 # split_of stays importable from here: the split of a robot episode file is asked for by name.
-from data_pipelines.episode_dataset import (EpisodeBuilder, EpisodeRecords, episode_id, split_of,  # noqa: F401
-                                            overlay_features, stored_bytes, zlib_image)
+from data_pipelines.episode_dataset import (EpisodeBuilder, EpisodeRecords, compress_all,  # noqa: F401
+                                            episode_id, overlay_features, split_of, zlib_image)
 from data_pipelines.episode_dataset import TASKS
 from data_pipelines.errors import RecordingError
 from egomimic_jax.data import chunking, schema
@@ -127,9 +127,11 @@ def features() -> tfds.features.FeaturesDict:
   })
 
 
-def episode_steps(path, cal: RigCalibration, task: str | None = None) -> EpisodeRecords:
+def episode_steps(path, cal: RigCalibration, task: str | None = None, pool=None) -> EpisodeRecords:
   """Reads, validates and converts one episode file (records: steps with a head frame). Raises
-  RecordingError on a bad file."""
+  RecordingError on a bad file. The images go into the records compressed (episode_dataset's
+  `Compressed`: the bytes TFDS would store), each distinct head frame and mask once, in `pool`
+  (an executor's threads) when given."""
   ep = reader.read_episode(path, calibration=cal)
   if task is not None and ep.attrs.get("task", task) != task:
     raise RecordingError(path, "attrs/task", repr(task), repr(ep.attrs.get("task")))
@@ -144,23 +146,24 @@ def episode_steps(path, cal: RigCalibration, task: str | None = None) -> Episode
   q_frames = robot_masks.frame_joints(ep.qpos, ep.timestamp_ns, ep.head_timestamp_ns[frames])
   masks, lines, line_valid = robot_masks.episode_masks(q_frames, cal.T_camera_base, cal.K,
                                                        cal.height, cal.width)
-  undist = {}
-  examples, head_bytes, wrist_bytes, mask_bytes = [], 0, 0, 0
-  for t in keep:
-    hi = int(ep.head_index[t])
-    f = slot[hi]
-    if hi not in undist:
-      undist[hi] = undistort(head[hi], cal)
-    images = {"head": undist[hi], "left_wrist": wrists[0][t], "right_wrist": wrists[1][t]}
-    head_bytes += stored_bytes(images["head"])
-    wrist_bytes += sum(stored_bytes(images[k]) for k in schema.WRIST_CAMERAS)
-    mask_bytes += stored_bytes(masks[f])
+  head_z = compress_all([lambda hi=int(hi): undistort(head[hi], cal) for hi in frames], pool)
+  mask_z = compress_all(masks, pool)
+  wrist_z = compress_all([w[t] for t in keep for w in wrists], pool)
+  examples = []
+  for j, t in enumerate(keep):
+    f = slot[int(ep.head_index[t])]
+    images = {"head": head_z[f], "left_wrist": wrist_z[2 * j], "right_wrist": wrist_z[2 * j + 1]}
     examples.append((f"{eid}_{t}", {
-        "images": images, "masks": {"head": masks[f]},
+        "images": images, "masks": {"head": mask_z[f]},
         "line": {"head": lines[f], "valid": line_valid[f]}, "proprio": proprio[t],
         "pose_actions": ch.pose[t], "pose_mask": ch.pose_mask[t], "joint_actions": ch.joints[t],
         "joint_mask": ch.joint_mask[t],
         "timestamp_ns": ep.timestamp_ns[t], "episode_id": eid, "step": np.int32(t)}))
+  # Bytes per record, as stored: a head frame and mask count once for every step that shows them.
+  per_step = [slot[int(ep.head_index[t])] for t in keep]
+  head_bytes = sum(head_z[f].nbytes for f in per_step)
+  mask_bytes = sum(mask_z[f].nbytes for f in per_step)
+  wrist_bytes = sum(z.nbytes for z in wrist_z)
   stats_fields = {"proprio": proprio[keep], "pose_actions": ch.pose[keep],
                   "pose_mask": ch.pose_mask[keep], "joint_actions": ch.joints[keep],
                   "joint_mask": ch.joint_mask[keep]}
@@ -197,7 +200,7 @@ class RobotDataset(EpisodeBuilder):
     return sorted(pathlib.Path(root).glob("*.hdf5"))
 
   def read_episode(self, path):
-    return episode_steps(path, self.calibration, self.builder_config.task)
+    return episode_steps(path, self.calibration, self.builder_config.task, self.pool)
 
   def write_beside(self, dataset_dir, root):
     # Masking and projections need the camera and the arms' bases; the head images keep K.

@@ -163,6 +163,30 @@ def test_split_spilled_to_disk_builds_the_same_records_without_tensorflow(built,
       np.testing.assert_array_equal(g["joint_actions"], w["joint_actions"])
 
 
+def test_compressing_threads_build_the_records_one_thread_builds(built, tmp_path):
+  """The images compressed in the builder's threads (the default) against inline (threads=1):
+  the same records field for field, and the report's byte counts are the stored zlib sizes."""
+  import zlib  # noqa: PLC0415
+  root, _, report = built
+  inline = build.build(root / "collection", tmp_path / "tfds", "bowl", progress=False, threads=1)
+  for k in ("head_bytes_per_frame", "wrist_bytes_per_frame", "mask_bytes_per_frame", "steps"):
+    assert inline[k] == report[k], k
+  head = 0
+  for split in ("train", "validation"):
+    got = tfds.data_source("robot_dataset/bowl", data_dir=str(tmp_path / "tfds"), split=split)
+    want = tfds.data_source("robot_dataset/bowl", data_dir=str(root / "tfds"), split=split)
+    assert len(got) == len(want) > 0
+    for i in range(len(want)):
+      g, w = got[i], want[i]
+      for cam in ("head", "left_wrist", "right_wrist"):
+        np.testing.assert_array_equal(g["images"][cam], w["images"][cam])
+      np.testing.assert_array_equal(g["masks"]["head"], w["masks"]["head"])
+      np.testing.assert_array_equal(g["line"]["head"], w["line"]["head"])
+      assert int(g["step"]) == int(w["step"])
+      head += len(zlib.compress(np.ascontiguousarray(w["images"]["head"]).tobytes()))
+  assert head / report["steps"] == pytest.approx(report["head_bytes_per_frame"], rel=1e-12)
+
+
 def test_spill_stand_in_refuses_remote_paths():
   from data_pipelines import tfds_spill
   with pytest.raises(ValueError, match="gs://b/x.*TensorFlow"):
