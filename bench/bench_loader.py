@@ -12,7 +12,8 @@ overlay of `--visual_mode` (default mask_line, the egomimic method's) on the hea
             normalization
   prefetch: get(step) with background threads reading ahead (the rate a training loop that only
             consumes sees), once per `--workers` count (default: 1 thread, then the loader's
-            default of one per core, at most 8)
+            default of one per core, at most 8), then once per `--processes` count (worker
+            processes reading, DatasetSource(processes=N); their start is in the warm-up)
   device:   device_batch(step): prefetched (default threads) and placed on a mesh over all devices
             (put_batch)
 Steps are consecutive, so every batch is a fresh random draw of records (no cache reuse).
@@ -109,6 +110,8 @@ def main(argv=None) -> int:
   p.add_argument("--prefetch", type=int, default=2)
   p.add_argument("--workers", type=int, nargs="+", default=[1, 0],
                  help="reading threads of the prefetch rows (0: the loader's default)")
+  p.add_argument("--processes", type=int, nargs="*", default=[],
+                 help="worker-process counts of extra prefetch rows (DatasetSource(processes=N))")
   p.add_argument("--visual_mode", default="mask_line", choices=sorted(masking.VISUAL_MODES))
   p.add_argument("--overlay_hw", default="240x320", help="HxW of the overlay timing ('' skips)")
   p.add_argument("--overlay_reps", type=int, default=10)
@@ -143,6 +146,12 @@ def main(argv=None) -> int:
       result[key] = rate(ahead.get, a.batch, a.steps, a.warmup)
       if w == 0:
         result["prefetch_threads"] = ahead.workers
+      ahead.close()
+    for n in a.processes:
+      ahead = loader.DatasetSource(path, schema.ROBOT, a.batch, prefetch=a.prefetch,
+                                   visual_mode=a.visual_mode, processes=n)
+      result[f"prefetch_{n}_processes_samples_per_s"] = rate(ahead.get, a.batch, a.steps,
+                                                              a.warmup)
       ahead.close()
     mesh = sharding.make_mesh()
     dev = loader.DatasetSource(path, schema.ROBOT, a.batch, prefetch=a.prefetch,

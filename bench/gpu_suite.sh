@@ -84,6 +84,11 @@
 #   bash bench/gpu_suite.sh OUT_DIR 19  the evaluation at E x P = 1024 against both baselines on
 #                                       an H100, then the Groceries physics at 1024 and 4096
 #                                       (about 8.5 minutes; what part 18's lease runs second)
+#   bash bench/gpu_suite.sh OUT_DIR 20  issue 3 on the GPU host: a sim-default robot collection of
+#                                       32 episodes, the loader on 2 of them with threads and with
+#                                       4, 8 and 12 worker processes, then the build of all 32
+#                                       with the compressing threads (needs .wheels_tfds; about 9
+#                                       minutes)
 # The second H100 lease of 2026-12-21: the evaluation program at E x P = 1024 did not finish its
 # first episode in 450 s (XLA: a very slow compile of a loop_minimum_fusion), the profiled train
 # step not in 190 s, the robot collection not in 90 s: their boxes are longer now, each its own
@@ -304,5 +309,20 @@ case "$part" in
     run 250 physics_groceries python3 bench/bench_physics.py --scenes groceries \
         --batches 1024,4096 --steps 20 --out "$out/physics_groceries.json"
     ;;
-  *) echo "part $part: expected 0 to 19" >&2; exit 2 ;;
+  20)  # issue 3 on the GPU host: collection, the loader's threads against processes, the build
+    run 200 collect_robot python3 -m experiments.collect --config=bowl.py --embodiment=robot \
+        --episodes=32 --out=/tmp/bench_robot
+    if [ ! -f /tmp/bench_robot/episode_000001.hdf5 ]; then
+      echo "no two finished episodes: the loader and the build are skipped" | tee -a "$logs/loader.log"
+    else
+      mkdir -p /tmp/bench_loader_raw
+      ln -sf /tmp/bench_robot/calibration.json /tmp/bench_robot/episode_00000[01].hdf5 \
+          /tmp/bench_loader_raw/
+      run 170 loader python3 bench/bench_loader.py --robot /tmp/bench_loader_raw --batch 64 \
+          --steps 30 --workers 0 --processes 4 8 12 --out "$out/loader.json"
+      run 170 build_robot python3 -m data_pipelines.build --config=bowl.py --robot=/tmp/bench_robot \
+          --out=/tmp/bench_tfds
+    fi
+    ;;
+  *) echo "part $part: expected 0 to 20" >&2; exit 2 ;;
 esac

@@ -117,6 +117,26 @@ def test_device_batch_is_placed_on_the_data_axis(dataset):
   src.close()
 
 
+def test_worker_processes_give_the_batches_threads_give(dataset):
+  """processes=2: the batches of the threads' loader (host and device, a jump back included),
+  read in two spawned processes, which close() ends."""
+  threads = loader.DatasetSource(dataset, schema.ROBOT, B, seed=2, prefetch=0,
+                                 visual_mode="mask_line", action_norm=False)
+  mesh = sharding.make_mesh()
+  procs = loader.DatasetSource(dataset, schema.ROBOT, B, seed=2, prefetch=2, processes=2,
+                               visual_mode="mask_line", action_norm=False,
+                               place=functools.partial(sharding.put_batch, mesh=mesh))
+  assert procs.workers == 2
+  for step in (0, 1, 2, 3, 9, 1):
+    jax.tree.map(np.testing.assert_array_equal, threads.get(step), procs.get(step))
+  d = procs.device_batch(4)
+  jax.tree.map(lambda x, y: np.testing.assert_array_equal(np.asarray(x), y), d, threads.get(4))
+  pool = procs._procs
+  procs.close()
+  with pytest.raises(RuntimeError, match="shutdown"):
+    pool.submit(int, 0)
+
+
 @pytest.fixture(scope="module")
 def overlaid(dataset):
   """Batch 1 in every visual mode, and the records it was drawn from."""

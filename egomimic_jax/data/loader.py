@@ -38,6 +38,14 @@ outside the GIL, the parsing does not, so threads gain less than their count. Re
 by record_decoder.py, only the fields a batch reads, with far less Python than TFDS's generic
 decoder (which stays the fallback for a dataset with fields of other kinds).
 
+Processes (`processes=N`): the reading happens in N worker processes instead, each with its own
+reader of the dataset and its own GIL; the background threads then only wait for them and place
+the batches. For a host with many cores, where the threads' Python is the bound (on the GPU
+machine's 16-core host, 8 threads read 1.6x what one does: docs/PERFORMANCE.md, "Robot dataset
+loader"). The workers are started with `spawn` (the parent may hold JAX's threads, which `fork`
+must not copy), each opening the dataset once, a few seconds; a batch comes back pickled. The
+batches are the same either way (each is a pure function of its step).
+
 The dataset folder is what data_pipelines/build.py writes; it is opened with TFDS's generic
 reader (`tfds.builder_from_directory`), no TensorFlow and no import of data_pipelines.
 """
@@ -45,9 +53,11 @@ reader (`tfds.builder_from_directory`), no TensorFlow and no import of data_pipe
 from __future__ import annotations
 
 import concurrent.futures
+import contextlib
 import functools
 import hashlib
 import json
+import multiprocessing
 import os
 import pathlib
 import threading
@@ -151,7 +161,8 @@ class DatasetSource:
     place: host batch -> device batch for device_batch, e.g. train/sharding.put_batch on the mesh
       (passed in: data/ does not depend on train/); None: device_batch unavailable.
     prefetch: batches read ahead in the background (0: none; else at least `workers`).
-    workers: threads reading batches (0: one per core, at most 8).
+    workers: threads reading batches (0: one per core, at most 8; with `processes`, that many).
+    processes: worker processes reading batches (0: none, the threads read; module docstring).
     visual_mode: a masking.VISUAL_MODES name, applied to images/head (module docstring); a mode
       whose fields the dataset lacks raises ValueError.
   """
@@ -159,7 +170,11 @@ class DatasetSource:
   def __init__(self, dataset_dir, embodiment: int, global_batch: int, *, split: str = "train",
                chunk: int = schema.CHUNK, seed: int = 0, action_norm: bool = True,
                process_index: int = 0, process_count: int = 1, place=None, prefetch: int = 2,
-               visual_mode: str = "no_line_no_mask", workers: int = 0):
+               visual_mode: str = "no_line_no_mask", workers: int = 0, processes: int = 0):
+    self._args = dict(dataset_dir=str(dataset_dir), embodiment=embodiment,
+                      global_batch=global_batch, split=split, chunk=chunk, seed=seed,
+                      action_norm=action_norm, process_index=process_index,
+                      process_count=process_count, visual_mode=visual_mode)
     self.dataset_dir = pathlib.Path(dataset_dir)
     self.embodiment, self.global_batch, self.split = embodiment, global_batch, split
     self.chunk, self.seed = chunk, seed
@@ -196,10 +211,20 @@ class DatasetSource:
     self._raw = getattr(self.data, "data_source", None)  # array_record's: serialized records
     self._decoder = (record_decoder.RecordDecoder(builder.info.features, paths)
                      if self._raw is not None else None)
-    self.workers = int(workers) or min(8, os.cpu_count() or 1)
+    self.processes = int(processes)
+    self.workers = int(workers) or (self.processes or min(8, os.cpu_count() or 1))
     depth = max(prefetch, self.workers) if prefetch > 0 else 0
-    self._host = _Prefetcher(self._read, depth, self.workers)
-    self._device = _Prefetcher(self._place, depth, self.workers) if place is not None else None
+    self._procs = self._slots = None
+    if self.processes > 0:
+      self._procs = concurrent.futures.ProcessPoolExecutor(
+          self.processes, mp_context=multiprocessing.get_context("spawn"),
+          initializer=_open_worker_source, initargs=(self._args,))
+      # Both prefetchers may each hold depth + 1 batches in flight: one slot more never waits.
+      self._slots = _SharedSlots(2 * (depth + 1) + 1, self._local_spec())
+    read = self._read if self._procs is None else self._read_in_worker
+    self._host = _Prefetcher(read, depth, self.workers)
+    self._device = (_Prefetcher(lambda step: self.place(read(step)), depth, self.workers)
+                    if place is not None else None)
 
   def indices(self, step: int) -> np.ndarray:
     """(B_local,) record indices of this process's rows of batch `step`."""
@@ -226,8 +251,14 @@ class DatasetSource:
     out["embodiment"] = np.full((self.local_batch,), self.embodiment, np.int32)
     return out
 
-  def _place(self, step: int):
-    return self.place(self._read(step))
+  def _local_spec(self) -> dict:
+    return schema.batch_spec(self.embodiment, self.local_batch, self.head_hw, self.wrist_hw,
+                             self.chunk)
+
+  def _read_in_worker(self, step: int) -> dict:
+    with self._slots.slot() as (name, layout):
+      self._procs.submit(_worker_read, step, name, layout).result()
+      return self._slots.copy_out(name, layout)
 
   def get(self, step: int) -> dict:
     return self._host(step)
@@ -255,3 +286,90 @@ class DatasetSource:
     self._host.close()
     if self._device is not None:
       self._device.close()
+    if self._procs is not None:
+      self._procs.shutdown(wait=True, cancel_futures=True)
+      self._procs = None
+      self._slots.close()
+
+
+class _SharedSlots:
+  """Shared-memory blocks a worker process writes a batch into (processes=N): the batch's arrays
+  cross without pickling, and the parent copies them out (numpy copies outside the GIL) before the
+  block is used again. `layout`: the batch's leaves (dict keys sorted) as (dtype, shape, offset)."""
+
+  def __init__(self, count: int, spec: dict):
+    from multiprocessing import shared_memory  # noqa: PLC0415
+    leaves, self.treedef = _tree_flatten(spec)
+    self.layout, offset = [], 0
+    for leaf in leaves:
+      self.layout.append((np.dtype(leaf.dtype).str, tuple(leaf.shape), offset))
+      offset += -(-int(np.prod(leaf.shape)) * np.dtype(leaf.dtype).itemsize // 64) * 64
+    self.blocks = {}
+    try:
+      for _ in range(count):
+        shm = shared_memory.SharedMemory(create=True, size=max(offset, 1))
+        self.blocks[shm.name] = shm
+    except OSError as e:
+      self.close()
+      raise OSError(f"loader processes: {count} shared-memory blocks of {offset / 2**20:.1f} MiB "
+                    f"(one batch each) do not fit in /dev/shm ({e}); use fewer processes or "
+                    "threads (processes=0)") from e
+    self.free = list(self.blocks)
+    self.cond = threading.Condition()
+
+  @contextlib.contextmanager
+  def slot(self):
+    with self.cond:
+      self.cond.wait_for(lambda: self.free)
+      name = self.free.pop()
+    try:
+      yield name, self.layout
+    finally:
+      with self.cond:
+        self.free.append(name)
+        self.cond.notify()
+
+  def copy_out(self, name: str, layout) -> dict:
+    buf = self.blocks[name].buf
+    leaves = [np.ndarray(shape, np.dtype(dt), buffer=buf, offset=off).copy()
+              for dt, shape, off in layout]
+    return self.treedef.unflatten(leaves)
+
+  def close(self):
+    for shm in self.blocks.values():
+      shm.close()
+      shm.unlink()
+    self.blocks = {}
+
+
+def _tree_flatten(tree):
+  import jax  # noqa: PLC0415 (a tree utility; no device is touched)
+  return jax.tree.flatten(tree)
+
+
+_WORKER_SOURCE: DatasetSource | None = None  # a worker process's own reader (processes=N)
+_WORKER_BLOCKS: dict = {}
+
+
+def _open_worker_source(args: dict) -> None:
+  global _WORKER_SOURCE
+  _WORKER_SOURCE = DatasetSource(**args, prefetch=0, workers=1)
+
+
+def _worker_read(step: int, name: str, layout) -> None:
+  """Batch `step` written into the parent's shared block `name` (_SharedSlots.layout)."""
+  if name not in _WORKER_BLOCKS:
+    from multiprocessing import shared_memory  # noqa: PLC0415
+    # Spawned workers share the parent's resource tracker, so the parent's unlink at close()
+    # ends the block's registration for both.
+    _WORKER_BLOCKS[name] = shared_memory.SharedMemory(name=name)
+  leaves, _ = _tree_flatten(_WORKER_SOURCE._read(step))
+  if len(leaves) != len(layout):
+    raise ValueError(f"{_WORKER_SOURCE.dataset_dir}: batch {step} has {len(leaves)} arrays; "
+                     f"expected the spec's {len(layout)}")
+  buf = _WORKER_BLOCKS[name].buf
+  for leaf, (dt, shape, off) in zip(leaves, layout):
+    if leaf.shape != shape or leaf.dtype != np.dtype(dt):
+      raise ValueError(f"{_WORKER_SOURCE.dataset_dir}: batch {step} has an array {leaf.dtype} "
+                       f"{leaf.shape}; expected {np.dtype(dt)} {shape} (schema.batch_spec)")
+    np.ndarray(shape, leaf.dtype, buffer=buf, offset=off)[...] = leaf

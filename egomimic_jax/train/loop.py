@@ -81,7 +81,8 @@ def _dataset_sources(config, mesh) -> dict:
     src = loader.DatasetSource(path, emb, b, chunk=d.chunk, seed=config.seed,
                                action_norm=bool(d.action_norm), process_index=jax.process_index(),
                                process_count=jax.process_count(), place=place,
-                               visual_mode=visual_mode)
+                               visual_mode=visual_mode,
+                               processes=int(d.get("loader_processes", 0)))
     hw = [tuple(d.head_hw)] + ([tuple(d.wrist_hw)] if emb == ROBOT else [])
     if [src.head_hw] + ([src.wrist_hw] if emb == ROBOT else []) != hw:
       # The hand dataset has head images only, rectified to a size chosen at build time.

@@ -150,6 +150,10 @@ def _add_training(c: ml_collections.ConfigDict) -> None:
   # data.head_hw / data.wrist_hw: the collected sizes, shared with collect.* in get_config.
   c.data.robot_batch = 64
   c.data.hand_batch = 64
+  # Worker processes per dataset reading its batches (0: threads in the training process). On a
+  # host with many cores the threads' Python is the loader's bound (docs/PERFORMANCE.md, "Robot
+  # dataset loader"); each process opens the dataset once when training starts.
+  c.data.loader_processes = 0
   # None: the method decides (methods.py); set to override. Honoured by the dataset loader.
   c.data.hand = placeholder(bool)
   c.data.mask = placeholder(bool)
