@@ -122,6 +122,22 @@ eval_1024() {  # eval_1024 SECONDS NAME [PREFIX...]: issue 5's evaluation at E x
   run "$secs" "$name" "$@" python3 bench/bench_eval.py --config=bowl.py --envs=512 --policies=2 \
       --episode_s=10 --cpu_episodes=1 --render_chunk 8 --programs split --out "$out/$name.json"
 }
+loader_and_build() {  # loader_and_build LOADER_SECONDS BUILD_SECONDS [BENCH_LOADER_ARGS...]: the
+  # loader on the first 2 episodes of /tmp/bench_robot, then the build of all of them
+  local loader_secs="$1" build_secs="$2"
+  shift 2
+  if [ ! -f /tmp/bench_robot/episode_000001.hdf5 ]; then
+    echo "no two finished episodes: the loader and the build are skipped" | tee -a "$logs/loader.log"
+    return
+  fi
+  mkdir -p /tmp/bench_loader_raw
+  ln -sf /tmp/bench_robot/calibration.json /tmp/bench_robot/episode_00000[01].hdf5 \
+      /tmp/bench_loader_raw/
+  run "$loader_secs" loader python3 bench/bench_loader.py --robot /tmp/bench_loader_raw \
+      --batch 64 --steps 30 "$@" --out "$out/loader.json"
+  run "$build_secs" build_robot python3 -m data_pipelines.build --config=bowl.py \
+      --robot=/tmp/bench_robot --out=/tmp/bench_tfds
+}
 cmdbuf=--xla_gpu_enable_command_buffer=+WHILE,+CONDITIONAL  # the loops as CUDA graphs too
 case "$part" in
   0)  # issue 2's headline figures: physics at 4096, the renderer in chunks, the profile, then 1024
@@ -270,17 +286,7 @@ case "$part" in
         --episodes=64 --out=/tmp/bench_robot
     du -sh /tmp/bench_robot | tee -a "$logs/collect_robot.log"
     ls /tmp/bench_robot | grep -c hdf5 | tee -a "$logs/collect_robot.log"
-    if [ ! -f /tmp/bench_robot/episode_000001.hdf5 ]; then
-      echo "no two finished episodes: the loader and the build are skipped" | tee -a "$logs/loader.log"
-    else
-      mkdir -p /tmp/bench_loader_raw
-      ln -sf /tmp/bench_robot/calibration.json /tmp/bench_robot/episode_00000[01].hdf5 \
-          /tmp/bench_loader_raw/
-      run 140 loader python3 bench/bench_loader.py --robot /tmp/bench_loader_raw --batch 64 \
-          --steps 30 --out "$out/loader.json"
-      run 90 build_robot python3 -m data_pipelines.build --config=bowl.py --robot=/tmp/bench_robot \
-          --out=/tmp/bench_tfds
-    fi
+    loader_and_build 140 90
     ;;
   16)  # issue 4's paper-setting step, issue 7's scenes on the GPU
     run 300 train_paper python3 bench/bench_train.py --setting paper --steps 5 --warmup 2 \
@@ -312,17 +318,7 @@ case "$part" in
   20)  # issue 3 on the GPU host: collection, the loader's threads against processes, the build
     run 200 collect_robot python3 -m experiments.collect --config=bowl.py --embodiment=robot \
         --episodes=32 --out=/tmp/bench_robot
-    if [ ! -f /tmp/bench_robot/episode_000001.hdf5 ]; then
-      echo "no two finished episodes: the loader and the build are skipped" | tee -a "$logs/loader.log"
-    else
-      mkdir -p /tmp/bench_loader_raw
-      ln -sf /tmp/bench_robot/calibration.json /tmp/bench_robot/episode_00000[01].hdf5 \
-          /tmp/bench_loader_raw/
-      run 170 loader python3 bench/bench_loader.py --robot /tmp/bench_loader_raw --batch 64 \
-          --steps 30 --workers 0 --processes 4 8 12 --out "$out/loader.json"
-      run 170 build_robot python3 -m data_pipelines.build --config=bowl.py --robot=/tmp/bench_robot \
-          --out=/tmp/bench_tfds
-    fi
+    loader_and_build 170 170 --workers 0 --processes 4 8 12
     ;;
   *) echo "part $part: expected 0 to 20" >&2; exit 2 ;;
 esac

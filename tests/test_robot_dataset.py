@@ -152,15 +152,20 @@ def test_split_spilled_to_disk_builds_the_same_records_without_tensorflow(built,
   assert report["episodes_read"] == 3
   assert "tensorflow" not in sys.modules
   assert not list((tmp_path / "tfds").rglob("bucket_*"))
+  for g, w in _record_pairs(tmp_path / "tfds", root / "tfds"):
+    assert int(g["episode_id"]) == int(w["episode_id"]) and int(g["step"]) == int(w["step"])
+    np.testing.assert_array_equal(g["images"]["head"], w["images"]["head"])
+    np.testing.assert_array_equal(g["joint_actions"], w["joint_actions"])
+
+
+def _record_pairs(got_dir, want_dir):
+  """(got, want) records of two bowl robot datasets, index for index over both splits."""
   for split in ("train", "validation"):
-    got = tfds.data_source("robot_dataset/bowl", data_dir=str(tmp_path / "tfds"), split=split)
-    want = tfds.data_source("robot_dataset/bowl", data_dir=str(root / "tfds"), split=split)
+    got = tfds.data_source("robot_dataset/bowl", data_dir=str(got_dir), split=split)
+    want = tfds.data_source("robot_dataset/bowl", data_dir=str(want_dir), split=split)
     assert len(got) == len(want) > 0
     for i in range(len(want)):
-      g, w = got[i], want[i]
-      assert int(g["episode_id"]) == int(w["episode_id"]) and int(g["step"]) == int(w["step"])
-      np.testing.assert_array_equal(g["images"]["head"], w["images"]["head"])
-      np.testing.assert_array_equal(g["joint_actions"], w["joint_actions"])
+      yield got[i], want[i]
 
 
 def test_compressing_threads_build_the_records_one_thread_builds(built, tmp_path):
@@ -172,18 +177,13 @@ def test_compressing_threads_build_the_records_one_thread_builds(built, tmp_path
   for k in ("head_bytes_per_frame", "wrist_bytes_per_frame", "mask_bytes_per_frame", "steps"):
     assert inline[k] == report[k], k
   head = 0
-  for split in ("train", "validation"):
-    got = tfds.data_source("robot_dataset/bowl", data_dir=str(tmp_path / "tfds"), split=split)
-    want = tfds.data_source("robot_dataset/bowl", data_dir=str(root / "tfds"), split=split)
-    assert len(got) == len(want) > 0
-    for i in range(len(want)):
-      g, w = got[i], want[i]
-      for cam in ("head", "left_wrist", "right_wrist"):
-        np.testing.assert_array_equal(g["images"][cam], w["images"][cam])
-      np.testing.assert_array_equal(g["masks"]["head"], w["masks"]["head"])
-      np.testing.assert_array_equal(g["line"]["head"], w["line"]["head"])
-      assert int(g["step"]) == int(w["step"])
-      head += len(zlib.compress(np.ascontiguousarray(w["images"]["head"]).tobytes()))
+  for g, w in _record_pairs(tmp_path / "tfds", root / "tfds"):
+    for cam in ("head", "left_wrist", "right_wrist"):
+      np.testing.assert_array_equal(g["images"][cam], w["images"][cam])
+    np.testing.assert_array_equal(g["masks"]["head"], w["masks"]["head"])
+    np.testing.assert_array_equal(g["line"]["head"], w["line"]["head"])
+    assert int(g["step"]) == int(w["step"])
+    head += len(zlib.compress(np.ascontiguousarray(w["images"]["head"]).tobytes()))
   assert head / report["steps"] == pytest.approx(report["head_bytes_per_frame"], rel=1e-12)
 
 
