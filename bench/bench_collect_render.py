@@ -9,7 +9,8 @@ On one H100 the sim-default collection's camera program (experiments/collect.py,
 a 250-step chunk of B episodes) was still compiling after 3 minutes, XLA reporting a very slow
 compile of a `loop_minimum_fusion`, where bench_render.py's chunked program of the same cameras
 compiles in 28 s. Each variant below changes one thing of the collection's program, so the one
-that compiles fast names the cause:
+that compiles fast names the cause. (On one H200, 2026-12-24, every variant but `expanded` compiled
+in 0.2 to 3.4 s and the collection itself ran: docs/PERFORMANCE.md, "Collection".)
 
   collect       the collector's program as it runs (shard_map over the mesh, lax.map over
                 (episode, frame) items in batches of collect.render_chunk, each item gathering its
