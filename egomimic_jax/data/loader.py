@@ -40,11 +40,13 @@ decoder (which stays the fallback for a dataset with fields of other kinds).
 
 Processes (`processes=N`): the reading happens in N worker processes instead, each with its own
 reader of the dataset and its own GIL; the background threads then only wait for them and place
-the batches. For a host with many cores, where the threads' Python is the bound (on the GPU
-machine's 16-core host, 8 threads read 1.6x what one does: docs/PERFORMANCE.md, "Robot dataset
-loader"). The workers are started with `spawn` (the parent may hold JAX's threads, which `fork`
-must not copy), each opening the dataset once, a few seconds; a batch comes back pickled. The
-batches are the same either way (each is a pure function of its step).
+the batches. Meant for hosts with many cores, where threads scale poorly (on the GPU machine's
+16-core host 8 threads read 1.6x what one does: docs/PERFORMANCE.md, "Robot dataset loader");
+on 2 cores the two read alike. The workers are started with `spawn` (the parent may hold JAX's
+threads, which `fork` must not copy), each opening the dataset once, a few seconds; a batch comes
+back through a block of shared memory the parent hands out and copies from (`_SharedSlots`:
+pickling 22 MB batches cost more than reading them). The batches are the same either way (each
+is a pure function of its step).
 
 The dataset folder is what data_pipelines/build.py writes; it is opened with TFDS's generic
 reader (`tfds.builder_from_directory`), no TensorFlow and no import of data_pipelines.
@@ -216,11 +218,11 @@ class DatasetSource:
     depth = max(prefetch, self.workers) if prefetch > 0 else 0
     self._procs = self._slots = None
     if self.processes > 0:
+      # Both prefetchers may each hold depth + 1 batches in flight: one slot more never waits.
+      self._slots = _SharedSlots(2 * (depth + 1) + 1, self._local_spec())
       self._procs = concurrent.futures.ProcessPoolExecutor(
           self.processes, mp_context=multiprocessing.get_context("spawn"),
           initializer=_open_worker_source, initargs=(self._args,))
-      # Both prefetchers may each hold depth + 1 batches in flight: one slot more never waits.
-      self._slots = _SharedSlots(2 * (depth + 1) + 1, self._local_spec())
     read = self._read if self._procs is None else self._read_in_worker
     self._host = _Prefetcher(read, depth, self.workers)
     self._device = (_Prefetcher(lambda step: self.place(read(step)), depth, self.workers)
