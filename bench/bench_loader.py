@@ -139,19 +139,15 @@ def main(argv=None) -> int:
     if a.png:
       save_png(a.png, plain, raw, a.png_rows)
       result["png"] = a.png
-    for w in a.workers:
+    rows = [(dict(workers=w), "prefetch_samples_per_s" if w == 0 else
+             f"prefetch_{w}_threads_samples_per_s") for w in a.workers]
+    rows += [(dict(processes=n), f"prefetch_{n}_processes_samples_per_s") for n in a.processes]
+    for kwargs, key in rows:
       ahead = loader.DatasetSource(path, schema.ROBOT, a.batch, prefetch=a.prefetch,
-                                   visual_mode=a.visual_mode, workers=w)
-      key = "prefetch_samples_per_s" if w == 0 else f"prefetch_{w}_threads_samples_per_s"
+                                   visual_mode=a.visual_mode, **kwargs)
       result[key] = rate(ahead.get, a.batch, a.steps, a.warmup)
-      if w == 0:
+      if kwargs.get("workers", 1) == 0:
         result["prefetch_threads"] = ahead.workers
-      ahead.close()
-    for n in a.processes:
-      ahead = loader.DatasetSource(path, schema.ROBOT, a.batch, prefetch=a.prefetch,
-                                   visual_mode=a.visual_mode, processes=n)
-      result[f"prefetch_{n}_processes_samples_per_s"] = rate(ahead.get, a.batch, a.steps,
-                                                              a.warmup)
       ahead.close()
     mesh = sharding.make_mesh()
     dev = loader.DatasetSource(path, schema.ROBOT, a.batch, prefetch=a.prefetch,

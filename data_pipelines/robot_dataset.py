@@ -149,9 +149,9 @@ def episode_steps(path, cal: RigCalibration, task: str | None = None, pool=None)
   head_z = compress_all([lambda hi=int(hi): undistort(head[hi], cal) for hi in frames], pool)
   mask_z = compress_all(masks, pool)
   wrist_z = compress_all([w[t] for t in keep for w in wrists], pool)
+  per_step = [slot[int(ep.head_index[t])] for t in keep]  # each step's head frame and mask
   examples = []
-  for j, t in enumerate(keep):
-    f = slot[int(ep.head_index[t])]
+  for j, (t, f) in enumerate(zip(keep, per_step)):
     images = {"head": head_z[f], "left_wrist": wrist_z[2 * j], "right_wrist": wrist_z[2 * j + 1]}
     examples.append((f"{eid}_{t}", {
         "images": images, "masks": {"head": mask_z[f]},
@@ -160,7 +160,6 @@ def episode_steps(path, cal: RigCalibration, task: str | None = None, pool=None)
         "joint_mask": ch.joint_mask[t],
         "timestamp_ns": ep.timestamp_ns[t], "episode_id": eid, "step": np.int32(t)}))
   # Bytes per record, as stored: a head frame and mask count once for every step that shows them.
-  per_step = [slot[int(ep.head_index[t])] for t in keep]
   head_bytes = sum(head_z[f].nbytes for f in per_step)
   mask_bytes = sum(mask_z[f].nbytes for f in per_step)
   wrist_bytes = sum(z.nbytes for z in wrist_z)

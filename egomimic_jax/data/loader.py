@@ -64,6 +64,7 @@ import os
 import pathlib
 import threading
 
+import jax
 import numpy as np
 import tensorflow_datasets as tfds
 
@@ -258,9 +259,9 @@ class DatasetSource:
                              self.chunk)
 
   def _read_in_worker(self, step: int) -> dict:
-    with self._slots.slot() as (name, layout):
-      self._procs.submit(_worker_read, step, name, layout).result()
-      return self._slots.copy_out(name, layout)
+    with self._slots.slot() as name:
+      self._procs.submit(_worker_read, step, name, self._slots.layout).result()
+      return self._slots.copy_out(name)
 
   def get(self, step: int) -> dict:
     return self._host(step)
@@ -301,7 +302,7 @@ class _SharedSlots:
 
   def __init__(self, count: int, spec: dict):
     from multiprocessing import shared_memory  # noqa: PLC0415
-    leaves, self.treedef = _tree_flatten(spec)
+    leaves, self.treedef = jax.tree.flatten(spec)
     self.layout, offset = [], 0
     for leaf in leaves:
       self.layout.append((np.dtype(leaf.dtype).str, tuple(leaf.shape), offset))
@@ -325,16 +326,16 @@ class _SharedSlots:
       self.cond.wait_for(lambda: self.free)
       name = self.free.pop()
     try:
-      yield name, self.layout
+      yield name
     finally:
       with self.cond:
         self.free.append(name)
         self.cond.notify()
 
-  def copy_out(self, name: str, layout) -> dict:
+  def copy_out(self, name: str) -> dict:
     buf = self.blocks[name].buf
     leaves = [np.ndarray(shape, np.dtype(dt), buffer=buf, offset=off).copy()
-              for dt, shape, off in layout]
+              for dt, shape, off in self.layout]
     return self.treedef.unflatten(leaves)
 
   def close(self):
@@ -342,11 +343,6 @@ class _SharedSlots:
       shm.close()
       shm.unlink()
     self.blocks = {}
-
-
-def _tree_flatten(tree):
-  import jax  # noqa: PLC0415 (a tree utility; no device is touched)
-  return jax.tree.flatten(tree)
 
 
 _WORKER_SOURCE: DatasetSource | None = None  # a worker process's own reader (processes=N)
@@ -365,7 +361,7 @@ def _worker_read(step: int, name: str, layout) -> None:
     # Spawned workers share the parent's resource tracker, so the parent's unlink at close()
     # ends the block's registration for both.
     _WORKER_BLOCKS[name] = shared_memory.SharedMemory(name=name)
-  leaves, _ = _tree_flatten(_WORKER_SOURCE._read(step))
+  leaves = jax.tree.leaves(_WORKER_SOURCE._read(step))
   if len(leaves) != len(layout):
     raise ValueError(f"{_WORKER_SOURCE.dataset_dir}: batch {step} has {len(leaves)} arrays; "
                      f"expected the spec's {len(layout)}")
