@@ -10,12 +10,14 @@
 # One H100 (2026-12-21): the physics row at 4096 compiled in 39 s and finished inside 150 s with
 # the MuJoCo C baseline; the same at 1024 was not done after 135 s, and every contact kept at 4096
 # was still compiling after 150 s, so those get the longer boxes below.
-# Wheels for the GPU machine (git-ignored, cp312, `../shared/device/fetch-wheels.sh`), in three
-# folders so that each call carries under 64 MiB: .wheels (jax's companions, mujoco, mjx, flax,
-# optax, orbax, h5py, tqdm...: 37 MB), .wheels_orbax (tensorstore, 21 MB: checkpoints, co-training),
-# .wheels_tfds (tensorflow-datasets, array-record and their small dependencies, 17 MB: part 4).
-# Every part carries .wheels and .gl (MuJoCo's GL loaders), part 4 .wheels_tfds, the others
-# .wheels_orbax; the command installs every carried folder's wheels with pip --no-deps --target.
+# Wheels for the GPU machine (git-ignored, cp312, `../shared/device/fetch-wheels.sh`), in four
+# folders so that each call carries under 64 MiB: .wheels (jax's companions, mujoco, mjx without
+# its test models, flax, optax, orbax, h5py, tqdm...: 27 MB; orbax runs without uvloop),
+# .wheels_orbax (tensorstore, 22 MB: checkpoints, co-training), .wheels_tfds (tensorflow-datasets,
+# array-record and their small dependencies, 16 MB: parts 4, 15, 20, 21), .wheels_gl (PyOpenGL,
+# 3 MB: MuJoCo's renderer, the evaluation's one-at-a-time baseline in parts 1, 12, 14, 17, 19).
+# Every part carries .wheels and .gl (MuJoCo's GL loaders) and what it needs of the others; the
+# command installs every carried folder's wheels with pip --no-deps --target.
 # One H200 (2026-12-21, evening): the evaluation at E x P = 1024 as two programs per period
 # compiled in 37 s (cameras and networks) and 49 s (physics) and ran its second 10 s episode in
 # 9 s; part 9 took 6 minutes, part 5 6.3 minutes, part 4's collection of 16 episodes 213 s.
@@ -89,6 +91,13 @@
 #                                       4, 8 and 12 worker processes, then the build of all 32
 #                                       with the compressing threads (needs .wheels_tfds; about 9
 #                                       minutes)
+#   bash bench/gpu_suite.sh OUT_DIR 21  a whole Table I in one sitting (bowl.py:quick): 64 robot
+#                                       and 64 human episodes collected and built, ACT, MimicPlay,
+#                                       EgoMimic without and with human data trained at once, all
+#                                       four evaluated in both scenes; one 540 s box a call, run
+#                                       again on the same warm machine to resume (needs every
+#                                       wheel folder but .wheels_gl); the reports, logs and videos
+#                                       come back as sweep_quick.tar.gz
 # The second H100 lease of 2026-12-21: the evaluation program at E x P = 1024 did not finish its
 # first episode in 450 s (XLA: a very slow compile of a loop_minimum_fusion), the profiled train
 # step not in 190 s, the robot collection not in 90 s: their boxes are longer now, each its own
@@ -137,6 +146,13 @@ loader_and_build() {  # loader_and_build LOADER_SECONDS BUILD_SECONDS [BENCH_LOA
       --batch 64 --steps 30 "$@" --out "$out/loader.json"
   run "$build_secs" build_robot python3 -m data_pipelines.build --config=bowl.py \
       --robot=/tmp/bench_robot --out=/tmp/bench_tfds
+}
+quick_results() {  # quick_results SWEEP_DIR DATA_DIR TARBALL: the sweep's reports, logs, plots
+  # and videos and the datasets' small JSON files, without checkpoints or recordings
+  (cd / && { find "${1#/}" -name checkpoints -prune -o -type f \( -name "*.md" -o -name "*.json" \
+      -o -name "*.csv" -o -name "*.png" -o -name "*.jsonl" -o -name "*.log" -o -name "*.mp4" \) \
+      -size -4M -print; find "${2#/}" -maxdepth 6 -type f -name "*.json" -size -1M; } 2>/dev/null |
+      tar czf "$3" -T -) && ls -la "$3"
 }
 cmdbuf=--xla_gpu_enable_command_buffer=+WHILE,+CONDITIONAL  # the loops as CUDA graphs too
 case "$part" in
@@ -320,5 +336,12 @@ case "$part" in
         --episodes=32 --out=/tmp/bench_robot
     loader_and_build 170 170 --workers 0 --processes 4 8 12
     ;;
-  *) echo "part $part: expected 0 to 20" >&2; exit 2 ;;
+  21)  # issue 5 section 4 in one sitting: bowl.py:quick's Table I; again on the same warm machine,
+    # the sweep resumes where the box ended (collection where it stopped, runs from checkpoints)
+    run 540 sweep_quick python3 -m experiments.sweep --config=bowl.py:quick \
+        --config.data.sim.root=/tmp/quick_sim --methods=act,mimicplay,egomimic_no_human,egomimic \
+        --parallel=4 --scenes=default,new --out=/tmp/sweep_quick
+    quick_results /tmp/sweep_quick /tmp/quick_sim "$out/sweep_quick.tar.gz"
+    ;;
+  *) echo "part $part: expected 0 to 21" >&2; exit 2 ;;
 esac

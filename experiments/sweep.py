@@ -34,6 +34,7 @@ Layout under --out, and what a rerun skips:
 from __future__ import annotations
 
 import json
+import os
 import pathlib
 import shlex
 import sys
@@ -58,6 +59,8 @@ def define_flags() -> None:
                        "per placement of the task).")
   flags.DEFINE_float("episode_s", None, "Evaluation episode length (s; default: the config's).")
   flags.DEFINE_integer("videos", 1, "Episodes per policy recorded as MP4.")
+  flags.DEFINE_integer("parallel", 1, "Runs trained at once, each in its own process sharing the "
+                       "devices (experiments/train_processes.py); 1: one after the other here.")
   flags.DEFINE_multi_string("columns", [], "LABEL:EVAL_DIR (repeatable): more table columns.")
   flags.DEFINE_string("out", None, "Sweep folder.")
 
@@ -120,14 +123,23 @@ def is_finished(config, workdir) -> bool:
           and (workdir / "checkpoints" / last.name / str(last.steps)).is_dir())
 
 
-def train_all(runs: dict) -> None:
-  """{workdir: config}: trains every unfinished run (resuming partial ones)."""
-  from egomimic_jax.train import loop  # noqa: PLC0415
-
+def train_all(runs: dict, parallel: int = 1) -> None:
+  """{workdir: config}: trains every unfinished run (resuming partial ones), `parallel` at once
+  in child processes when more than 1."""
+  todo = {}
   for workdir, config in runs.items():
     if is_finished(config, workdir):
       print(f"{workdir}: finished, skipped", flush=True)
-      continue
+    else:
+      todo[workdir] = config
+  if parallel > 1 and len(todo) > 1:
+    from experiments import train_processes  # noqa: PLC0415
+
+    train_processes.train_in_processes(todo, min(parallel, len(todo)))
+    return
+  from egomimic_jax.train import loop  # noqa: PLC0415
+
+  for workdir, config in todo.items():
     print(f"{workdir}: training {config.method} (seed {config.seed})", flush=True)
     loop.train(config, workdir)
 
@@ -181,6 +193,10 @@ def main(argv):
   from experiments import evaluate  # noqa: PLC0415
 
   F = flags.FLAGS
+  if F.parallel > 1:  # before this process's first device use (the simulated data's collection)
+    from experiments import train_processes  # noqa: PLC0415
+
+    os.environ.update(train_processes.child_environment(F.parallel))
   out = pathlib.Path(F.out)
   data = parse_data(F.data)
   more = parse_columns(F.columns)
@@ -190,7 +206,7 @@ def main(argv):
       for seed in F.seeds:
         workdir = out / "runs" / f"{method}_{label}_s{seed}"
         runs[workdir] = run_config(F.config, method, int(seed), d)
-  train_all(runs)
+  train_all(runs, F.parallel)
   rcfg = rollout.RolloutConfig(video_episodes=F.videos)
   command = "python -m experiments.sweep " + shlex.join(sys.argv[1:])
   settings = evaluate.task_settings(F.config, episode_s=F.episode_s)

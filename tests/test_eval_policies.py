@@ -186,3 +186,46 @@ def test_stacked_policies_predict_alike_one_after_another_and_at_once():
   assert not np.allclose(np.asarray(mapped[0]), np.asarray(mapped[1]))  # two different policies
   with pytest.raises(ValueError, match="policy batching 'pmap'"):
     policies.predict_stacked(spec, params, obs, "pmap")
+
+
+def test_methods_of_one_architecture_share_one_inference_spec_and_predict_as_trained():
+  """EgoMimic's policy in its inference form (no pose head, hand parts or CVAE encoder) predicts
+  what the whole trained model predicts, and ACT, EgoMimic without and with human data group
+  into one evaluation program; a variable of another shape is refused by name."""
+  cfg = methods.resolve(train_setup.config("egomimic"))
+  d = cfg.data
+  full_cfg = methods.act_config(cfg)
+  assert full_cfg.predict_pose and schema.HAND in full_cfg.embodiments
+  batches = {e: jax.tree.map(lambda s: jnp.zeros((1,) + s.shape[1:], s.dtype),
+                             schema.batch_spec(e, 1, tuple(d.head_hw), tuple(d.wrist_hw), d.chunk))
+             for e in full_cfg.embodiments}
+  key = jax.random.key(3)
+  full = jax.jit(lambda k: policies.act_lib.init_variables(
+      policies.act_lib.ACTPolicy(full_cfg), k, batches))(key)
+  pol = policies.from_config(cfg, key)
+  assert "pose_head" in full["params"] and "pose_head" not in pol.params["variables"]["params"]
+  assert not any(k.startswith("cvae") for k in pol.params["variables"]["params"])
+  E = 3
+  k = jax.random.split(jax.random.key(4), 3)
+  (H, W), (h, w) = d.head_hw, d.wrist_hw
+  obs = {"images": {"head": jax.random.randint(k[0], (E, H, W, 3), 0, 255).astype(jnp.uint8),
+                    "left_wrist": jax.random.randint(k[1], (E, h, w, 3), 0, 255)
+                    .astype(jnp.uint8),
+                    "right_wrist": jnp.zeros((E, h, w, 3), jnp.uint8)},
+         "proprio": jax.random.normal(k[2], (E, 20)), "t": jnp.zeros(E, jnp.int32),
+         "episode": jnp.arange(E)}
+  full_spec = policies.PolicySpec(kind="act", act=full_cfg, head_hw=pol.spec.head_hw,
+                                  wrist_hw=pol.spec.wrist_hw, visual_mode=pol.spec.visual_mode,
+                                  chunk=pol.spec.chunk)
+  one = jax.jit(policies.predict, static_argnums=0)
+  want = one(full_spec, {"variables": full, "norm": pol.params["norm"]}, obs)
+  np.testing.assert_allclose(np.asarray(one(pol.spec, pol.params, obs)), np.asarray(want),
+                             rtol=1e-5, atol=1e-5)
+  others = [policies.from_config(train_setup.config(m), key) for m in ("act", "egomimic_no_human")]
+  (spec, idx), = policies.group([pol] + others)
+  assert idx == [0, 1, 2]
+  policies.stack([p.params for p in [pol] + others])
+  bad = jax.tree.map(np.asarray, full)
+  bad["params"]["joint_head"]["kernel"] = np.zeros((3, 14), np.float32)
+  with pytest.raises(ValueError, match=r"params/joint_head/kernel has shape \(3, 14\)"):
+    policies.inference_form(full_cfg, bad, tuple(d.head_hw), tuple(d.wrist_hw))

@@ -9,7 +9,10 @@ arrays only: the Flax variables and the normalization statistics the policy was 
 policies of one spec differ in arrays alone and can be stacked on a leading policy axis and run in
 one program (`predict_stacked`). Policies whose specs differ (another architecture, image size,
 visual mode, chunk) cannot share that axis: `group` sorts them into one group per spec and the
-rollout compiles one program per group.
+rollout compiles one program per group. Loaded ACT-kind policies are kept in their inference form
+(`inference_form`): ACT, EgoMimic without and with human data differ only in parts that z = 0
+inference on the robot never runs, so they share one spec, and a Table I evaluation compiles one
+program for the three of them.
 
 Kinds:
   act        ACTPolicy (egomimic, egomimic_no_human, act and the ablations), joint head, z = 0
@@ -28,6 +31,7 @@ from __future__ import annotations
 
 import dataclasses
 import pathlib
+from collections.abc import Mapping
 from typing import Any
 
 import jax
@@ -162,6 +166,42 @@ def predict_stacked(spec: PolicySpec, params, obs: dict, batching: str = "map"):
 
 # ---- loading ------------------------------------------------------------------------------------
 
+def inference_form(act_cfg: act_lib.ACTConfig, variables: dict, head_hw, wrist_hw,
+                   where: str = "policy") -> tuple[act_lib.ACTConfig, dict]:
+  """(config, variables) of what `predict` runs: robot only, joint head only, no CVAE encoder.
+
+  Training-only parts (the pose head, the hand's projections, the CVAE encoder over action chunks,
+  whose input width depends on the pose head) are dropped, so policies of different methods but
+  one backbone, transformer and image size have equal specs and stackable parameters. predict()
+  gives the same chunks in either form (z = 0: the CVAE encoder is never run at inference).
+  Raises naming the leaf when `variables` lack a parameter the form needs or have another shape.
+  """
+  cfg = act_lib.act_baseline_config(act_cfg)
+  batch = jax.tree.map(lambda s: jnp.zeros((1,) + s.shape[1:], s.dtype),
+                       schema.batch_spec(schema.ROBOT, 1, head_hw, wrist_hw, cfg.chunk))
+  needed = jax.eval_shape(lambda: act_lib.ACTPolicy(cfg).init(
+      jax.random.key(0), batch, schema.ROBOT, train=False))
+
+  def keep(tree, abstract, path):
+    if not isinstance(abstract, Mapping):
+      if np.shape(tree) != tuple(abstract.shape):
+        raise ValueError(f"{where}: variable {path} has shape {np.shape(tree)}, the policy's "
+                         f"inference form expects {tuple(abstract.shape)}")
+      return tree
+    if not isinstance(tree, Mapping):
+      raise ValueError(f"{where}: variable {path} is a leaf, expected a collection")
+    missing = sorted(set(abstract) - set(tree))
+    if missing:
+      raise ValueError(f"{where}: variables have no {path}/{missing[0]} (the policy's inference "
+                       "form needs it)")
+    return {k: keep(tree[k], a, f"{path}/{k}") for k, a in abstract.items()}
+
+  out = dict(variables)
+  for collection, abstract in needed.items():
+    out[collection] = keep(variables.get(collection, {}), abstract, collection)
+  return cfg, out
+
+
 def stage_dir(path) -> pathlib.Path:
   """A run folder (experiments.cotrain's workdir) or one stage's checkpoint folder -> the stage
   folder that holds the deployable policy: checkpoints/lowlevel (MimicPlay) or
@@ -193,6 +233,10 @@ def from_checkpoint(path, name: str | None = None, step: int | None = None) -> P
   d = config.data
   kind = "mimicplay" if meta["stage"] == "lowlevel" else "act"
   act_cfg = module.config
+  if kind == "act":
+    act_cfg, variables = inference_form(act_cfg, variables, tuple(d.head_hw),
+                                        tuple(d.wrist_hw) if act_cfg.wrist_cameras else None,
+                                        where=str(sdir))
   spec = PolicySpec(kind=kind, act=act_cfg,
                     planner=methods.planner_config(config) if kind == "mimicplay" else None,
                     head_hw=tuple(d.head_hw),
@@ -223,8 +267,9 @@ def from_config(config, key, name: str = "init") -> Policy:
                              schema.batch_spec(e, 1, tuple(d.head_hw), tuple(d.wrist_hw), d.chunk))
              for e in act_cfg.embodiments}
   variables = jax.jit(lambda k: act_lib.init_variables(act_lib.ACTPolicy(act_cfg), k, batches))(key)
-  spec = PolicySpec(kind="act", act=act_cfg, head_hw=tuple(d.head_hw),
-                    wrist_hw=tuple(d.wrist_hw) if act_cfg.wrist_cameras else None,
+  wrist_hw = tuple(d.wrist_hw) if act_cfg.wrist_cameras else None
+  act_cfg, variables = inference_form(act_cfg, variables, tuple(d.head_hw), wrist_hw)
+  spec = PolicySpec(kind="act", act=act_cfg, head_hw=tuple(d.head_hw), wrist_hw=wrist_hw,
                     visual_mode=batch_overlay.visual_mode(d.mask, d.line), chunk=act_cfg.chunk)
   return Policy(name, spec, {"variables": jax.tree.map(np.asarray, variables),
                              "norm": dict(IDENTITY_NORM)}, dict(method=config.method))

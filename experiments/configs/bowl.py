@@ -32,6 +32,10 @@ Whole tables and the scaling experiment: experiments/sweep.py, experiments/scali
 
 bowl.py:cpu is the same pipeline sized for a 2-core CPU (48x64 head and 32x40 wrist images, a 1.7 M
 parameter model, 4000 steps): collect, build and train with --config=bowl.py:cpu throughout.
+bowl.py:quick is a whole Table I (ACT, MimicPlay, EgoMimic without and with human data) in one
+sitting on one GPU: it collects and builds its own 64 + 64 episodes, then trains the four at once:
+  python -m experiments.sweep --config=bowl.py:quick \
+    --methods=act,mimicplay,egomimic_no_human,egomimic --parallel=4 --scenes=default,new --out=sweeps/quick
 
 Expected: the teleoperator scores 5.04 points per 40 s episode on average (100 MJX episodes in
 the scene as it is, solver tolerance 1e-6; 95% bootstrap 4.79-5.28, median 6;
@@ -89,8 +93,12 @@ def get_config(arg: str | None = None) -> ml_collections.ConfigDict:
     _cpu_sized(c)
     c.data.source = "sim"  # the CPU pilots' 24 + 24 (README "Results")
     c.data.sim.update(root="data/cpu_sim", robot_episodes=24, hand_episodes=24)
+  elif arg == "quick":
+    _quick_sized(c)
+    c.data.source = "sim"
+    c.data.sim.update(root="data/quick_sim", robot_episodes=64, hand_episodes=64)
   elif arg not in (None, ""):
-    raise ValueError(f"bowl.py: unknown variant {arg!r}; expected '', 'smoke' or 'cpu'")
+    raise ValueError(f"bowl.py: unknown variant {arg!r}; expected '', 'smoke', 'cpu' or 'quick'")
   # The loader does not resize: training reads the collected sizes. One shared value each, so a
   # command-line override of either field (collect.head_hw or data.head_hw) sets both.
   c.data.head_hw = c.collect.get_ref("head_hw")
@@ -198,6 +206,23 @@ def _cpu_sized(c: ml_collections.ConfigDict) -> None:
   c.data.update(robot_batch=16, hand_batch=16)
   c.train.update(steps=4000, planner_steps=2000, checkpoint_every=500)
   c.train.optimizer.lr = 3e-4
+
+
+def _quick_sized(c: ml_collections.ConfigDict) -> None:
+  """A whole results table in about 20 minutes of one GPU: collection, both builds, the four
+  Table I trainings at once (experiments.sweep --parallel=4) and one batched evaluation in both
+  scenes. The paper's model as in the sim default; what shrinks is the data (64 robot
+  demonstrations and 64 human recordings, collected and built on the same machine), the images
+  (a quarter of the sim default's pixels: the head camera's f = 66.6 px, so the toy spans about 5
+  to 12 pixels) and the training (3000 steps at 32 + 32, at twice the paper's learning rate
+  for its 40x fewer steps). A session's device time and the little a session can carry between
+  machines (no checkpoint of this model fits) are why a table must be made in one sitting."""
+  c.collect.head_hw = (120, 160)
+  c.collect.wrist_hw = (60, 80)
+  c.collect.hand.rgb_size = 256
+  c.data.update(robot_batch=32, hand_batch=32)
+  c.train.update(steps=3000, planner_steps=1500, checkpoint_every=500, keep_checkpoints=2)
+  c.train.optimizer.lr = 1e-4
 
 
 def _shrink_training(c: ml_collections.ConfigDict) -> None:

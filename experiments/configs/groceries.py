@@ -23,6 +23,10 @@ handle, the right packs; Aria MPS folders):
   python -m experiments.collect --config=groceries.py --embodiment=hand --episodes=100 --out=data/groceries/aria
 Whole tables: python -m experiments.sweep --config=groceries.py ... (Table I's Groceries points,
 SR, Open Bag).
+Its columns of a whole Table I in one sitting on one GPU (bowl.py's quick sizes, its own 64 + 64
+episodes; the folder then goes into the bowl sweep's --columns):
+  python -m experiments.sweep --config=groceries.py:quick \
+    --methods=act,mimicplay,egomimic_no_human,egomimic --parallel=4 --out=sweeps/quick_groceries
 
 Expected: the teleoperator packs all three (SR) in 98 of 100 MJX episodes of 30 s in the scene
 as it is (solver tolerance 1e-6; Wilson 95% 93-99%), opens the bag in all 100, 3.98 points per
@@ -40,8 +44,8 @@ from experiments.configs import bowl
 
 
 def get_config(arg: str | None = None) -> ml_collections.ConfigDict:
-  if arg not in (None, "", "smoke"):
-    raise ValueError(f"groceries.py: unknown variant {arg!r}; expected '' or 'smoke'")
+  if arg not in (None, "", "smoke", "quick"):
+    raise ValueError(f"groceries.py: unknown variant {arg!r}; expected '', 'smoke' or 'quick'")
   c = bowl.get_config(arg)
   c.task = "groceries"
   c.env.episode_s = 6.0 if arg == "smoke" else 30.0

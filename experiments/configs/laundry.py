@@ -26,6 +26,10 @@ on the unseen shirt colors:
   python -m experiments.evaluate --config=laundry.py --config.env.shirt_colors=heldout \
     --checkpoints=runs/laundry_act --out=results/laundry_heldout_colors
 Whole tables: python -m experiments.sweep --config=laundry.py ... (Table I's Laundry points, SR).
+Its columns of a whole Table I in one sitting on one GPU (bowl.py's quick sizes, its own 64 + 64
+episodes; the folder then goes into the bowl sweep's --columns):
+  python -m experiments.sweep --config=laundry.py:quick \
+    --methods=act,mimicplay,egomimic_no_human,egomimic --parallel=4 --out=sweeps/quick_laundry
 
 Expected: the teleoperator folds the shirt (all 3 stages) in 99 of 100 MJX episodes of 30 s in
 the scene as it is (solver tolerance 1e-6; Wilson 95% 95-100%;
@@ -46,8 +50,8 @@ from experiments.configs import bowl
 
 
 def get_config(arg: str | None = None) -> ml_collections.ConfigDict:
-  if arg not in (None, "", "smoke"):
-    raise ValueError(f"laundry.py: unknown variant {arg!r}; expected '' or 'smoke'")
+  if arg not in (None, "", "smoke", "quick"):
+    raise ValueError(f"laundry.py: unknown variant {arg!r}; expected '', 'smoke' or 'quick'")
   c = bowl.get_config(arg)
   c.task = "laundry"
   c.env.episode_s = 6.0 if arg == "smoke" else 30.0

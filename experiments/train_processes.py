@@ -1,0 +1,145 @@
+"""Several cotrain runs at once, each in its own process, sharing this host's accelerators.
+
+A sweep's runs are independent, and at the sizes a sweep trains the step leaves most of a large
+GPU idle, while each run spends minutes compiling its own program on the host's cores. Training
+N of them at once overlaps those compiles and lets the device interleave N steps. Each child
+trains exactly what `loop.train(config, workdir)` trains in this process (same rng, same data
+order, same checkpoints), so a run's result does not depend on what ran beside it, and a killed
+sweep resumes every run from its own last checkpoint.
+
+Memory: with more than one process on a GPU, XLA's default (preallocating three quarters of the
+card's memory per process) would let only the first one start. Unless the caller set
+XLA_PYTHON_CLIENT_PREALLOCATE or XLA_PYTHON_CLIENT_MEM_FRACTION, the children allocate on demand
+instead (`XLA_PYTHON_CLIENT_PREALLOCATE=false`).
+
+Each child writes its console output (progress bar included) to <workdir>/train.log; this
+process shows one bar over the runs. A child that fails does not stop the others: their results
+stand, and the failures are raised together at the end with the tail of each one's log.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import multiprocessing
+import os
+import pathlib
+import signal
+import threading
+import time
+from multiprocessing import connection
+
+from tqdm import tqdm
+
+LOG_NAME = "train.log"
+_TAIL_LINES = 15
+_PR_SET_PDEATHSIG = 1
+
+
+def _die_with_parent() -> None:
+  """On Linux, SIGTERM for this process when the one that started it dies, however it dies: a
+  sweep killed at its time limit leaves no orphan training beside the next one."""
+  try:
+    libc = ctypes.CDLL("libc.so.6", use_errno=True)
+    libc.prctl(_PR_SET_PDEATHSIG, signal.SIGTERM)
+  except (OSError, AttributeError):
+    pass  # elsewhere the parent's own SIGTERM handler still stops its children
+
+
+def _train_child(config_dict: dict, workdir: str) -> None:
+  """The child's body: console to <workdir>/train.log, then loop.train (jax imported here)."""
+  _die_with_parent()
+  log = pathlib.Path(workdir) / LOG_NAME
+  log.parent.mkdir(parents=True, exist_ok=True)
+  fd = os.open(log, os.O_WRONLY | os.O_CREAT | os.O_APPEND, 0o644)
+  os.dup2(fd, 1)  # file descriptors, so XLA's own C++ logging lands in the log too
+  os.dup2(fd, 2)
+  os.close(fd)
+  import ml_collections  # noqa: PLC0415
+
+  from egomimic_jax.train import loop  # noqa: PLC0415
+
+  loop.train(ml_collections.ConfigDict(config_dict), workdir)
+
+
+def _tail(path: pathlib.Path) -> str:
+  """The last non-empty lines of a child's log (progress bars' carriage returns as lines)."""
+  if not path.is_file():
+    return "(no log)"
+  lines = path.read_text(errors="replace").replace("\r", "\n").splitlines()
+  return "\n".join([line for line in lines if line.strip()][-_TAIL_LINES:])
+
+
+def _exit_on_signal(signum, frame) -> None:
+  del frame
+  raise SystemExit(128 + signum)
+
+
+def child_environment(processes: int, environ=None) -> dict:
+  """The variables a child needs beyond the parent's: on-demand GPU memory for > 1 process."""
+  environ = os.environ if environ is None else environ
+  if processes > 1 and not ({"XLA_PYTHON_CLIENT_PREALLOCATE", "XLA_PYTHON_CLIENT_MEM_FRACTION"}
+                            & set(environ)):
+    return {"XLA_PYTHON_CLIENT_PREALLOCATE": "false"}
+  return {}
+
+
+def train_in_processes(runs: dict, processes: int, poll_s: float = 1.0) -> dict:
+  """Trains {workdir: config} with at most `processes` children at once -> {workdir: wall s}.
+
+  Raises RuntimeError naming every run that failed (exit code and the end of its train.log),
+  after the others have finished.
+  """
+  if processes < 1:
+    raise ValueError(f"processes={processes}: expected at least 1")
+  if os.environ.get("JAX_COORDINATOR_ADDRESS"):
+    raise ValueError("runs in processes on several hosts: each host would start its own children "
+                     "outside the distributed job; train them one at a time there")
+  ctx = multiprocessing.get_context("spawn")  # a fresh interpreter: no inherited jax backend
+  extra = child_environment(processes)
+  saved = {k: os.environ.get(k) for k in extra}
+  os.environ.update(extra)  # spawned children copy the environment at start
+  pending = list(runs.items())
+  running: dict = {}  # sentinel -> (workdir, process, start time)
+  walls, failed = {}, []
+  bar = tqdm(total=len(pending), desc=f"runs ({processes} at once)", unit="run",
+             dynamic_ncols=True)
+  on_term = None
+  if threading.current_thread() is threading.main_thread():  # a SIGTERM unwinds through finally
+    on_term = signal.signal(signal.SIGTERM, _exit_on_signal)
+  try:
+    while pending or running:
+      while pending and len(running) < processes:
+        workdir, config = pending.pop(0)
+        p = ctx.Process(target=_train_child, args=(config.to_dict(), str(workdir)),
+                        name=f"train {pathlib.Path(workdir).name}")
+        p.start()
+        running[p.sentinel] = (pathlib.Path(workdir), p, time.perf_counter())
+        bar.write(f"{workdir}: training {config.method} (seed {config.seed}) in process "
+                  f"{p.pid}; its console: {pathlib.Path(workdir) / LOG_NAME}")
+      for sentinel in connection.wait(list(running), timeout=poll_s):
+        workdir, p, t0 = running.pop(sentinel)
+        p.join()
+        walls[workdir] = time.perf_counter() - t0
+        if p.exitcode == 0:
+          bar.write(f"{workdir}: finished in {walls[workdir]:.0f} s")
+        else:
+          failed.append((workdir, p.exitcode))
+          bar.write(f"{workdir}: FAILED (exit code {p.exitcode}) after {walls[workdir]:.0f} s")
+        bar.update(1)
+  finally:
+    for _, p, _ in running.values():  # interrupted: the runs resume from their checkpoints
+      p.terminate()
+      p.join()
+    bar.close()
+    if on_term is not None:
+      signal.signal(signal.SIGTERM, on_term)
+    for k, v in saved.items():
+      if v is None:
+        os.environ.pop(k, None)
+      else:
+        os.environ[k] = v
+  if failed:
+    raise RuntimeError("training failed in " + "; ".join(
+        f"{w} (exit code {code}); the end of {w / LOG_NAME}:\n{_tail(w / LOG_NAME)}"
+        for w, code in failed))
+  return walls
