@@ -10,18 +10,24 @@ import csv
 import dataclasses
 import json
 
+import jax
 import numpy as np
 import pytest
 
-from egomimic_jax.eval import conditions, policies, rollout, video
+from egomimic_jax.eval import conditions, observation, policies, rollout, video
 from egomimic_jax.sim import env as env_lib
-from egomimic_jax.train import loop
+from egomimic_jax.train import loop, sharding
 from experiments import evaluate
 from train_setup import config
 
 EPISODE_S = 2.0
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 RCFG = rollout.RolloutConfig(video_episodes=1, video_hw=(48, 64))
+
+
+def _grid_keys_layouts(n):
+  c = conditions.make(n, seed=0, layout="grid")
+  return c.keys, np.asarray(c.layouts)
 
 
 @pytest.fixture(scope="module")
@@ -111,3 +117,24 @@ def test_sweep_skips_finished_runs_and_evaluations(checkpoints, tmp_path):
   stamp = (ev / "summary.json").stat().st_mtime_ns
   sweep.evaluate_all(list(runs), tmp_path / "eval_default", "default", **kw)  # done: skipped
   assert (ev / "summary.json").stat().st_mtime_ns == stamp
+
+
+def test_the_new_scene_runs_the_default_scenes_program(checkpoints, evaluated):
+  """Scenes differ in what reset draws (table, wall, light in the state), not in the step: the
+  default scene's sensors see a new-scene state as the new scene's own do, and evaluating in the
+  new scene compiles no other episode program than the module's."""
+  a, b = (policies.from_checkpoint(p, n) for p, n in zip(checkpoints, ("a", "b")))
+  new_cfg = env_lib.EnvConfig(episode_s=EPISODE_S, scene_variant="new")
+  states = rollout.reset_fn(new_cfg, sharding.make_mesh())(*_grid_keys_layouts(1))
+  own = jax.jit(jax.vmap(observation.Sensors(env_lib.make(new_cfg), a.spec)))(states)
+  default_env = env_lib.make(env_lib.EnvConfig(episode_s=EPISODE_S))
+  shared = jax.jit(jax.vmap(observation.Sensors(default_env, a.spec)))(states)
+  for k in own["images"]:
+    np.testing.assert_array_equal(np.asarray(own["images"][k]), np.asarray(shared["images"][k]))
+  programs = rollout.program.cache_info().currsize
+  (ra, _), _ = rollout.evaluate(new_cfg, [a, b], conditions.make(3, seed=0, layout="grid"), RCFG)
+  assert rollout.program.cache_info().currsize == programs
+  prog = rollout.program(default_env, a.spec, RCFG, None)
+  assert prog.infer._cache_size() == 1 and prog.advance._cache_size() == 1
+  default_frame = evaluated[1]["results"][0].videos[0]["frames"][0]
+  assert np.abs(ra.videos[0]["frames"][0].astype(int) - default_frame).mean() > 5  # other colors

@@ -408,7 +408,10 @@ def evaluate(env_cfg: env_lib.EnvConfig, pols: list, conds: cond_lib.Conditions,
   multiple of the device count). progress(k) is called with episodes finished (fractional).
   Timing: wall_s, per group compile-inclusive seconds, robot_s (simulated policy-seconds).
   """
-  env = worlds.make(env_cfg)
+  # A scene variant is drawn at reset only (table, wall and light live in the episode's state),
+  # so every scene runs the episode program of the default one: evaluating the new scene after
+  # the default compiles nothing more. Resets use the scene asked for.
+  env = worlds.make(dataclasses.replace(env_cfg, scene_variant=type(env_cfg).scene_variant))
   task = worlds.task_of(env_cfg)
   N = len(conds)
   if rcfg.video_episodes > N:
@@ -418,6 +421,7 @@ def evaluate(env_cfg: env_lib.EnvConfig, pols: list, conds: cond_lib.Conditions,
   t_all = time.perf_counter()
   for spec, idx in policies.group(pols):
     prog = program(env, spec, rcfg, mesh)
+    reset = reset_fn(env_cfg, prog.mesh)
     params = policies.stack([pols[i].params for i in idx])
     B = _pad(min(batch_envs or N, N), prog.devices)
     cpu_runtime.warn_large_batch(len(idx) * B, f"evaluate ({spec.kind}, {len(idx)} policies)")
@@ -431,7 +435,7 @@ def evaluate(env_cfg: env_lib.EnvConfig, pols: list, conds: cond_lib.Conditions,
       real = ep < N
       ep = np.where(real, ep, N - 1)  # padding repeats the last condition; dropped below
       c = conds.take(ep)
-      states = prog.reset(c.keys, jnp.asarray(c.layouts))
+      states = reset(c.keys, jnp.asarray(c.layouts))
       carry = prog.init(params, states, ep.astype(np.int32), c.keys)
       recs, acts = [], []
       for _ in range(prog.timing.segments):
