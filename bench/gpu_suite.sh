@@ -122,6 +122,14 @@ run() {  # run SECONDS NAME CMD...
 }
 nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv | tee "$out/gpu.txt"
 python3 -c "import jax, mujoco; print(jax.__version__, mujoco.__version__, jax.devices())" | tee -a "$out/gpu.txt"
+python3 -c "
+import importlib
+for m in ('cv2', 'h5py', 'tensorstore', 'orbax.checkpoint', 'tensorflow_datasets', 'matplotlib'):
+  try:
+    print(m, getattr(importlib.import_module(m), '__version__', '?'), end='; ')
+  except ImportError as e:
+    print(m, 'MISSING', end='; ')
+print()" 2>&1 | tail -1 | tee -a "$out/gpu.txt"
 entries=$(ls "$JAX_COMPILATION_CACHE_DIR" | wc -l)
 echo "compile cache $JAX_COMPILATION_CACHE_DIR: $entries entries at start" | tee -a "$out/gpu.txt"
 eval_1024() {  # eval_1024 SECONDS NAME [PREFIX...]: issue 5's evaluation at E x P = 512 x 2, 10 s
