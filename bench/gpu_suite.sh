@@ -346,8 +346,12 @@ case "$part" in
     ;;
   21)  # issue 5 section 4 in one sitting: bowl.py:quick's Table I; again on the same warm machine,
     # the sweep resumes where the box ended (collection where it stopped, runs from checkpoints)
+    # the human recordings' video needs OpenCV; without it, the two methods of robot data alone
+    methods=act,mimicplay,egomimic_no_human,egomimic
+    python3 -c "import cv2" 2>/dev/null || { methods=act,egomimic_no_human;
+      echo "no OpenCV here: no human recordings, methods $methods only" | tee -a "$out/gpu.txt"; }
     run 540 sweep_quick python3 -m experiments.sweep --config=bowl.py:quick \
-        --config.data.sim.root=/tmp/quick_sim --methods=act,mimicplay,egomimic_no_human,egomimic \
+        --config.data.sim.root=/tmp/quick_sim --methods=$methods \
         --parallel=4 --scenes=default,new --out=/tmp/sweep_quick
     quick_results /tmp/sweep_quick /tmp/quick_sim "$out/sweep_quick.tar.gz"
     ;;
