@@ -98,6 +98,9 @@
 #                                       again on the same warm machine to resume (needs every
 #                                       wheel folder but .wheels_gl); the reports, logs and videos
 #                                       come back as sweep_quick.tar.gz
+#   bash bench/gpu_suite.sh OUT_DIR 22  part 20 for a nearly spent device budget: 16 episodes, the
+#                                       loader with threads and with 4 and 8 worker processes,
+#                                       the build of the 16 (needs .wheels_tfds; about 6 minutes)
 # The second H100 lease of 2026-12-21: the evaluation program at E x P = 1024 did not finish its
 # first episode in 450 s (XLA: a very slow compile of a loop_minimum_fusion), the profiled train
 # step not in 190 s, the robot collection not in 90 s: their boxes are longer now, each its own
@@ -355,5 +358,10 @@ case "$part" in
         --parallel=4 --scenes=default,new --out=/tmp/sweep_quick
     quick_results /tmp/sweep_quick /tmp/quick_sim "$out/sweep_quick.tar.gz"
     ;;
-  *) echo "part $part: expected 0 to 21" >&2; exit 2 ;;
+  22)  # part 20 in about 6 minutes
+    run 130 collect_robot python3 -m experiments.collect --config=bowl.py --embodiment=robot \
+        --episodes=16 --config.collect.batch=16 --out=/tmp/bench_robot
+    loader_and_build 110 100 --workers 0 --processes 4 8
+    ;;
+  *) echo "part $part: expected 0 to 22" >&2; exit 2 ;;
 esac
