@@ -35,7 +35,8 @@ parameter model, 4000 steps): collect, build and train with --config=bowl.py:cpu
 bowl.py:quick is a whole Table I (ACT, MimicPlay, EgoMimic without and with human data) in one
 sitting on one GPU: it collects and builds its own 64 + 64 episodes, then trains the four at once:
   python -m experiments.sweep --config=bowl.py:quick \
-    --methods=act,mimicplay,egomimic_no_human,egomimic --parallel=4 --scenes=default,new --out=sweeps/quick
+    --methods=act,mimicplay,egomimic_no_human,egomimic --parallel=4 --scenes=default,new \
+    --out=sweeps/quick
 
 Expected: the teleoperator scores 5.04 points per 40 s episode on average (100 MJX episodes in
 the scene as it is, solver tolerance 1e-6; 95% bootstrap 4.79-5.28, median 6;
