@@ -110,12 +110,13 @@ def train_in_processes(runs: dict, processes: int, poll_s: float = 1.0) -> dict:
     while pending or running:
       while pending and len(running) < processes:
         workdir, config = pending.pop(0)
+        workdir = pathlib.Path(workdir)
         p = ctx.Process(target=_train_child, args=(config.to_dict(), str(workdir)),
-                        name=f"train {pathlib.Path(workdir).name}")
+                        name=f"train {workdir.name}")
         p.start()
-        running[p.sentinel] = (pathlib.Path(workdir), p, time.perf_counter())
+        running[p.sentinel] = (workdir, p, time.perf_counter())
         bar.write(f"{workdir}: training {config.method} (seed {config.seed}) in process "
-                  f"{p.pid}; its console: {pathlib.Path(workdir) / LOG_NAME}")
+                  f"{p.pid}; its console: {workdir / LOG_NAME}")
       for sentinel in connection.wait(list(running), timeout=poll_s):
         workdir, p, t0 = running.pop(sentinel)
         p.join()

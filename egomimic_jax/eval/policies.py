@@ -30,6 +30,7 @@ Observation (one batch of E environments of one policy), as eval/observation.py 
 from __future__ import annotations
 
 import dataclasses
+import functools
 import pathlib
 from collections.abc import Mapping
 from typing import Any
@@ -177,10 +178,7 @@ def inference_form(act_cfg: act_lib.ACTConfig, variables: dict, head_hw, wrist_h
   Raises naming the leaf when `variables` lack a parameter the form needs or have another shape.
   """
   cfg = act_lib.act_baseline_config(act_cfg)
-  batch = jax.tree.map(lambda s: jnp.zeros((1,) + s.shape[1:], s.dtype),
-                       schema.batch_spec(schema.ROBOT, 1, head_hw, wrist_hw, cfg.chunk))
-  needed = jax.eval_shape(lambda: act_lib.ACTPolicy(cfg).init(
-      jax.random.key(0), batch, schema.ROBOT, train=False))
+  needed = _inference_variables(cfg, tuple(head_hw), None if wrist_hw is None else tuple(wrist_hw))
 
   def keep(tree, abstract, path):
     if not isinstance(abstract, Mapping):
@@ -200,6 +198,15 @@ def inference_form(act_cfg: act_lib.ACTConfig, variables: dict, head_hw, wrist_h
   for collection, abstract in needed.items():
     out[collection] = keep(variables.get(collection, {}), abstract, collection)
   return cfg, out
+
+
+@functools.lru_cache(maxsize=16)
+def _inference_variables(cfg: act_lib.ACTConfig, head_hw: tuple, wrist_hw: tuple | None) -> dict:
+  """The abstract variables (ShapeDtypeStructs) of the inference form's module: traced once per
+  architecture and image size, not once per loaded policy."""
+  batch = schema.batch_spec(schema.ROBOT, 1, head_hw, wrist_hw, cfg.chunk)
+  return jax.eval_shape(lambda b: act_lib.ACTPolicy(cfg).init(jax.random.key(0), b, schema.ROBOT,
+                                                             train=False), batch)
 
 
 def stage_dir(path) -> pathlib.Path:
