@@ -17,6 +17,9 @@ overlay of `--visual_mode` (default mask_line, the egomimic method's) on the hea
   device:   device_batch(step): prefetched (default threads) and placed on a mesh over all devices
             (put_batch)
 Steps are consecutive, so every batch is a fresh random draw of records (no cache reuse).
+`--overlay_on device` times the same rows with the drawing left to the train step
+(DatasetSource(overlay_on="device")): read and prefetch then stack the masks and lines instead of
+drawing, and the device row also draws them (device_overlay.apply, jitted) before it counts a batch.
 
 Overlay alone (--overlay_hw, default 240x320, batch --batch, two lines per image, a disc mask):
   overlay_host_ms:   data/batch_overlay.overlay_batch (numpy, what the loader runs)
@@ -38,11 +41,12 @@ import tempfile
 import time
 from pathlib import Path
 
+import jax
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from data_pipelines import build  # noqa: E402
-from egomimic_jax.data import batch_overlay, loader, masking, schema  # noqa: E402
+from egomimic_jax.data import batch_overlay, device_overlay, loader, masking, schema  # noqa: E402
 from egomimic_jax.train import sharding  # noqa: E402
 
 
@@ -57,8 +61,6 @@ def rate(fn, batch: int, steps: int, warmup: int) -> float:
 
 def overlay_ms(batch: int, height: int, width: int, reps: int) -> dict:
   """Median ms per batch of the host overlay and of the jitted device one (module docstring)."""
-  import jax
-
   rng = np.random.default_rng(0)
   images = rng.integers(0, 256, (batch, height, width, 3), np.uint8)
   vv, uu = np.mgrid[:height, :width]
@@ -113,13 +115,15 @@ def main(argv=None) -> int:
   p.add_argument("--processes", type=int, nargs="*", default=[],
                  help="worker-process counts of extra prefetch rows (DatasetSource(processes=N))")
   p.add_argument("--visual_mode", default="mask_line", choices=sorted(masking.VISUAL_MODES))
+  p.add_argument("--overlay_on", default="host", choices=device_overlay.PLACES,
+                 help="where the visual mode is drawn (module docstring)")
   p.add_argument("--overlay_hw", default="240x320", help="HxW of the overlay timing ('' skips)")
   p.add_argument("--overlay_reps", type=int, default=10)
   p.add_argument("--png", help="write raw | overlaid head images of batch 0 here")
   p.add_argument("--png_rows", type=int, default=2)
   p.add_argument("--out", help="write the results as JSON here")
   a = p.parse_args(argv)
-  result = dict(batch=a.batch, steps=a.steps, visual_mode=a.visual_mode,
+  result = dict(batch=a.batch, steps=a.steps, visual_mode=a.visual_mode, overlay_on=a.overlay_on,
                 machine=platform.processor() or platform.machine())
   with tempfile.TemporaryDirectory() as tmp:
     path = a.dataset
@@ -134,28 +138,30 @@ def main(argv=None) -> int:
     raw = loader.DatasetSource(path, schema.ROBOT, a.batch, prefetch=0)
     result.update(records=raw.num_records, head_hw=raw.head_hw, wrist_hw=raw.wrist_hw)
     result["read_raw_samples_per_s"] = rate(raw.get, a.batch, a.steps, a.warmup)
-    plain = loader.DatasetSource(path, schema.ROBOT, a.batch, prefetch=0, visual_mode=a.visual_mode)
+    on = dict(visual_mode=a.visual_mode, overlay_on=a.overlay_on)
+    plain = loader.DatasetSource(path, schema.ROBOT, a.batch, prefetch=0, **on)
     result["read_samples_per_s"] = rate(plain.get, a.batch, a.steps, a.warmup)
     if a.png:
-      save_png(a.png, plain, raw, a.png_rows)
+      save_png(a.png, loader.DatasetSource(path, schema.ROBOT, a.batch, prefetch=0,
+                                           visual_mode=a.visual_mode), raw, a.png_rows)
       result["png"] = a.png
     rows = [(dict(workers=w), "prefetch_samples_per_s" if w == 0 else
              f"prefetch_{w}_threads_samples_per_s") for w in a.workers]
     rows += [(dict(processes=n), f"prefetch_{n}_processes_samples_per_s") for n in a.processes]
     for kwargs, key in rows:
-      ahead = loader.DatasetSource(path, schema.ROBOT, a.batch, prefetch=a.prefetch,
-                                   visual_mode=a.visual_mode, **kwargs)
+      ahead = loader.DatasetSource(path, schema.ROBOT, a.batch, prefetch=a.prefetch, **on,
+                                   **kwargs)
       result[key] = rate(ahead.get, a.batch, a.steps, a.warmup)
       if kwargs.get("workers", 1) == 0:
         result["prefetch_threads"] = ahead.workers
       ahead.close()
     mesh = sharding.make_mesh()
     dev = loader.DatasetSource(path, schema.ROBOT, a.batch, prefetch=a.prefetch,
-                               place=functools.partial(sharding.put_batch, mesh=mesh),
-                               visual_mode=a.visual_mode)
+                               place=functools.partial(sharding.put_batch, mesh=mesh), **on)
+    draw = jax.jit(device_overlay.apply)
 
     def placed(s):
-      d = dev.device_batch(s)
+      d = draw(dev.device_batch(s))
       d["images"]["head"].block_until_ready()
 
     result["device_samples_per_s"] = rate(placed, a.batch, a.steps, a.warmup)

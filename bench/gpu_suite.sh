@@ -88,9 +88,9 @@
 #                                       (about 8.5 minutes; what part 18's lease runs second)
 #   bash bench/gpu_suite.sh OUT_DIR 20  issue 3 on the GPU host: a sim-default robot collection of
 #                                       32 episodes, the loader on 2 of them with threads and with
-#                                       4, 8 and 12 worker processes, then the build of all 32
-#                                       with the compressing threads (needs .wheels_tfds; about 9
-#                                       minutes)
+#                                       4, 8 and 12 worker processes, then with the overlay drawn
+#                                       on the device, then the build of all 32 with the
+#                                       compressing threads (needs .wheels_tfds; at most 10 minutes)
 #   bash bench/gpu_suite.sh OUT_DIR 21  a whole Table I in one sitting (bowl.py:quick): 64 robot
 #                                       and 64 human episodes collected and built, ACT, MimicPlay,
 #                                       EgoMimic without and with human data trained at once, all
@@ -100,7 +100,8 @@
 #                                       come back as sweep_quick.tar.gz
 #   bash bench/gpu_suite.sh OUT_DIR 22  part 20 for a nearly spent device budget: 16 episodes, the
 #                                       loader with threads and with 4 and 8 worker processes,
-#                                       the build of the 16 (needs .wheels_tfds; about 6 minutes)
+#                                       again with the overlay drawn on the device, the build of
+#                                       the 16 (needs .wheels_tfds; about 8 minutes)
 # The second H100 lease of 2026-12-21: the evaluation program at E x P = 1024 did not finish its
 # first episode in 450 s (XLA: a very slow compile of a loop_minimum_fusion), the profiled train
 # step not in 190 s, the robot collection not in 90 s: their boxes are longer now, each its own
@@ -142,10 +143,11 @@ eval_1024() {  # eval_1024 SECONDS NAME [PREFIX...]: issue 5's evaluation at E x
   run "$secs" "$name" "$@" python3 bench/bench_eval.py --config=bowl.py --envs=512 --policies=2 \
       --episode_s=10 --cpu_episodes=1 --render_chunk 8 --programs split --out "$out/$name.json"
 }
-loader_and_build() {  # loader_and_build LOADER_SECONDS BUILD_SECONDS [BENCH_LOADER_ARGS...]: the
-  # loader on the first 2 episodes of /tmp/bench_robot, then the build of all of them
-  local loader_secs="$1" build_secs="$2"
-  shift 2
+loader_and_build() {  # loader_and_build LOADER_SECONDS DEVICE_SECONDS BUILD_SECONDS
+  # [BENCH_LOADER_ARGS...]: the loader on the first 2 episodes of /tmp/bench_robot, the same with
+  # the overlay drawn on the device (threads, 8 processes), then the build of all of them
+  local loader_secs="$1" device_secs="$2" build_secs="$3"
+  shift 3
   if [ ! -f /tmp/bench_robot/episode_000001.hdf5 ]; then
     echo "no two finished episodes: the loader and the build are skipped" | tee -a "$logs/loader.log"
     return
@@ -155,6 +157,9 @@ loader_and_build() {  # loader_and_build LOADER_SECONDS BUILD_SECONDS [BENCH_LOA
       /tmp/bench_loader_raw/
   run "$loader_secs" loader python3 bench/bench_loader.py --robot /tmp/bench_loader_raw \
       --batch 64 --steps 30 "$@" --out "$out/loader.json"
+  run "$device_secs" loader_device python3 bench/bench_loader.py --robot /tmp/bench_loader_raw \
+      --batch 64 --steps 30 --overlay_on device --workers 0 --processes 8 --overlay_hw "" \
+      --out "$out/loader_device.json"
   run "$build_secs" build_robot python3 -m data_pipelines.build --config=bowl.py \
       --robot=/tmp/bench_robot --out=/tmp/bench_tfds
 }
@@ -313,7 +318,7 @@ case "$part" in
         --episodes=64 --out=/tmp/bench_robot
     du -sh /tmp/bench_robot | tee -a "$logs/collect_robot.log"
     ls /tmp/bench_robot | grep -c hdf5 | tee -a "$logs/collect_robot.log"
-    loader_and_build 140 90
+    loader_and_build 140 90 90
     ;;
   16)  # issue 4's paper-setting step, issue 7's scenes on the GPU
     run 300 train_paper python3 bench/bench_train.py --setting paper --steps 5 --warmup 2 \
@@ -345,7 +350,7 @@ case "$part" in
   20)  # issue 3 on the GPU host: collection, the loader's threads against processes, the build
     run 200 collect_robot python3 -m experiments.collect --config=bowl.py --embodiment=robot \
         --episodes=32 --out=/tmp/bench_robot
-    loader_and_build 170 170 --workers 0 --processes 4 8 12
+    loader_and_build 150 90 140 --workers 0 --processes 4 8 12
     ;;
   21)  # issue 5 section 4 in one sitting: bowl.py:quick's Table I; again on the same warm machine,
     # the sweep resumes where the box ended (collection where it stopped, runs from checkpoints)
@@ -361,7 +366,7 @@ case "$part" in
   22)  # part 20 in about 6 minutes
     run 130 collect_robot python3 -m experiments.collect --config=bowl.py --embodiment=robot \
         --episodes=16 --config.collect.batch=16 --out=/tmp/bench_robot
-    loader_and_build 110 100 --workers 0 --processes 4 8
+    loader_and_build 110 90 100 --workers 0 --processes 4 8
     ;;
   *) echo "part $part: expected 0 to 22" >&2; exit 2 ;;
 esac

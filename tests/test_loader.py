@@ -12,7 +12,7 @@ from tensorflow_datasets.core.utils.py_utils import flatten_nest_dict
 
 import robot_collection as rc
 from data_pipelines import build
-from egomimic_jax.data import loader, masking, record_decoder, schema
+from egomimic_jax.data import device_overlay, loader, masking, record_decoder, schema
 from egomimic_jax.data.normalization import NormStats
 from egomimic_jax.train import sharding
 
@@ -175,6 +175,32 @@ def test_visual_modes_draw_the_stored_masks_and_lines(overlaid, mode):
                                 batches["no_line_no_mask"]["images"]["left_wrist"])
 
 
+@pytest.mark.parametrize("mode", ["mask_line", "no_line", "line_only", "no_line_no_mask"])
+def test_overlay_on_the_device_carries_what_the_host_draws(dataset, overlaid, mode):
+  """overlay_on="device": the stored head images and the "overlay" fields, which the train step's
+  device_overlay.apply turns into the host's batch; the spec stays the model's."""
+  batches, records = overlaid
+  src = loader.DatasetSource(dataset, schema.ROBOT, B, prefetch=0, visual_mode=mode,
+                             overlay_on="device")
+  got = src.get(1)
+  np.testing.assert_array_equal(got["images"]["head"],
+                                np.stack([r["images"]["head"] for r in records]))
+  assert (device_overlay.KEY in got) == (mode != "no_line_no_mask")
+  assert _shapes(got) == _shapes(src._local_spec())
+  assert device_overlay.KEY not in src.spec()
+  drawn = jax.jit(device_overlay.apply)(got)
+  jax.tree.map(lambda x, y: np.testing.assert_array_equal(np.asarray(x), y), drawn, batches[mode])
+  assert src.fingerprint() == loader.DatasetSource(dataset, schema.ROBOT, B, prefetch=0,
+                                                   visual_mode=mode).fingerprint()
+  if mode == "mask_line":  # worker processes write the fields into their shared blocks too
+    procs = loader.DatasetSource(dataset, schema.ROBOT, B, prefetch=0, processes=1,
+                                 visual_mode=mode, overlay_on="device")
+    jax.tree.map(np.testing.assert_array_equal, procs.get(1), got)
+    procs.close()
+  with pytest.raises(ValueError, match="overlay_on='gpu'"):
+    loader.DatasetSource(dataset, schema.ROBOT, B, visual_mode=mode, overlay_on="gpu")
+
+
 def test_raw_mode_leaves_the_masks_undecoded(dataset):
   src = loader.DatasetSource(dataset, schema.ROBOT, B, prefetch=0)
   assert src.visual_mode == "no_line_no_mask"
@@ -221,6 +247,10 @@ def test_training_loop_reads_the_dataset_for_data_source_tfds(dataset):
   assert sources[schema.ROBOT].visual_mode == "mask_line"  # act: data.mask, data.line default on
   raw = loop.make_sources(_tfds_config("act", dataset, mask=False, line=False), mesh)
   assert raw[schema.ROBOT].visual_mode == "no_line_no_mask"
+  assert sources[schema.ROBOT].overlay_on == "host"
+  for place, want in (("device", "device"), ("auto", "host")):  # auto: the host on a CPU backend
+    assert loop.make_sources(_tfds_config("act", dataset, overlay_on=place), mesh)[
+        schema.ROBOT].overlay_on == want
   assert loop.make_sources(_tfds_config("act", dataset, line=False), mesh)[
       schema.ROBOT].visual_mode == "no_line"
   with pytest.raises(ValueError, match="data.wrist_hw"):

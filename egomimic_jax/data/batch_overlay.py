@@ -20,8 +20,10 @@ zlib inflate of the same records, so it overlaps the train step and moves no mas
 Measured with bench/bench_loader.py (batch 64, 240 x 320, two lines per image, 2-core CPU,
 2026-12-14): host numpy 19 ms per batch; the jitted `masking.overlay`, vmapped, on the CPU device
 220 ms with masks, lines and images already placed (it tests every pixel against every line). So
-the host it is; with an accelerator the numpy cost is the same and stays off the train step's path
-as long as the prefetch thread keeps up.
+the host it is on a CPU backend. With an accelerator the numpy cost is the same and stays off the
+train step's path only as long as the prefetch threads keep up; where they do not (the GPU
+machine's host), the loader can leave the drawing to the train step instead
+(DatasetSource(overlay_on="device"), device_overlay.py: the same pixels).
 """
 
 from __future__ import annotations

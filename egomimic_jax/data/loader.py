@@ -28,7 +28,9 @@ stored step floor(100 k / chunk).
 Visual modes (masking.VISUAL_MODES, the methods' data.mask / data.line): the head images of either
 embodiment come out masked black and/or with the red line drawn, from the masks and lines stored
 with each record (batch_overlay.py, numpy in the prefetch worker). "no_line_no_mask" returns the
-stored images and leaves the masks undecoded.
+stored images and leaves the masks undecoded. With overlay_on="device" the loader does not draw:
+the batch carries the stored head images and, under "overlay", the masks and lines, and the train
+step draws them (device_overlay.py: one thread reads about 1.2x the samples).
 
 Prefetch: background threads read, decode, normalize and (device_batch) place the next batches
 while the current step trains, `workers` batches at once (default: one per core, at most 8), each
@@ -68,7 +70,7 @@ import jax
 import numpy as np
 import tensorflow_datasets as tfds
 
-from egomimic_jax.data import batch_overlay, record_decoder, schema
+from egomimic_jax.data import batch_overlay, device_overlay, masking, record_decoder, schema
 from egomimic_jax.data.normalization import NormStats, normalize
 
 NORM_STATS = "norm_stats.json"
@@ -168,16 +170,22 @@ class DatasetSource:
     processes: worker processes reading batches (0: none, the threads read; module docstring).
     visual_mode: a masking.VISUAL_MODES name, applied to images/head (module docstring); a mode
       whose fields the dataset lacks raises ValueError.
+    overlay_on: "host" draws the visual mode here; "device" leaves the head images as stored and
+      adds the fields to draw from under "overlay", for the train step (device_overlay.py).
   """
 
   def __init__(self, dataset_dir, embodiment: int, global_batch: int, *, split: str = "train",
                chunk: int = schema.CHUNK, seed: int = 0, action_norm: bool = True,
                process_index: int = 0, process_count: int = 1, place=None, prefetch: int = 2,
-               visual_mode: str = "no_line_no_mask", workers: int = 0, processes: int = 0):
+               visual_mode: str = "no_line_no_mask", workers: int = 0, processes: int = 0,
+               overlay_on: str = "host"):
     self._args = dict(dataset_dir=str(dataset_dir), embodiment=embodiment,
                       global_batch=global_batch, split=split, chunk=chunk, seed=seed,
                       action_norm=action_norm, process_index=process_index,
-                      process_count=process_count, visual_mode=visual_mode)
+                      process_count=process_count, visual_mode=visual_mode, overlay_on=overlay_on)
+    if overlay_on not in device_overlay.PLACES:
+      raise ValueError(f"overlay_on={overlay_on!r}: expected one of {device_overlay.PLACES}")
+    self.overlay_on = overlay_on
     self.dataset_dir = pathlib.Path(dataset_dir)
     self.embodiment, self.global_batch, self.split = embodiment, global_batch, split
     self.chunk, self.seed = chunk, seed
@@ -205,6 +213,8 @@ class DatasetSource:
     first = self.data[0]
     _check_embodiment(self.dataset_dir, embodiment, self.stats, first)
     self.head_hw = tuple(first["images"]["head"].shape[:2])
+    self._lines = (int(np.shape(first[batch_overlay.LINE_FIELD[0]][batch_overlay.LINE_FIELD[1]])[0])
+                   if batch_overlay.LINE_FIELD in batch_overlay.fields_needed(visual_mode) else 0)
     # A hand batch has no wrist images; its wrist_hw only fills the spec's argument.
     self.wrist_hw = (tuple(first["images"][schema.WRIST_CAMERAS[0]].shape[:2])
                      if embodiment == schema.ROBOT else self.head_hw)
@@ -243,8 +253,9 @@ class DatasetSource:
   def _read(self, step: int) -> dict:
     records = self._records(self.indices(step).tolist())
     images = {k: np.stack([r["images"][k] for r in records]) for k in _CAMERAS[self.embodiment]}
-    images["head"] = batch_overlay.overlay_batch(
-        images["head"], *batch_overlay.from_records(records, self.visual_mode), self.visual_mode)
+    drawn_from = batch_overlay.from_records(records, self.visual_mode)
+    if self.overlay_on == "host":
+      images["head"] = batch_overlay.overlay_batch(images["head"], *drawn_from, self.visual_mode)
     out = {k: np.stack([r[k] for r in records]) for k in _BATCH_KEYS[self.embodiment]}
     for k in ("pose_actions", "pose_mask", "joint_actions", "joint_mask"):
       if k in out:
@@ -252,11 +263,19 @@ class DatasetSource:
     out = normalize(out, self.stats)
     out["images"] = images
     out["embodiment"] = np.full((self.local_batch,), self.embodiment, np.int32)
+    if self.overlay_on == "device" and any(a is not None for a in drawn_from):
+      out[device_overlay.KEY] = device_overlay.fields(*drawn_from)
     return out
 
   def _local_spec(self) -> dict:
-    return schema.batch_spec(self.embodiment, self.local_batch, self.head_hw, self.wrist_hw,
-                             self.chunk)
+    """The arrays get(step) returns (with the "overlay" fields where the device draws them)."""
+    out = schema.batch_spec(self.embodiment, self.local_batch, self.head_hw, self.wrist_hw,
+                            self.chunk)
+    draw_mask, draw_line = masking.VISUAL_MODES[self.visual_mode]
+    if self.overlay_on == "device" and (draw_mask or draw_line):
+      out[device_overlay.KEY] = device_overlay.spec(self.local_batch, self.head_hw, self._lines,
+                                                    draw_mask, draw_line)
+    return out
 
   def _read_in_worker(self, step: int) -> dict:
     with self._slots.slot() as name:
@@ -273,6 +292,8 @@ class DatasetSource:
     return self._device(step)
 
   def spec(self) -> dict:
+    """The global batch as the model sees it (schema.py): without the "overlay" fields, which the
+    train step draws and drops (device_overlay.apply)."""
     return schema.batch_spec(self.embodiment, self.global_batch, self.head_hw, self.wrist_hw,
                              self.chunk)
 

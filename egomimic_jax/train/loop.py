@@ -31,7 +31,7 @@ import numpy as np
 from tqdm import tqdm
 
 from egomimic_jax.atomic_file import write_json_atomic, write_text_atomic
-from egomimic_jax.data import batch_overlay, batch_source, loader
+from egomimic_jax.data import batch_overlay, batch_source, device_overlay, loader
 from egomimic_jax.data.schema import HAND, ROBOT
 from egomimic_jax.train import checkpoint as ckpt_lib
 from egomimic_jax.train import methods, sharding
@@ -65,9 +65,11 @@ def _dataset_sources(config, mesh) -> dict:
   """Dataset sources of data.robot_dataset and, when the method trains on human data,
   data.hand_dataset (data_pipelines/build.py --robot / --hand); batches are prefetched onto the
   mesh by the source, the head images of both masked and line-overlaid as data.mask / data.line
-  ask. Both datasets' head images must have data.head_hw."""
+  ask, by the loader or in the train step (data.overlay_on). Both datasets' head images must have
+  data.head_hw."""
   d = config.data
   visual_mode = batch_overlay.visual_mode(d.mask, d.line)
+  overlay_on = device_overlay.resolve_place(d.get("overlay_on", "host"))
   place = functools.partial(sharding.put_batch, mesh=mesh)
   out = {}
   for emb, name, b in ((ROBOT, "robot", d.robot_batch), (HAND, "hand", d.hand_batch)):
@@ -82,7 +84,8 @@ def _dataset_sources(config, mesh) -> dict:
                                action_norm=bool(d.action_norm), process_index=jax.process_index(),
                                process_count=jax.process_count(), place=place,
                                visual_mode=visual_mode,
-                               processes=int(d.get("loader_processes", 0)))
+                               processes=int(d.get("loader_processes", 0)),
+                               overlay_on=overlay_on)
     hw = [tuple(d.head_hw)] + ([tuple(d.wrist_hw)] if emb == ROBOT else [])
     if [src.head_hw] + ([src.wrist_hw] if emb == ROBOT else []) != hw:
       # The hand dataset has head images only, rectified to a size chosen at build time.

@@ -1,6 +1,10 @@
-"""The jit-compiled train step: augment, loss, gradient, AdamW update; one pure function.
+"""The jit-compiled train step: overlay, augment, loss, gradient, AdamW update; one pure function.
 
   train_step(state, robot_batch, hand_batch, rng) -> (state, metrics)
+
+A batch that carries "overlay" fields (the loader's overlay_on="device") has its head images masked
+and line-drawn first (data/device_overlay.py), then augmented, as the loader's host overlay would
+have left them; a batch without them is used as it is.
 
 `rng` is the run's base key; the step's key is fold_in(rng, state.step), so randomness depends on
 (seed, step) only and a resumed run draws the same numbers. `hand_batch=None` (robot-only methods)
@@ -20,6 +24,7 @@ from typing import Callable
 import jax
 import optax
 
+from egomimic_jax.data import device_overlay
 from egomimic_jax.data.schema import HAND, ROBOT
 from egomimic_jax.train import augment
 from egomimic_jax.train.state import TrainState
@@ -35,6 +40,7 @@ def make_step_fn(loss_fn: LossFn, tx: optax.GradientTransformation,
   def train_step(state: TrainState, robot_batch, hand_batch, rng):
     key = jax.random.fold_in(rng, state.step)
     k_aug, k_loss = jax.random.split(key)
+    robot_batch, hand_batch = device_overlay.apply(robot_batch), device_overlay.apply(hand_batch)
     robot_batch = augment.augment_batch(jax.random.fold_in(k_aug, ROBOT), robot_batch, jitter)
     if hand_batch is not None:
       hand_batch = augment.augment_batch(jax.random.fold_in(k_aug, HAND), hand_batch, jitter)

@@ -163,6 +163,11 @@ def _add_training(c: ml_collections.ConfigDict) -> None:
   # host with many cores the threads' Python is the loader's bound (docs/PERFORMANCE.md, "Robot
   # dataset loader"); each process opens the dataset once when training starts.
   c.data.loader_processes = 0
+  # Where the visual mode is drawn (the same pixels either way): "host" (the loader, numpy),
+  # "device" (the train step, data/device_overlay.py: a loader thread reads about 1.2x the
+  # samples) or "auto" (the device on an accelerator, the host on a CPU backend, where
+  # drawing on the device costs more). "host" until the GPU machine has measured "device".
+  c.data.overlay_on = "host"
   # None: the method decides (methods.py); set to override. Honoured by the dataset loader.
   c.data.hand = placeholder(bool)
   c.data.mask = placeholder(bool)
