@@ -66,6 +66,10 @@ def test_resume_2_plus_2_equals_4(straight, tmp_path):
   assert np.isfinite(loss).all()
   jax.tree.map(lambda a, b: np.testing.assert_allclose(a, b, rtol=1e-6, atol=1e-7),
                jax.device_get(out["state"].params), jax.device_get(four.params))
+  # Once more, already finished: no step runs, and the summary keeps the logged final loss.
+  again = loop.train(c, tmp_path, sources=_sources(c))["stages"][0]
+  assert again["resumed_from"] == 4 and again["final"]["loss"] == pytest.approx(loss[-1])
+  assert f"| {loss[-1]:.4f} |" in (tmp_path / "summary.md").read_text()
 
 
 def test_nonfinite_loss_stops_with_the_step_and_keeps_the_last_good_checkpoint(tmp_path):

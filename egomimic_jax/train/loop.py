@@ -105,6 +105,20 @@ def _device_batch(source, step: int, mesh):
   return sharding.put_batch(source.get(step), mesh)
 
 
+def _last_logged(path: pathlib.Path, stage: str) -> dict:
+  """The last metrics record of `stage` in a metrics.jsonl ({} if none), without stage and step."""
+  last = {}
+  if path.exists():
+    for line in path.read_text().splitlines():
+      try:
+        rec = json.loads(line)
+      except json.JSONDecodeError:
+        continue  # a line cut by a kill
+      if rec.get("stage") == stage:
+        last = {k: v for k, v in rec.items() if k not in ("stage", "step")}
+  return last
+
+
 def _json_safe(tree):
   return json.loads(json.dumps(tree, default=lambda x: list(x) if isinstance(x, tuple) else str(x)))
 
@@ -242,6 +256,8 @@ def run_stage(config, stage: methods.Stage, stage_index: int, workdir: pathlib.P
   finally:
     bar.close()
     ckpt.close()
+  if not last and start >= stage.steps:  # finished before this run: its last logged metrics
+    last = _last_logged(workdir / "metrics.jsonl", stage.name)
   steady = None
   if t0 is not None and stage.steps > timed_from:
     steady = (stage.steps - timed_from) / (time.perf_counter() - t0)
