@@ -15,14 +15,25 @@ dataset is not rebuilt (delete the folder to start over). The datasets take the 
 collect.* and data.head_hw sizes; a folder collected at other sizes is refused by the loader with
 the sizes it has. On several hosts (JAX_COORDINATOR_ADDRESS set) the datasets must already exist:
 one process builds them first, as a hand launch cannot let every host write the same folders.
+
+When both datasets are missing, the robot dataset can be built in a second process while the human
+recordings are collected (`background`; default: on hosts with at least 8 cores, where the two
+use different cores and a whole quick sitting gains minutes; on fewer cores they would only
+share them). Its console goes to <data.sim.root>/<task>/robot_build.log; a failed build is raised
+with the end of that log once the recordings are done, and the child ends with this process.
 """
 
 from __future__ import annotations
 
 import os
 import pathlib
+import subprocess
+import sys
 
 import ml_collections
+
+BACKGROUND_MIN_CORES = 8
+BUILD_LOG = "robot_build.log"
 
 
 def folders(config) -> dict[str, pathlib.Path]:
@@ -31,10 +42,53 @@ def folders(config) -> dict[str, pathlib.Path]:
   return {"robot": root / "robot", "aria": root / "aria", "tfds": root / "tfds"}
 
 
-def resolve(config, collect_robot=None, collect_hand=None, build=None):
+class _BackgroundBuild:
+  """`python -m data_pipelines.build --robot=...` in a child process, console to `log`."""
+
+  def __init__(self, robot_dir: pathlib.Path, tfds_dir: pathlib.Path, task: str,
+               log: pathlib.Path):
+    from experiments import train_processes  # noqa: PLC0415
+
+    self.log = log
+    log.parent.mkdir(parents=True, exist_ok=True)
+    # The child arms its own parent-death signal (a preexec_fn would run in a fork of this
+    # process, whose JAX threads make that unsafe), then stops if its parent is already gone.
+    child = ("import os, sys\n"
+             "from experiments.train_processes import die_with_parent\n"
+             "die_with_parent()\n"
+             f"if os.getppid() != {os.getpid()}: sys.exit(143)\n"
+             "from data_pipelines.build import main\n"
+             "sys.exit(main(sys.argv[1:]))\n")
+    cmd = [sys.executable, "-c", child, f"--config={task}", f"--robot={robot_dir}",
+           f"--out={tfds_dir}"]
+    env = dict(os.environ, **train_processes.child_environment(2))
+    root = pathlib.Path(__file__).resolve().parents[1]
+    env["PYTHONPATH"] = os.pathsep.join(filter(None, [str(root), env.get("PYTHONPATH")]))
+    with open(log, "ab") as f:
+      self.proc = subprocess.Popen(cmd, stdout=f, stderr=subprocess.STDOUT, env=env)
+    print(f"data.source=sim: building the robot dataset in process {self.proc.pid} while the "
+          f"human recordings are collected; its console: {log}", flush=True)
+
+  def wait(self) -> None:
+    from experiments import train_processes  # noqa: PLC0415
+
+    code = self.proc.wait()
+    if code != 0:
+      raise RuntimeError(f"the robot dataset's build (process {self.proc.pid}) exited with "
+                         f"{code}; the end of {self.log}:\n{train_processes.tail(self.log)}")
+
+  def stop(self) -> None:
+    if self.proc.poll() is None:
+      self.proc.terminate()
+      self.proc.wait()
+
+
+def resolve(config, collect_robot=None, collect_hand=None, build=None, background=None):
   """A copy of `config` reading the simulated datasets (collected and built when missing);
   `config` itself when data.source is not "sim". The three callables replace
-  experiments.collect.collect_robot / collect_hand and data_pipelines.build.build (tests)."""
+  experiments.collect.collect_robot / collect_hand and data_pipelines.build.build (tests);
+  `background` (None: by core count; module docstring) builds the robot dataset in a child
+  process while the human recordings are collected, with data_pipelines.build's command line."""
   if config.data.source != "sim":
     return config
   from data_pipelines import build as build_lib  # noqa: PLC0415 (TFDS: only when building)
@@ -53,17 +107,31 @@ def resolve(config, collect_robot=None, collect_hand=None, build=None):
   if need_robot or need_hand:
     from experiments import collect  # noqa: PLC0415
     build = build or build_lib.build
-  if need_robot:
-    print(f"data.source=sim: collecting {s.robot_episodes} robot episodes into {where['robot']}, "
-          f"then building {robot_ds}", flush=True)
-    (collect_robot or collect.collect_robot)(config, where["robot"], int(s.robot_episodes))
-    build(where["robot"], where["tfds"], config.task, embodiment="robot")
-  if need_hand:
-    print(f"data.source=sim: recording {s.hand_episodes} human episodes into {where['aria']}, "
-          f"then building {hand_ds}", flush=True)
-    (collect_hand or collect.collect_hand)(config, where["aria"], int(s.hand_episodes))
-    build(where["aria"], where["tfds"], config.task, embodiment="hand",
-          image_hw=tuple(config.data.head_hw), point="palm")
+  if background is None:
+    background = (os.cpu_count() or 1) >= BACKGROUND_MIN_CORES
+  pending = None
+  try:
+    if need_robot:
+      print(f"data.source=sim: collecting {s.robot_episodes} robot episodes into "
+            f"{where['robot']}, then building {robot_ds}", flush=True)
+      (collect_robot or collect.collect_robot)(config, where["robot"], int(s.robot_episodes))
+      if need_hand and background:
+        pending = _BackgroundBuild(where["robot"], where["tfds"], config.task,
+                                   where["robot"].parent / BUILD_LOG)
+      else:
+        build(where["robot"], where["tfds"], config.task, embodiment="robot")
+    if need_hand:
+      print(f"data.source=sim: recording {s.hand_episodes} human episodes into {where['aria']}, "
+            f"then building {hand_ds}", flush=True)
+      (collect_hand or collect.collect_hand)(config, where["aria"], int(s.hand_episodes))
+      build(where["aria"], where["tfds"], config.task, embodiment="hand",
+            image_hw=tuple(config.data.head_hw), point="palm")
+    if pending is not None:
+      pending.wait()
+      pending = None
+  finally:
+    if pending is not None:  # this process failed or was stopped first
+      pending.stop()
   out = ml_collections.ConfigDict(config.to_dict())
   out.data.source = "tfds"
   out.data.robot_dataset = str(robot_ds)

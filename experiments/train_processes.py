@@ -35,7 +35,7 @@ _TAIL_LINES = 15
 _PR_SET_PDEATHSIG = 1
 
 
-def _die_with_parent() -> None:
+def die_with_parent() -> None:
   """On Linux, SIGTERM for this process when the one that started it dies, however it dies: a
   sweep killed at its time limit leaves no orphan training beside the next one."""
   try:
@@ -47,7 +47,7 @@ def _die_with_parent() -> None:
 
 def _train_child(config_dict: dict, workdir: str) -> None:
   """The child's body: console to <workdir>/train.log, then loop.train (jax imported here)."""
-  _die_with_parent()
+  die_with_parent()
   log = pathlib.Path(workdir) / LOG_NAME
   log.parent.mkdir(parents=True, exist_ok=True)
   fd = os.open(log, os.O_WRONLY | os.O_CREAT | os.O_APPEND, 0o644)
@@ -61,7 +61,7 @@ def _train_child(config_dict: dict, workdir: str) -> None:
   loop.train(ml_collections.ConfigDict(config_dict), workdir)
 
 
-def _tail(path: pathlib.Path) -> str:
+def tail(path: pathlib.Path) -> str:
   """The last non-empty lines of a child's log (progress bars' carriage returns as lines)."""
   if not path.is_file():
     return "(no log)"
@@ -141,6 +141,6 @@ def train_in_processes(runs: dict, processes: int, poll_s: float = 1.0) -> dict:
         os.environ[k] = v
   if failed:
     raise RuntimeError("training failed in " + "; ".join(
-        f"{w} (exit code {code}); the end of {w / LOG_NAME}:\n{_tail(w / LOG_NAME)}"
+        f"{w} (exit code {code}); the end of {w / LOG_NAME}:\n{tail(w / LOG_NAME)}"
         for w, code in failed))
   return walls

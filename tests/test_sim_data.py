@@ -9,6 +9,7 @@ import sys
 
 import pytest
 
+import robot_collection as rc
 from data_pipelines import build as build_lib
 from experiments import sim_data
 from experiments.configs import bowl
@@ -31,8 +32,9 @@ class _Recorder:
     self.calls.append(("build", embodiment, pathlib.Path(source), options))
     build_lib.dataset_dir(out, task, embodiment).mkdir(parents=True)
 
-  def kwargs(self):
-    return dict(collect_robot=self.collect_robot, collect_hand=self.collect_hand, build=self.build)
+  def kwargs(self, background=False):
+    return dict(collect_robot=self.collect_robot, collect_hand=self.collect_hand, build=self.build,
+                background=background)
 
 
 def _config(tmp_path, method):
@@ -78,6 +80,58 @@ def test_several_hosts_need_the_datasets_built_first(tmp_path, monkeypatch):
   monkeypatch.setenv("JAX_COORDINATOR_ADDRESS", "host0:12355")
   with pytest.raises(FileNotFoundError, match="robot_dataset/bowl.*build them once first"):
     sim_data.resolve(_config(tmp_path, "act"), **_Recorder().kwargs())
+
+
+def test_the_robot_build_runs_in_a_child_while_the_human_recordings_are_collected(tmp_path):
+  """background=True: the real data_pipelines.build command line builds the robot dataset in a
+  second process, started before the human collection and waited for after the hand build."""
+  c = _config(tmp_path, "egomimic")
+  rec = _Recorder()
+  started = []
+
+  def collect_robot(config, out, episodes):
+    rec.collect_robot(config, out, episodes)
+    rc.write_collection(pathlib.Path(out), corrupt=False)
+
+  def collect_hand(config, out, episodes):
+    started.append(log.is_file())  # the child was started before this
+    rec.collect_hand(config, out, episodes)
+
+  root = tmp_path / "bowl"
+  log = root / sim_data.BUILD_LOG
+  out = sim_data.resolve(c, **dict(rec.kwargs(background=True), collect_robot=collect_robot,
+                                   collect_hand=collect_hand))
+  assert started == [True]
+  assert [x[:2] for x in rec.calls] == [("robot", root / "robot"), ("hand", root / "aria"),
+                                        ("build", "hand")]
+  report = json.loads((pathlib.Path(out.data.robot_dataset) / "build_report.json").read_text())
+  episodes = sum(len(n) for n in rc.names())
+  assert report["steps"] == episodes * rc.T and report["episodes_read"] == episodes
+
+
+def test_a_failed_child_build_is_raised_with_its_log_and_a_failure_here_stops_it(tmp_path,
+                                                                                  monkeypatch):
+  c = _config(tmp_path, "egomimic")
+  rec = _Recorder()  # its robot collector writes nothing: the child's build fails
+  with pytest.raises(RuntimeError, match=r"robot dataset's build .* exited with (.|\n)*"
+                                         r"robot_build.log(.|\n)*Manual directory"):
+    sim_data.resolve(c, **rec.kwargs(background=True))
+  builds = []
+  real = sim_data._BackgroundBuild
+
+  class Recorded(real):
+    def __init__(self, *a, **k):
+      super().__init__(*a, **k)
+      builds.append(self)
+
+  def collect_hand(config, out, episodes):
+    raise KeyboardInterrupt  # stopped while recording
+
+  monkeypatch.setattr(sim_data, "_BackgroundBuild", Recorded)
+  with pytest.raises(KeyboardInterrupt):
+    sim_data.resolve(_config(tmp_path / "again", "egomimic"),
+                     **dict(rec.kwargs(background=True), collect_hand=collect_hand))
+  assert len(builds) == 1 and builds[0].proc.poll() is not None  # not left running
 
 
 @pytest.mark.slow
