@@ -94,10 +94,12 @@
 #   bash bench/gpu_suite.sh OUT_DIR 21  a whole Table I in one sitting (bowl.py:quick): 64 robot
 #                                       and 64 human episodes collected and built, ACT, MimicPlay,
 #                                       EgoMimic without and with human data trained at once, all
-#                                       four evaluated in both scenes; one 540 s box a call, run
-#                                       again on the same warm machine to resume (needs every
-#                                       wheel folder but .wheels_gl); the reports, logs and videos
-#                                       come back as sweep_quick.tar.gz
+#                                       four evaluated in both scenes; one 540 s box a call
+#                                       (SWEEP_BOX=seconds for a last, shorter call), run again on
+#                                       the same warm machine to resume (needs every wheel folder
+#                                       but .wheels_gl); the reports, logs and videos come back as
+#                                       sweep_quick.tar.gz. On an H200 (2026-12-24) about 1,300 s
+#                                       of commands: 3 calls
 #   bash bench/gpu_suite.sh OUT_DIR 22  part 20 for a nearly spent device budget: 16 episodes, the
 #                                       loader with threads and with 4 and 8 worker processes,
 #                                       again with the overlay drawn on the device, the build of
@@ -358,7 +360,7 @@ case "$part" in
     methods=act,mimicplay,egomimic_no_human,egomimic
     python3 -c "import cv2" 2>/dev/null || { methods=act,egomimic_no_human;
       echo "no OpenCV here: no human recordings, methods $methods only" | tee -a "$out/gpu.txt"; }
-    run 540 sweep_quick python3 -m experiments.sweep --config=bowl.py:quick \
+    run "${SWEEP_BOX:-540}" sweep_quick python3 -m experiments.sweep --config=bowl.py:quick \
         --config.data.sim.root=/tmp/quick_sim --methods=$methods \
         --parallel=4 --scenes=default,new --out=/tmp/sweep_quick
     quick_results /tmp/sweep_quick /tmp/quick_sim "$out/sweep_quick.tar.gz"
