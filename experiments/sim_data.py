@@ -47,8 +47,6 @@ class _BackgroundBuild:
 
   def __init__(self, robot_dir: pathlib.Path, tfds_dir: pathlib.Path, task: str,
                log: pathlib.Path):
-    from experiments import train_processes  # noqa: PLC0415
-
     self.log = log
     log.parent.mkdir(parents=True, exist_ok=True)
     # The child arms its own parent-death signal (a preexec_fn would run in a fork of this
@@ -61,7 +59,8 @@ class _BackgroundBuild:
              "sys.exit(main(sys.argv[1:]))\n")
     cmd = [sys.executable, "-c", child, f"--config={task}", f"--robot={robot_dir}",
            f"--out={tfds_dir}"]
-    env = dict(os.environ, **train_processes.child_environment(2))
+    # The build's masks need little of the card that this process's collection holds.
+    env = dict(os.environ, XLA_PYTHON_CLIENT_PREALLOCATE="false")
     root = pathlib.Path(__file__).resolve().parents[1]
     env["PYTHONPATH"] = os.pathsep.join(filter(None, [str(root), env.get("PYTHONPATH")]))
     with open(log, "ab") as f:
