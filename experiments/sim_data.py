@@ -82,6 +82,19 @@ class _BackgroundBuild:
       self.proc.wait()
 
 
+def needs_collection(config) -> bool:
+  """Whether resolve(config) would collect: data.source="sim" with a dataset missing that the
+  config's method trains on."""
+  if config.data.source != "sim":
+    return False
+  from data_pipelines import build as build_lib  # noqa: PLC0415
+  from egomimic_jax.train import methods  # noqa: PLC0415
+
+  where = folders(config)
+  need = ["robot"] + (["hand"] if methods.resolve(config).data.hand else [])
+  return any(not build_lib.dataset_dir(where["tfds"], config.task, e).is_dir() for e in need)
+
+
 def resolve(config, collect_robot=None, collect_hand=None, build=None, background=None):
   """A copy of `config` reading the simulated datasets (collected and built when missing);
   `config` itself when data.source is not "sim". The three callables replace

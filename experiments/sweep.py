@@ -17,6 +17,11 @@ folders to this sweep's tables, e.g. after the laundry and groceries sweeps
     --columns="laundry (default):sweeps/laundry/eval_default" \
     --columns="groceries (default):sweeps/groceries/eval_default"
 
+With simulated data still to collect (data.source="sim") and JAX's persistent compilation cache
+on (JAX_COMPILATION_CACHE_DIR), the runs' train steps are compiled in child processes while the
+data are collected, so that each run later loads its step from the cache (--nocompile_ahead:
+not; egomimic_jax/train/precompile.py).
+
 --data=LABEL:ROBOT_DATASET[:HAND_DATASET] (repeatable) names the data amounts: built dataset
 folders (data_pipelines.build; experiments/scaling.py makes them by collection hours). Without it
 the config's own data settings are used (label "config"). Config overrides (--config.train.steps=..)
@@ -62,6 +67,9 @@ def define_flags() -> None:
   flags.DEFINE_integer("parallel", 1, "Runs trained at once, each in its own process sharing the "
                        "devices (experiments/train_processes.py); 1: one after the other here.")
   flags.DEFINE_multi_string("columns", [], "LABEL:EVAL_DIR (repeatable): more table columns.")
+  flags.DEFINE_bool("compile_ahead", True, "While the simulated data are collected, compile the "
+                    "runs' train steps into the persistent compilation cache "
+                    "(JAX_COMPILATION_CACHE_DIR), --parallel at a time.")
   flags.DEFINE_string("out", None, "Sweep folder.")
 
 
@@ -111,6 +119,29 @@ def run_config(base, method: str, seed: int, data):
     from experiments import sim_data  # noqa: PLC0415
     c = sim_data.resolve(c)  # data.source=sim: the simulated datasets, built once, shared
   return c
+
+
+def compile_ahead(base, plan: dict, processes: int):
+  """train_processes.Precompiling over the unfinished runs of `plan` ({workdir: (method, seed,
+  data)}) when the simulated data are still to be collected and the persistent compilation cache
+  is on; else None (nothing to overlap, or nowhere to keep what is compiled)."""
+  import jax  # noqa: PLC0415 (its config only: no device is used here)
+
+  from experiments import sim_data, train_processes  # noqa: PLC0415
+
+  if not (os.environ.get("JAX_COMPILATION_CACHE_DIR") or jax.config.jax_compilation_cache_dir):
+    return None
+  todo = {}
+  for workdir, (method, seed, d) in plan.items():
+    if d is not None:
+      continue  # its datasets are given: no collection to overlap with
+    import ml_collections  # noqa: PLC0415
+
+    c = ml_collections.ConfigDict(base.to_dict())
+    c.method, c.seed = method, seed
+    if sim_data.needs_collection(c) and not is_finished(c, workdir):
+      todo[workdir] = c
+  return train_processes.Precompiling(todo, processes) if todo else None
 
 
 def is_finished(config, workdir) -> bool:
@@ -200,12 +231,16 @@ def main(argv):
   out = pathlib.Path(F.out)
   data = parse_data(F.data)
   more = parse_columns(F.columns)
-  runs = {}
-  for label, d in data.items():
-    for method in F.methods:
-      for seed in F.seeds:
-        workdir = out / "runs" / f"{method}_{label}_s{seed}"
-        runs[workdir] = run_config(F.config, method, int(seed), d)
+  plan = {out / "runs" / f"{method}_{label}_s{seed}": (method, int(seed), d)
+          for label, d in data.items() for method in F.methods for seed in F.seeds}
+  ahead = compile_ahead(F.config, plan, F.parallel) if F.compile_ahead else None
+  try:
+    runs = {w: run_config(F.config, *p) for w, p in plan.items()}  # collects simulated data
+    if ahead is not None:
+      ahead.wait()
+  finally:
+    if ahead is not None:
+      ahead.stop()
   train_all(runs, F.parallel)
   rcfg = rollout.RolloutConfig(video_episodes=F.videos)
   command = "python -m experiments.sweep " + shlex.join(sys.argv[1:])

@@ -144,3 +144,78 @@ def train_in_processes(runs: dict, processes: int, poll_s: float = 1.0) -> dict:
         f"{w} (exit code {code}); the end of {w / LOG_NAME}:\n{tail(w / LOG_NAME)}"
         for w, code in failed))
   return walls
+
+
+PRECOMPILE_LOG = "precompile.log"
+
+
+def _precompile_child(config_dict: dict, workdir: str) -> None:
+  """A child's body: console to <workdir>/precompile.log, then precompile.train_steps."""
+  die_with_parent()
+  log = pathlib.Path(workdir) / PRECOMPILE_LOG
+  log.parent.mkdir(parents=True, exist_ok=True)
+  fd = os.open(log, os.O_WRONLY | os.O_CREAT | os.O_APPEND, 0o644)
+  os.dup2(fd, 1)
+  os.dup2(fd, 2)
+  os.close(fd)
+  import ml_collections  # noqa: PLC0415
+
+  from egomimic_jax.train import precompile  # noqa: PLC0415
+
+  seconds = precompile.train_steps(ml_collections.ConfigDict(config_dict))
+  print("compiled " + ", ".join(f"{k} in {v:.0f} s" for k, v in seconds.items()), flush=True)
+
+
+class Precompiling:
+  """Children compiling runs' train steps into the persistent compilation cache while this
+  process does something else (egomimic_jax/train/precompile.py), `processes` at a time.
+
+  wait() returns once all are done and reports each; a failed one is only reported (its run
+  then compiles its own step when it trains). stop() ends them.
+  """
+
+  def __init__(self, runs: dict, processes: int):
+    self.pending = [(pathlib.Path(w), c) for w, c in runs.items()]
+    self.processes, self.running = max(1, processes), []
+    self.ctx = multiprocessing.get_context("spawn")
+    self._fill()
+
+  def _fill(self) -> None:
+    while self.pending and len(self.running) < self.processes:
+      workdir, config = self.pending.pop(0)
+      p = self.ctx.Process(target=_precompile_child, args=(config.to_dict(), str(workdir)),
+                           name=f"precompile {workdir.name}")
+      saved = os.environ.get("XLA_PYTHON_CLIENT_PREALLOCATE")
+      os.environ["XLA_PYTHON_CLIENT_PREALLOCATE"] = "false"  # compiling needs little of the card
+      try:
+        p.start()  # a spawned child copies the environment now
+      finally:
+        if saved is None:
+          os.environ.pop("XLA_PYTHON_CLIENT_PREALLOCATE")
+        else:
+          os.environ["XLA_PYTHON_CLIENT_PREALLOCATE"] = saved
+      self.running.append((workdir, p))
+      print(f"{workdir}: compiling its train steps in process {p.pid} ahead of training; its "
+            f"console: {workdir / PRECOMPILE_LOG}", flush=True)
+
+  def wait(self) -> None:
+    t0 = time.perf_counter()
+    while self.running:
+      workdir, p = self.running.pop(0)
+      p.join()
+      if p.exitcode == 0:
+        print(f"{workdir}: train steps compiled ({time.perf_counter() - t0:.0f} s waited)",
+              flush=True)
+      else:
+        print(f"{workdir}: compiling ahead failed (exit code {p.exitcode}); training compiles "
+              f"it. The end of {workdir / PRECOMPILE_LOG}:\n{tail(workdir / PRECOMPILE_LOG)}",
+              flush=True)
+      self._fill()
+
+  def stop(self) -> None:
+    self.pending = []
+    for _, p in self.running:
+      if p.is_alive():
+        p.terminate()
+      p.join()
+    self.running = []

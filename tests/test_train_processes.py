@@ -57,3 +57,31 @@ def test_children_allocate_gpu_memory_on_demand_unless_told_otherwise():
   assert train_processes.child_environment(3, {"XLA_PYTHON_CLIENT_MEM_FRACTION": ".2"}) == {}
   with pytest.raises(ValueError, match="at least 1"):
     train_processes.train_in_processes({}, processes=0)
+
+
+def test_compiling_ahead_is_planned_only_where_data_are_to_be_collected(tmp_path, monkeypatch):
+  """sweep.compile_ahead: runs of simulated data still to collect, the persistent cache on; a run
+  with given datasets, or no cache, plans nothing."""
+  planned = []
+  monkeypatch.setattr(train_processes, "Precompiling",
+                      lambda todo, processes: planned.append((sorted(todo), processes)) or "ok")
+  base = config("act")
+  base.data.source = "sim"
+  base.data.sim.root = str(tmp_path / "sim")
+  plan = {tmp_path / "act_config_s0": ("act", 0, None),
+          tmp_path / "act_given_s0": ("act", 0, ("robot_ds", ""))}
+  monkeypatch.delenv("JAX_COMPILATION_CACHE_DIR", raising=False)
+  assert sweep.compile_ahead(base, plan, 4) is None and planned == []
+  monkeypatch.setenv("JAX_COMPILATION_CACHE_DIR", str(tmp_path / "cache"))
+  assert sweep.compile_ahead(base, plan, 4) == "ok"
+  assert planned == [([tmp_path / "act_config_s0"], 4)]
+
+
+def test_a_failed_compile_ahead_is_reported_and_not_raised(tmp_path, capsys):
+  c = config("act")
+  c.method = "no_such_method"  # precompile.train_steps raises in the child
+  ahead = train_processes.Precompiling({tmp_path / "bad": c}, processes=1)
+  ahead.wait()
+  printed = capsys.readouterr().out
+  assert "compiling ahead failed (exit code 1)" in printed and "no_such_method" in printed
+  ahead.stop()
