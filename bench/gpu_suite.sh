@@ -99,7 +99,8 @@
 #                                       the same warm machine to resume (needs every wheel folder
 #                                       but .wheels_gl); the reports, logs and videos come back as
 #                                       sweep_quick.tar.gz. On an H200 (2026-12-24) about 1,300 s
-#                                       of commands: 3 calls
+#                                       of commands in 3 calls, before the steps were compiled
+#                                       during collection and the robot build moved beside it
 #   bash bench/gpu_suite.sh OUT_DIR 22  part 20 for a nearly spent device budget: 16 episodes, the
 #                                       loader with threads and with 4 and 8 worker processes,
 #                                       again with the overlay drawn on the device, the build of
