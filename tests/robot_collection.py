@@ -101,3 +101,13 @@ def write_collection(folder, corrupt: bool = True) -> dict:
     path.write_bytes(data[:len(data) // 2])
   write_calibration(folder / "calibration.json")
   return {"train": train, "validation": val, "corrupt": bad}
+
+
+def built_dataset(root):
+  """A clean collection (write_collection) under root/collection, built into root/tfds -> the
+  robot dataset's folder."""
+  from data_pipelines import build  # noqa: PLC0415 (TFDS: only for the tests that build)
+
+  write_collection(root / "collection", corrupt=False)
+  build.build(root / "collection", root / "tfds", "bowl", progress=False)
+  return build.dataset_dir(root / "tfds", "bowl")

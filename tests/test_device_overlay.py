@@ -7,6 +7,7 @@ import numpy as np
 import optax
 import pytest
 
+import overlay_cases
 from egomimic_jax.data import batch_overlay, device_overlay, masking
 from egomimic_jax.train import augment
 from egomimic_jax.train import step as step_lib
@@ -17,20 +18,7 @@ H, W, B = 24, 32, 6
 
 @pytest.fixture(scope="module")
 def drawn_from():
-  """Images, masks, lines and valid flags with the edge cases of test_batch_overlay.py."""
-  rng = np.random.default_rng(3)
-  images = rng.integers(1, 255, (B, H, W, 3), dtype=np.uint8)
-  masks = (rng.random((B, H, W)) < 0.2).astype(np.uint8)
-  lines = (rng.random((B, 2, 2, 2)) * [1.4 * W, 1.4 * H] - [0.2 * W, 0.2 * H]).astype(np.float32)
-  lines[0, 0, 1] = lines[0, 0, 0]  # a point: a disc
-  lines[1, 0, 1, 0] = lines[1, 0, 0, 0]  # vertical
-  lines[2, 0, 1, 1] = lines[2, 0, 0, 1] + 0.3  # nearly horizontal
-  lines[3, 1] = [[-5000.0, 3.0], [W / 2, H / 2]]  # an endpoint far off the image
-  lines[4, 1] = [[W + 10.0, -10.0], [W + 20.0, H + 5.0]]  # wholly outside
-  lines[5, 1, 0, 0] = np.nan  # a broken line is not drawn
-  valid = np.ones((B, 2), bool)
-  valid[4, 0] = False
-  return images, masks, lines, valid
+  return overlay_cases.edge_cases(H, W, B, seed=3)
 
 
 def _batch(images, overlay=None):

@@ -11,7 +11,6 @@ import pytest
 from tensorflow_datasets.core.utils.py_utils import flatten_nest_dict
 
 import robot_collection as rc
-from data_pipelines import build
 from egomimic_jax.data import device_overlay, loader, masking, record_decoder, schema
 from egomimic_jax.data.normalization import NormStats
 from egomimic_jax.train import sharding
@@ -22,9 +21,7 @@ B = 8
 @pytest.fixture(scope="module")
 def dataset(tmp_path_factory):
   root = tmp_path_factory.mktemp("loader")
-  rc.write_collection(root / "collection", corrupt=False)
-  build.build(root / "collection", root / "tfds", "bowl", progress=False)
-  return build.dataset_dir(root / "tfds", "bowl")
+  return rc.built_dataset(root)
 
 
 def _shapes(tree):

@@ -10,7 +10,6 @@ import sys
 import pytest
 
 import robot_collection as rc
-from data_pipelines import build
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 HIT = "Persistent compilation cache hit for 'jit_train_step'"
@@ -36,9 +35,7 @@ else:
 @pytest.fixture(scope="module")
 def dataset(tmp_path_factory):
   root = tmp_path_factory.mktemp("precompile")
-  rc.write_collection(root / "collection", corrupt=False)
-  build.build(root / "collection", root / "tfds", "bowl", progress=False)
-  return build.dataset_dir(root / "tfds", "bowl")
+  return rc.built_dataset(root)
 
 
 def test_training_loads_the_step_compiled_ahead_from_the_cache(dataset, tmp_path):
