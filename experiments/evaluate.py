@@ -108,6 +108,43 @@ def column_label(task: str, scene: str, options: dict | None = None) -> str:
   return f"{task} ({scene})" if colors == "train" else f"{task} ({scene}, {colors} colors)"
 
 
+def setup(task: str, episodes, scene: str, layout: str, seed: int, episode_s, options: dict):
+  """(env config, conditions) of an evaluation (run's arguments)."""
+  from egomimic_jax.eval import conditions  # noqa: PLC0415
+  from egomimic_jax.sim import worlds  # noqa: PLC0415
+
+  fields = dict(scene_variant=scene, **options)
+  if episode_s is not None:
+    fields["episode_s"] = float(episode_s)
+  return worlds.env_config(task, **fields), conditions.for_task(task, episodes, seed, layout)
+
+
+def compile_programs(configs, *, task: str = "bowl", episodes: int | None = None,
+                     scene: str = "default", layout: str = "grid", seed: int = 0,
+                     episode_s: float | None = None, options: dict | None = None,
+                     rollout_config=None, batch_envs: int = 0, **unused) -> dict:
+  """Compiles the rollout programs `run` would compile for the checkpoints of these cotrain
+  configs, from untrained policies of their specs (rollout.evaluate(compile_only=True)), into the
+  persistent compilation cache -> the timing dict. MimicPlay's program is left to `run` (its
+  untrained form needs a planner). Arguments as run's; `unused` takes the ones that change no
+  program (command)."""
+  import jax  # noqa: PLC0415
+
+  from egomimic_jax.eval import policies, rollout  # noqa: PLC0415
+  from egomimic_jax.train import methods  # noqa: PLC0415
+
+  del unused
+  pols = [policies.from_config(c, jax.random.key(i), f"ahead_{i}")
+          for i, c in enumerate(configs)
+          if methods.get(methods.resolve(c).method).model != "mimicplay"]
+  if not pols:
+    return {}
+  env_cfg, conds = setup(task, episodes, scene, layout, seed, episode_s, dict(options or {}))
+  _, info = rollout.evaluate(env_cfg, pols, conds, rollout_config or rollout.RolloutConfig(),
+                             batch_envs=batch_envs or None, compile_only=True)
+  return info
+
+
 def run(checkpoints, out, *, task: str = "bowl", names=None, episodes: int | None = None,
         scene: str = "default", layout: str = "grid", seed: int = 0,
         episode_s: float | None = None, options: dict | None = None, rollout_config=None,
@@ -118,7 +155,7 @@ def run(checkpoints, out, *, task: str = "bowl", names=None, episodes: int | Non
   (shirt_colors="heldout": laundry's unseen colors)."""
   from tqdm import tqdm  # noqa: PLC0415
 
-  from egomimic_jax.eval import conditions, observation, plots, policies, report, rollout, video
+  from egomimic_jax.eval import observation, plots, policies, report, rollout, video
   from egomimic_jax.eval import tasks
   from egomimic_jax.sim import worlds
 
@@ -134,12 +171,8 @@ def run(checkpoints, out, *, task: str = "bowl", names=None, episodes: int | Non
     raise ValueError(f"evaluate: the task is {task!r} but these policies were trained on another "
                      f"task (their checkpoints' config.task): {', '.join(other)}")
   options = dict(options or {})
-  fields = dict(scene_variant=scene, **options)
-  if episode_s is not None:
-    fields["episode_s"] = float(episode_s)
-  env_cfg = worlds.env_config(task, **fields)
+  env_cfg, conds = setup(task, episodes, scene, layout, seed, episode_s, options)
   episode_s = env_cfg.episode_s
-  conds = conditions.for_task(task, episodes, seed, layout)
   episodes = len(conds)
   groups = policies.group(pols)
   label = column_label(task, scene, options)

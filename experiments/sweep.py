@@ -20,7 +20,9 @@ folders to this sweep's tables, e.g. after the laundry and groceries sweeps
 With simulated data still to collect (data.source="sim") and JAX's persistent compilation cache
 on (JAX_COMPILATION_CACHE_DIR), the runs' train steps are compiled in child processes while the
 data are collected, so that each run later loads its step from the cache (--nocompile_ahead:
-not; egomimic_jax/train/precompile.py).
+not; egomimic_jax/train/precompile.py). Likewise, while the runs train, a child compiles the
+evaluation's programs from untrained policies of the runs' specs (evaluate.compile_programs;
+MimicPlay's is compiled when it is evaluated).
 
 --data=LABEL:ROBOT_DATASET[:HAND_DATASET] (repeatable) names the data amounts: built dataset
 folders (data_pipelines.build; experiments/scaling.py makes them by collection hours). Without it
@@ -67,9 +69,10 @@ def define_flags() -> None:
   flags.DEFINE_integer("parallel", 1, "Runs trained at once, each in its own process sharing the "
                        "devices (experiments/train_processes.py); 1: one after the other here.")
   flags.DEFINE_multi_string("columns", [], "LABEL:EVAL_DIR (repeatable): more table columns.")
-  flags.DEFINE_bool("compile_ahead", True, "While the simulated data are collected, compile the "
-                    "runs' train steps into the persistent compilation cache "
-                    "(JAX_COMPILATION_CACHE_DIR), --parallel at a time.")
+  flags.DEFINE_bool("compile_ahead", True, "With the persistent compilation cache on "
+                    "(JAX_COMPILATION_CACHE_DIR): compile the runs' train steps while simulated "
+                    "data are collected (--parallel at a time), and the evaluation's programs "
+                    "while the runs train.")
   flags.DEFINE_string("out", None, "Sweep folder.")
 
 
@@ -121,15 +124,45 @@ def run_config(base, method: str, seed: int, data):
   return c
 
 
-def compile_ahead(base, plan: dict, processes: int):
-  """train_processes.Precompiling over the unfinished runs of `plan` ({workdir: (method, seed,
-  data)}) when the simulated data are still to be collected and the persistent compilation cache
-  is on; else None (nothing to overlap, or nowhere to keep what is compiled)."""
+def cache_on() -> bool:
+  """Whether JAX's persistent compilation cache is set (where compiling ahead leaves programs)."""
   import jax  # noqa: PLC0415 (its config only: no device is used here)
 
+  return bool(os.environ.get("JAX_COMPILATION_CACHE_DIR") or jax.config.jax_compilation_cache_dir)
+
+
+def compile_eval_job(config_dicts: list, kwargs: dict) -> None:
+  """evaluate.compile_programs of the runs' configs (a background job's target)."""
+  import ml_collections  # noqa: PLC0415
+
+  from experiments import evaluate  # noqa: PLC0415
+
+  info = evaluate.compile_programs([ml_collections.ConfigDict(d) for d in config_dicts], **kwargs)
+  print(f"compiled {len(info.get('groups', []))} evaluation program(s) in "
+        f"{info.get('wall_s', 0):.0f} s", flush=True)
+
+
+def compile_eval_ahead(runs: dict, out_dir, kwargs: dict):
+  """train_processes.Background compiling the evaluation into out_dir (evaluate_all's kwargs) while
+  unfinished runs train, when the persistent cache is on; else None."""
+  from experiments import train_processes  # noqa: PLC0415
+
+  names = [pathlib.Path(w).name for w in runs]
+  if (not cache_on() or evaluated(out_dir, names, kwargs.get("task", "bowl"))
+          or all(is_finished(c, w) for w, c in runs.items())):
+    return None
+  job = (str(out_dir), pathlib.Path(out_dir).parent / "compile_eval.log", compile_eval_job,
+         ([c.to_dict() for c in runs.values()], kwargs))
+  return train_processes.Background([job], 1, verb="compiling the evaluation")
+
+
+def compile_ahead(base, plan: dict, processes: int):
+  """train_processes.precompiling over the unfinished runs of `plan` ({workdir: (method, seed,
+  data)}) when the simulated data are still to be collected and the persistent compilation cache
+  is on; else None (nothing to overlap, or nowhere to keep what is compiled)."""
   from experiments import sim_data, train_processes  # noqa: PLC0415
 
-  if not (os.environ.get("JAX_COMPILATION_CACHE_DIR") or jax.config.jax_compilation_cache_dir):
+  if not cache_on():
     return None
   todo = {}
   for workdir, (method, seed, d) in plan.items():
@@ -141,7 +174,7 @@ def compile_ahead(base, plan: dict, processes: int):
     c.method, c.seed = method, seed
     if sim_data.needs_collection(c) and not is_finished(c, workdir):
       todo[workdir] = c
-  return train_processes.Precompiling(todo, processes) if todo else None
+  return train_processes.precompiling(todo, processes) if todo else None
 
 
 def is_finished(config, workdir) -> bool:
@@ -175,6 +208,16 @@ def train_all(runs: dict, parallel: int = 1) -> None:
     loop.train(config, workdir)
 
 
+def evaluated(out_dir, names, task: str) -> bool:
+  """Whether out_dir's summary (of `task`) lists exactly these run names."""
+  summary = pathlib.Path(out_dir) / "summary.json"
+  if not summary.is_file():
+    return False
+  prev = json.loads(summary.read_text())
+  return (sorted(p["name"] for p in prev["policies"]) == sorted(names)
+          and prev.get("task", "bowl") == task)
+
+
 def evaluate_all(workdirs, out_dir, scene: str, task: str = "bowl", **kwargs) -> pathlib.Path:
   """experiments.evaluate of every run on `task` into out_dir, unless its summary (of that task)
   already lists them all."""
@@ -182,13 +225,9 @@ def evaluate_all(workdirs, out_dir, scene: str, task: str = "bowl", **kwargs) ->
 
   out_dir = pathlib.Path(out_dir)
   names = [pathlib.Path(w).name for w in workdirs]
-  summary = out_dir / "summary.json"
-  if summary.is_file():
-    prev = json.loads(summary.read_text())
-    done = [p["name"] for p in prev["policies"]]
-    if sorted(done) == sorted(names) and prev.get("task", "bowl") == task:
-      print(f"{out_dir}: evaluated, skipped", flush=True)
-      return out_dir
+  if evaluated(out_dir, names, task):
+    print(f"{out_dir}: evaluated, skipped", flush=True)
+    return out_dir
   evaluate.run([str(w) for w in workdirs], out_dir, task=task, names=names, scene=scene, **kwargs)
   return out_dir
 
@@ -241,11 +280,22 @@ def main(argv):
   finally:
     if ahead is not None:
       ahead.stop()
-  train_all(runs, F.parallel)
   rcfg = rollout.RolloutConfig(video_episodes=F.videos)
   command = "python -m experiments.sweep " + shlex.join(sys.argv[1:])
   settings = evaluate.task_settings(F.config, episode_s=F.episode_s)
   del settings["scene"]  # the sweep's --scenes
+  first = F.scenes[0]  # every scene runs the default scene's programs
+  ahead = (compile_eval_ahead(runs, out / eval_dir_name(first, settings["options"]),
+                              dict(settings, scene=first, episodes=F.episodes,
+                                   rollout_config=rcfg))
+           if F.compile_ahead else None)
+  try:
+    train_all(runs, F.parallel)
+    if ahead is not None:
+      ahead.wait()
+  finally:
+    if ahead is not None:
+      ahead.stop()
   evals = {}
   for s in F.scenes:
     label = evaluate.column_label(settings["task"], s, settings["options"])

@@ -149,15 +149,19 @@ def train_in_processes(runs: dict, processes: int, poll_s: float = 1.0) -> dict:
 PRECOMPILE_LOG = "precompile.log"
 
 
-def _precompile_child(config_dict: dict, workdir: str) -> None:
-  """A child's body: console to <workdir>/precompile.log, then precompile.train_steps."""
+def _job_child(log: str, target, args: tuple) -> None:
+  """A background job's body: console to `log`, then target(*args)."""
   die_with_parent()
-  log = pathlib.Path(workdir) / PRECOMPILE_LOG
-  log.parent.mkdir(parents=True, exist_ok=True)
+  pathlib.Path(log).parent.mkdir(parents=True, exist_ok=True)
   fd = os.open(log, os.O_WRONLY | os.O_CREAT | os.O_APPEND, 0o644)
-  os.dup2(fd, 1)
+  os.dup2(fd, 1)  # file descriptors, so XLA's own C++ logging lands in the log too
   os.dup2(fd, 2)
   os.close(fd)
+  target(*args)
+
+
+def compile_train_steps(config_dict: dict) -> None:
+  """precompile.train_steps of a run's config (a background job's target)."""
   import ml_collections  # noqa: PLC0415
 
   from egomimic_jax.train import precompile  # noqa: PLC0415
@@ -166,27 +170,29 @@ def _precompile_child(config_dict: dict, workdir: str) -> None:
   print("compiled " + ", ".join(f"{k} in {v:.0f} s" for k, v in seconds.items()), flush=True)
 
 
-class Precompiling:
-  """Children compiling runs' train steps into the persistent compilation cache while this
-  process does something else (egomimic_jax/train/precompile.py), `processes` at a time.
+class Background:
+  """Jobs run in spawned children while this process does something else, `processes` at a
+  time: [(label, log path, target, args)], target a module-level function. Used to compile
+  programs into the persistent compilation cache ahead of their use (experiments.sweep).
 
-  wait() returns once all are done and reports each; a failed one is only reported (its run
-  then compiles its own step when it trains). stop() ends them.
+  wait() returns once all are done and reports each; a failed one is only reported (what it
+  compiled is then compiled where it is used). stop() ends them. The children allocate GPU
+  memory on demand: compiling needs little of the card.
   """
 
-  def __init__(self, runs: dict, processes: int):
-    self.pending = [(pathlib.Path(w), c) for w, c in runs.items()]
+  def __init__(self, jobs: list, processes: int = 1, verb: str = "compiling"):
+    self.pending, self.verb = list(jobs), verb
     self.processes, self.running = max(1, processes), []
     self.ctx = multiprocessing.get_context("spawn")
     self._fill()
 
   def _fill(self) -> None:
     while self.pending and len(self.running) < self.processes:
-      workdir, config = self.pending.pop(0)
-      p = self.ctx.Process(target=_precompile_child, args=(config.to_dict(), str(workdir)),
-                           name=f"precompile {workdir.name}")
+      label, log, target, args = self.pending.pop(0)
+      p = self.ctx.Process(target=_job_child, args=(str(log), target, args),
+                           name=f"{self.verb} {label}")
       saved = os.environ.get("XLA_PYTHON_CLIENT_PREALLOCATE")
-      os.environ["XLA_PYTHON_CLIENT_PREALLOCATE"] = "false"  # compiling needs little of the card
+      os.environ["XLA_PYTHON_CLIENT_PREALLOCATE"] = "false"
       try:
         p.start()  # a spawned child copies the environment now
       finally:
@@ -194,28 +200,32 @@ class Precompiling:
           os.environ.pop("XLA_PYTHON_CLIENT_PREALLOCATE")
         else:
           os.environ["XLA_PYTHON_CLIENT_PREALLOCATE"] = saved
-      self.running.append((workdir, p))
-      print(f"{workdir}: compiling its train steps in process {p.pid} ahead of training; its "
-            f"console: {workdir / PRECOMPILE_LOG}", flush=True)
+      self.running.append((label, log, p))
+      print(f"{label}: {self.verb} ahead in process {p.pid}; its console: {log}", flush=True)
 
   def wait(self) -> None:
     t0 = time.perf_counter()
     while self.running:
-      workdir, p = self.running.pop(0)
+      label, log, p = self.running.pop(0)
       p.join()
       if p.exitcode == 0:
-        print(f"{workdir}: train steps compiled ({time.perf_counter() - t0:.0f} s waited)",
+        print(f"{label}: done {self.verb} ahead ({time.perf_counter() - t0:.0f} s waited)",
               flush=True)
       else:
-        print(f"{workdir}: compiling ahead failed (exit code {p.exitcode}); training compiles "
-              f"it. The end of {workdir / PRECOMPILE_LOG}:\n{tail(workdir / PRECOMPILE_LOG)}",
-              flush=True)
+        print(f"{label}: {self.verb} ahead failed (exit code {p.exitcode}); it is done where "
+              f"it is used. The end of {log}:\n{tail(pathlib.Path(log))}", flush=True)
       self._fill()
 
   def stop(self) -> None:
     self.pending = []
-    for _, p in self.running:
+    for _, _, p in self.running:
       if p.is_alive():
         p.terminate()
       p.join()
     self.running = []
+
+
+def precompiling(runs: dict, processes: int) -> Background:
+  """{workdir: config}: each run's train steps compiled ahead, console <workdir>/precompile.log."""
+  return Background([(str(w), pathlib.Path(w) / PRECOMPILE_LOG, compile_train_steps,
+                      (c.to_dict(),)) for w, c in runs.items()], processes)

@@ -138,3 +138,46 @@ def test_the_new_scene_runs_the_default_scenes_program(checkpoints, evaluated):
   assert prog.infer._cache_size() == 1 and prog.advance._cache_size() == 1
   default_frame = evaluated[1]["results"][0].videos[0]["frames"][0]
   assert np.abs(ra.videos[0]["frames"][0].astype(int) - default_frame).mean() > 5  # other colors
+
+
+_AHEAD = """
+import json, logging, sys
+import ml_collections
+from egomimic_jax.eval import rollout
+from experiments import evaluate
+runs = sys.argv[2:]
+rcfg = rollout.RolloutConfig(video_episodes=1, video_hw=(48, 64))
+kw = dict(task="bowl", episodes=3, episode_s=2.0, rollout_config=rcfg)
+if sys.argv[1] == "ahead":
+  cfgs = [ml_collections.ConfigDict(json.load(open(f"{r}/config.json"))) for r in runs]
+  print(json.dumps(evaluate.compile_programs(cfgs, **kw)["groups"]))
+else:
+  logging.basicConfig(level=logging.WARNING)
+  logging.getLogger("jax._src.compiler").setLevel(logging.DEBUG)
+  evaluate.run(runs, sys.argv[1], **kw)
+"""
+
+
+@pytest.mark.slow
+def test_programs_compiled_ahead_are_the_ones_the_evaluation_loads(checkpoints, tmp_path):
+  """evaluate.compile_programs from the runs' configs (untrained policies), then evaluate.run on
+  their checkpoints in another process: every rollout program comes from the persistent cache."""
+  import os
+  import pathlib
+  import subprocess
+  import sys
+
+  root = pathlib.Path(__file__).resolve().parents[1]
+  env = dict(os.environ, JAX_PLATFORMS="cpu", JAX_COMPILATION_CACHE_DIR=str(tmp_path / "cache"),
+             JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS="0",
+             PYTHONPATH=os.pathsep.join([str(root), os.environ.get("PYTHONPATH", "")]))
+  run = lambda *a: subprocess.run([sys.executable, "-c", _AHEAD, *a, *map(str, checkpoints)],
+                                  cwd=root, env=env, capture_output=True, text=True, timeout=1200)
+  ahead = run("ahead")
+  assert ahead.returncode == 0, ahead.stderr[-3000:]
+  groups = json.loads(ahead.stdout.strip().splitlines()[-1])
+  assert [len(g["policies"]) for g in groups] == [2]
+  done = run(str(tmp_path / "eval"))
+  assert done.returncode == 0, done.stderr[-3000:]
+  for name in ("_init", "_infer", "_advance", "_metrics", "reset"):
+    assert f"Persistent compilation cache hit for 'jit_{name}'" in done.stderr, name

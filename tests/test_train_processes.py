@@ -63,7 +63,7 @@ def test_compiling_ahead_is_planned_only_where_data_are_to_be_collected(tmp_path
   """sweep.compile_ahead: runs of simulated data still to collect, the persistent cache on; a run
   with given datasets, or no cache, plans nothing."""
   planned = []
-  monkeypatch.setattr(train_processes, "Precompiling",
+  monkeypatch.setattr(train_processes, "precompiling",
                       lambda todo, processes: planned.append((sorted(todo), processes)) or "ok")
   base = config("act")
   base.data.source = "sim"
@@ -80,8 +80,29 @@ def test_compiling_ahead_is_planned_only_where_data_are_to_be_collected(tmp_path
 def test_a_failed_compile_ahead_is_reported_and_not_raised(tmp_path, capsys):
   c = config("act")
   c.method = "no_such_method"  # precompile.train_steps raises in the child
-  ahead = train_processes.Precompiling({tmp_path / "bad": c}, processes=1)
+  ahead = train_processes.precompiling({tmp_path / "bad": c}, processes=1)
   ahead.wait()
   printed = capsys.readouterr().out
   assert "compiling ahead failed (exit code 1)" in printed and "no_such_method" in printed
+  assert (tmp_path / "bad" / train_processes.PRECOMPILE_LOG).is_file()
   ahead.stop()
+
+
+def test_the_evaluation_is_compiled_ahead_only_while_runs_are_left_to_train(runs, tmp_path,
+                                                                            monkeypatch):
+  jobs = []
+  monkeypatch.setattr(train_processes, "Background",
+                      lambda js, processes, verb: jobs.extend(js) or "ok")
+  kwargs = dict(task="bowl", scene="default", episodes=3)
+  monkeypatch.delenv("JAX_COMPILATION_CACHE_DIR", raising=False)
+  assert sweep.compile_eval_ahead(runs, tmp_path / "eval_default", kwargs) is None
+  monkeypatch.setenv("JAX_COMPILATION_CACHE_DIR", str(tmp_path / "cache"))
+  unfinished = {tmp_path / "new_run": config("act", steps=2)}
+  assert sweep.compile_eval_ahead(unfinished, tmp_path / "eval_default", kwargs) == "ok"
+  label, log, target, (dicts, kw) = jobs[0]
+  assert target is sweep.compile_eval_job and kw == kwargs and len(dicts) == 1
+  assert log == tmp_path / "compile_eval.log"
+  (tmp_path / "done").mkdir()
+  (tmp_path / "done" / "summary.json").write_text(json.dumps(
+      {"task": "bowl", "policies": [{"name": "new_run"}]}))
+  assert sweep.compile_eval_ahead(unfinished, tmp_path / "done", kwargs) is None  # evaluated

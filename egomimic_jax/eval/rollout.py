@@ -315,6 +315,13 @@ class Program:
 
     return jax.lax.scan(period, carry, None, length=self.timing.segment_infers)
 
+  def compile(self, params, carry: Carry) -> None:
+    """Compiles the programs `segment` and `metrics` run on these arguments, without running them
+    (into the persistent compilation cache when it is on)."""
+    for f in ([self.fused] if self.fused is not None else [self.infer, self.advance]):
+      f.lower(params, carry).compile()
+    self.metrics.lower(carry).compile()
+
   def segment(self, params, carry: Carry, log: Callable[[str, float], None] | None = None):
     """Advances `segment_s` of simulated time (carry donated) -> (carry, record), the record's
     leaves with a leading (segment_infers,) axis, {} without video or replay. log(name, seconds),
@@ -401,8 +408,14 @@ def _collect_video(recs: list, p: int, v: int, episode: int) -> dict:
 
 def evaluate(env_cfg: env_lib.EnvConfig, pols: list, conds: cond_lib.Conditions,
              rcfg: RolloutConfig = RolloutConfig(), mesh=None, batch_envs: int | None = None,
-             progress: Callable[[float], None] | None = None) -> tuple[list, dict]:
+             progress: Callable[[float], None] | None = None,
+             compile_only: bool = False) -> tuple[list, dict]:
   """Every policy on every condition -> ([PolicyResults] in `pols` order, timing dict).
+
+  compile_only: compile each group's programs for the first dispatch and return ([], timing)
+  without running an episode: with the persistent compilation cache on, a later evaluation of
+  policies of the same specs, counts and conditions loads them from it (experiments.sweep does
+  this while its runs train).
 
   batch_envs: environments per policy per dispatch (default: all conditions at once; padded to a
   multiple of the device count). progress(k) is called with episodes finished (fractional).
@@ -437,6 +450,9 @@ def evaluate(env_cfg: env_lib.EnvConfig, pols: list, conds: cond_lib.Conditions,
       c = conds.take(ep)
       states = reset(c.keys, jnp.asarray(c.layouts))
       carry = prog.init(params, states, ep.astype(np.int32), c.keys)
+      if compile_only:
+        prog.compile(params, carry)
+        break
       recs, acts = [], []
       for _ in range(prog.timing.segments):
         carry, rec = prog.segment(params, carry)
@@ -460,6 +476,8 @@ def evaluate(env_cfg: env_lib.EnvConfig, pols: list, conds: cond_lib.Conditions,
     seconds = time.perf_counter() - t_group
     info["groups"].append(dict(kind=spec.kind, policies=[pols[i].name for i in idx],
                                envs_per_dispatch=B, devices=prog.devices, wall_s=seconds))
+    if compile_only:
+      continue
     for j, i in enumerate(idx):
       cat = {k: np.concatenate([a[j] for a in v]) for k, v in acc.items()}
       top = {k: cat.pop(k) for k in ("points", "blowup", "qpos")}
@@ -468,5 +486,7 @@ def evaluate(env_cfg: env_lib.EnvConfig, pols: list, conds: cond_lib.Conditions,
                              actions=np.concatenate([a[j] for a in actions]) if actions else None,
                              task=task, metrics=cat, **top)
   info["wall_s"] = time.perf_counter() - t_all
+  if compile_only:
+    return [], info
   info["robot_s"] = len(pols) * N * env_cfg.episode_s
   return out, info
