@@ -124,21 +124,13 @@ def compile_programs(configs, *, task: str = "bowl", episodes: int | None = None
                      episode_s: float | None = None, options: dict | None = None,
                      rollout_config=None, batch_envs: int = 0, **unused) -> dict:
   """Compiles the rollout programs `run` would compile for the checkpoints of these cotrain
-  configs, from untrained policies of their specs (rollout.evaluate(compile_only=True)), into the
-  persistent compilation cache -> the timing dict. MimicPlay's program is left to `run` (its
-  untrained form needs a planner). Arguments as run's; `unused` takes the ones that change no
-  program (command)."""
-  import jax  # noqa: PLC0415
-
+  configs, from untrained policies of their specs (policies.untrained;
+  rollout.evaluate(compile_only=True)), into the persistent compilation cache -> the timing dict.
+  Arguments as run's; `unused` takes the ones that change no program (command)."""
   from egomimic_jax.eval import policies, rollout  # noqa: PLC0415
-  from egomimic_jax.train import methods  # noqa: PLC0415
 
   del unused
-  pols = [policies.from_config(c, jax.random.key(i), f"ahead_{i}")
-          for i, c in enumerate(configs)
-          if methods.get(methods.resolve(c).method).model != "mimicplay"]
-  if not pols:
-    return {}
+  pols = [policies.untrained(c, f"ahead_{i}") for i, c in enumerate(configs)]
   env_cfg, conds = setup(task, episodes, scene, layout, seed, episode_s, dict(options or {}))
   _, info = rollout.evaluate(env_cfg, pols, conds, rollout_config or rollout.RolloutConfig(),
                              batch_envs=batch_envs or None, compile_only=True)

@@ -21,8 +21,7 @@ With simulated data still to collect (data.source="sim") and JAX's persistent co
 on (JAX_COMPILATION_CACHE_DIR), the runs' train steps are compiled in child processes while the
 data are collected, so that each run later loads its step from the cache (--nocompile_ahead:
 not; egomimic_jax/train/precompile.py). Likewise, while the runs train, a child compiles the
-evaluation's programs from untrained policies of the runs' specs (evaluate.compile_programs;
-MimicPlay's is compiled when it is evaluated).
+evaluation's programs from untrained policies of the runs' specs (evaluate.compile_programs).
 
 --data=LABEL:ROBOT_DATASET[:HAND_DATASET] (repeatable) names the data amounts: built dataset
 folders (data_pipelines.build; experiments/scaling.py makes them by collection hours). Without it

@@ -50,6 +50,15 @@ def evaluated(checkpoints, tmp_path_factory):
   return out, r
 
 
+def test_an_untrained_policy_of_the_config_has_the_checkpoints_spec_and_shapes(checkpoints):
+  """policies.untrained (what the evaluation is compiled ahead with) against the checkpoint."""
+  loaded = policies.from_checkpoint(checkpoints[0])
+  ahead = policies.untrained(config("act", steps=2))
+  assert ahead.spec == loaded.spec
+  shapes = lambda p: jax.tree.map(lambda x: (np.shape(x), np.asarray(x).dtype), p.params)
+  assert shapes(ahead) == shapes(loaded)
+
+
 def test_checkpoints_load_with_their_own_specs(checkpoints):
   p = policies.from_checkpoint(checkpoints[0])
   assert p.spec.kind == "act" and p.spec.head_hw == (48, 64) and p.spec.wrist_hw == (32, 40)

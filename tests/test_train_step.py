@@ -183,3 +183,11 @@ def test_mimicplay_trains_planner_then_lowlevel_end_to_end(tmp_path):
                jax.device_get(lowlevel.constants["planner"]["params"]))
   module, variables, meta = checkpoint.load_policy(tmp_path / "checkpoints" / "lowlevel")
   assert meta["stage"] == "lowlevel" and module.config.plan_token and "planner" in variables
+  # What the evaluation compiles ahead of training is this checkpoint's program: same spec,
+  # same parameter shapes and dtypes (eval/policies.untrained).
+  from egomimic_jax.eval import policies
+
+  loaded, ahead = policies.from_checkpoint(tmp_path), policies.untrained(c)
+  assert ahead.spec == loaded.spec and ahead.spec.kind == "mimicplay"
+  shapes = lambda p: jax.tree.map(lambda x: (np.shape(x), np.asarray(x).dtype), p.params)
+  assert shapes(ahead) == shapes(loaded)

@@ -227,9 +227,42 @@ def stage_dir(path) -> pathlib.Path:
                           "numbered checkpoint steps")
 
 
+def _deployed(config, stage: str, module, variables, norm: dict, where: str):
+  """(spec, params) of a trained stage's module and variables as the evaluation runs them."""
+  from egomimic_jax.train import methods  # noqa: PLC0415
+
+  d = config.data
+  kind = "mimicplay" if stage == "lowlevel" else "act"
+  act_cfg = module.config
+  if kind == "act":
+    act_cfg, variables = inference_form(act_cfg, variables, tuple(d.head_hw),
+                                        tuple(d.wrist_hw) if act_cfg.wrist_cameras else None,
+                                        where=where)
+  spec = PolicySpec(kind=kind, act=act_cfg,
+                    planner=methods.planner_config(config) if kind == "mimicplay" else None,
+                    head_hw=tuple(d.head_hw),
+                    wrist_hw=tuple(d.wrist_hw) if act_cfg.wrist_cameras else None,
+                    visual_mode=batch_overlay.visual_mode(d.mask, d.line), chunk=act_cfg.chunk)
+  return spec, {"variables": jax.tree.map(np.asarray, variables), "norm": norm}
+
+
+def untrained(config, name: str = "untrained") -> Policy:
+  """A cotrain config's policy as its final checkpoint would load, with zero weights and identity
+  normalization: the same spec and parameter shapes, for compiling its evaluation ahead of
+  training (experiments.evaluate.compile_programs). Any method, MimicPlay included."""
+  from egomimic_jax.train import checkpoint, methods  # noqa: PLC0415
+
+  config = methods.resolve(config)
+  stage = methods.stages(config)[-1].name
+  module, abstract = checkpoint.policy_abstract(config, stage)
+  variables = jax.tree.map(lambda a: np.zeros(a.shape, a.dtype), abstract.variables())
+  spec, params = _deployed(config, stage, module, variables, dict(IDENTITY_NORM), name)
+  return Policy(name, spec, params, dict(method=config.method, task=config.get("task", "")))
+
+
 def from_checkpoint(path, name: str | None = None, step: int | None = None) -> Policy:
   """The policy of a training run, with its own normalization statistics and visual mode."""
-  from egomimic_jax.train import checkpoint, methods  # noqa: PLC0415 (orbax only when loading)
+  from egomimic_jax.train import checkpoint  # noqa: PLC0415 (orbax only when loading)
   import ml_collections  # noqa: PLC0415
 
   sdir = stage_dir(path)
@@ -238,21 +271,10 @@ def from_checkpoint(path, name: str | None = None, step: int | None = None) -> P
     raise ValueError(f"{sdir}: a MimicPlay planner alone is not a policy; give the run folder")
   config = ml_collections.ConfigDict(meta["config"])
   d = config.data
-  kind = "mimicplay" if meta["stage"] == "lowlevel" else "act"
-  act_cfg = module.config
-  if kind == "act":
-    act_cfg, variables = inference_form(act_cfg, variables, tuple(d.head_hw),
-                                        tuple(d.wrist_hw) if act_cfg.wrist_cameras else None,
-                                        where=str(sdir))
-  spec = PolicySpec(kind=kind, act=act_cfg,
-                    planner=methods.planner_config(config) if kind == "mimicplay" else None,
-                    head_hw=tuple(d.head_hw),
-                    wrist_hw=tuple(d.wrist_hw) if act_cfg.wrist_cameras else None,
-                    visual_mode=batch_overlay.visual_mode(d.mask, d.line), chunk=act_cfg.chunk)
   if "robot" not in meta["norm_stats"]:
     raise ValueError(f"{sdir}: meta['norm_stats'] has no 'robot' statistics")
   norm = norm_arrays(meta["norm_stats"]["robot"], bool(d.action_norm), where=str(sdir))
-  params = {"variables": jax.tree.map(np.asarray, variables), "norm": norm}
+  spec, params = _deployed(config, meta["stage"], module, variables, norm, str(sdir))
   info = dict(method=config.method, task=config.get("task", ""), checkpoint=str(sdir),
               step=int(meta["step"]), seed=int(config.seed), data_source=d.source,
               visual_mode=spec.visual_mode, robot_dataset=d.get("robot_dataset", ""),

@@ -132,14 +132,25 @@ def load_policy(directory, step: int | None = None):
   """
   import ml_collections
 
+  ckpt = Checkpointer(directory, async_save=False)
+  meta = ckpt.meta(step)
+  module, abstract = policy_abstract(ml_collections.ConfigDict(meta["config"]), meta["stage"])
+  device = jax.sharding.SingleDeviceSharding(jax.local_devices()[0])
+  abstract = jax.tree.map(lambda a: jax.ShapeDtypeStruct(a.shape, a.dtype, sharding=device),
+                          abstract)
+  state, meta = ckpt.restore(abstract, step)
+  ckpt.close()
+  return module, state.variables(), meta
+
+
+def policy_abstract(config, stage_name: str):
+  """(the module a stage of `config` trains, its abstract TrainState): what a checkpoint of that
+  stage holds, as ShapeDtypeStructs."""
   from egomimic_jax.data import schema
   from egomimic_jax.models import mimicplay as mimicplay_lib
   from egomimic_jax.train import methods
 
-  ckpt = Checkpointer(directory, async_save=False)
-  meta = ckpt.meta(step)
-  config = ml_collections.ConfigDict(meta["config"])
-  stage = next(s for s in methods.stages(config) if s.name == meta["stage"])
+  stage = next(s for s in methods.stages(config) if s.name == stage_name)
   prog = methods.program(config, stage)
   d = config.data
   specs = {e: schema.batch_spec(e, 1, tuple(d.head_hw), tuple(d.wrist_hw), d.chunk)
@@ -150,10 +161,5 @@ def load_policy(directory, step: int | None = None):
     robot = jax.tree.map(lambda s: jax.numpy.zeros(s.shape, s.dtype), specs[schema.ROBOT])
     args += (jax.eval_shape(mimicplay_lib.Planner(prog.planner).init, key, robot),)
   abstract = jax.eval_shape(methods.make_init_fn(prog, specs), *args)
-  device = jax.sharding.SingleDeviceSharding(jax.local_devices()[0])
-  abstract = jax.tree.map(lambda a: jax.ShapeDtypeStruct(a.shape, a.dtype, sharding=device),
-                          abstract)
-  state, meta = ckpt.restore(abstract, step)
-  ckpt.close()
   module, _ = methods.modules(prog)
-  return module, state.variables(), meta
+  return module, abstract
