@@ -170,7 +170,8 @@ quick_results() {  # quick_results SWEEP_DIR DATA_DIR TARBALL: the sweep's repor
   # and videos and the datasets' small JSON files, without checkpoints or recordings
   (cd / && { find "${1#/}" -name checkpoints -prune -o -type f \( -name "*.md" -o -name "*.json" \
       -o -name "*.csv" -o -name "*.png" -o -name "*.jsonl" -o -name "*.log" -o -name "*.mp4" \) \
-      -size -4096k -print; find "${2#/}" -maxdepth 6 -type f -name "*.json" -size -1024k; } 2>/dev/null |
+      -size -4096k -print; find "${2#/}" -maxdepth 6 -type f \( -name "*.json" -o -name "*.log" \) \
+      -size -1024k; } 2>/dev/null |
       tar czf "$3" -T -) && ls -la "$3"
 }
 cmdbuf=--xla_gpu_enable_command_buffer=+WHILE,+CONDITIONAL  # the loops as CUDA graphs too
