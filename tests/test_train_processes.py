@@ -69,6 +69,7 @@ def test_compiling_ahead_is_planned_only_where_data_are_to_be_collected(tmp_path
   base.data.source = "sim"
   base.data.sim.root = str(tmp_path / "sim")
   plan = {tmp_path / "act_config_s0": ("act", 0, None),
+          tmp_path / "act_config_s1": ("act", 1, None),  # the same program: compiled once
           tmp_path / "act_given_s0": ("act", 0, ("robot_ds", ""))}
   monkeypatch.delenv("JAX_COMPILATION_CACHE_DIR", raising=False)
   assert sweep.compile_ahead(base, plan, 4) is None and planned == []
