@@ -19,6 +19,7 @@ stand, and the failures are raised together at the end with the tail of each one
 
 from __future__ import annotations
 
+import contextlib
 import ctypes
 import multiprocessing
 import os
@@ -45,15 +46,35 @@ def die_with_parent() -> None:
     pass  # elsewhere the parent's own SIGTERM handler still stops its children
 
 
-def _train_child(config_dict: dict, workdir: str) -> None:
-  """The child's body: console to <workdir>/train.log, then loop.train (jax imported here)."""
+def _console_to(log) -> None:
+  """A child's start: SIGTERM when its parent dies, stdout and stderr appended to `log`."""
   die_with_parent()
-  log = pathlib.Path(workdir) / LOG_NAME
+  log = pathlib.Path(log)
   log.parent.mkdir(parents=True, exist_ok=True)
   fd = os.open(log, os.O_WRONLY | os.O_CREAT | os.O_APPEND, 0o644)
   os.dup2(fd, 1)  # file descriptors, so XLA's own C++ logging lands in the log too
   os.dup2(fd, 2)
   os.close(fd)
+
+
+@contextlib.contextmanager
+def _environment(variables: dict):
+  """os.environ with `variables` set inside the block (spawned children copy it at start)."""
+  saved = {k: os.environ.get(k) for k in variables}
+  os.environ.update(variables)
+  try:
+    yield
+  finally:
+    for k, v in saved.items():
+      if v is None:
+        os.environ.pop(k, None)
+      else:
+        os.environ[k] = v
+
+
+def _train_child(config_dict: dict, workdir: str) -> None:
+  """The child's body: console to <workdir>/train.log, then loop.train (jax imported here)."""
+  _console_to(pathlib.Path(workdir) / LOG_NAME)
   import ml_collections  # noqa: PLC0415
 
   from egomimic_jax.train import loop  # noqa: PLC0415
@@ -95,9 +116,8 @@ def train_in_processes(runs: dict, processes: int, poll_s: float = 1.0) -> dict:
     raise ValueError("runs in processes on several hosts: each host would start its own children "
                      "outside the distributed job; train them one at a time there")
   ctx = multiprocessing.get_context("spawn")  # a fresh interpreter: no inherited jax backend
-  extra = child_environment(processes)
-  saved = {k: os.environ.get(k) for k in extra}
-  os.environ.update(extra)  # spawned children copy the environment at start
+  environment = _environment(child_environment(processes))
+  environment.__enter__()  # spawned children copy the environment at start
   pending = list(runs.items())
   running: dict = {}  # sentinel -> (workdir, process, start time)
   walls, failed = {}, []
@@ -134,11 +154,7 @@ def train_in_processes(runs: dict, processes: int, poll_s: float = 1.0) -> dict:
     bar.close()
     if on_term is not None:
       signal.signal(signal.SIGTERM, on_term)
-    for k, v in saved.items():
-      if v is None:
-        os.environ.pop(k, None)
-      else:
-        os.environ[k] = v
+    environment.__exit__(None, None, None)
   if failed:
     raise RuntimeError("training failed in " + "; ".join(
         f"{w} (exit code {code}); the end of {w / LOG_NAME}:\n{tail(w / LOG_NAME)}"
@@ -151,12 +167,7 @@ PRECOMPILE_LOG = "precompile.log"
 
 def _job_child(log: str, target, args: tuple) -> None:
   """A background job's body: console to `log`, then target(*args)."""
-  die_with_parent()
-  pathlib.Path(log).parent.mkdir(parents=True, exist_ok=True)
-  fd = os.open(log, os.O_WRONLY | os.O_CREAT | os.O_APPEND, 0o644)
-  os.dup2(fd, 1)  # file descriptors, so XLA's own C++ logging lands in the log too
-  os.dup2(fd, 2)
-  os.close(fd)
+  _console_to(log)
   target(*args)
 
 
@@ -191,15 +202,8 @@ class Background:
       label, log, target, args = self.pending.pop(0)
       p = self.ctx.Process(target=_job_child, args=(str(log), target, args),
                            name=f"{self.verb} {label}")
-      saved = os.environ.get("XLA_PYTHON_CLIENT_PREALLOCATE")
-      os.environ["XLA_PYTHON_CLIENT_PREALLOCATE"] = "false"
-      try:
+      with _environment({"XLA_PYTHON_CLIENT_PREALLOCATE": "false"}):
         p.start()  # a spawned child copies the environment now
-      finally:
-        if saved is None:
-          os.environ.pop("XLA_PYTHON_CLIENT_PREALLOCATE")
-        else:
-          os.environ["XLA_PYTHON_CLIENT_PREALLOCATE"] = saved
       self.running.append((label, log, p))
       print(f"{label}: {self.verb} ahead in process {p.pid}; its console: {log}", flush=True)
 
