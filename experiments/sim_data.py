@@ -27,8 +27,6 @@ from __future__ import annotations
 
 import os
 import pathlib
-import subprocess
-import sys
 
 import ml_collections
 
@@ -42,44 +40,25 @@ def folders(config) -> dict[str, pathlib.Path]:
   return {"robot": root / "robot", "aria": root / "aria", "tfds": root / "tfds"}
 
 
-class _BackgroundBuild:
-  """`python -m data_pipelines.build --robot=...` in a child process, console to `log`."""
+def build_robot(robot_dir: str, tfds_dir: str, task: str) -> None:
+  """data_pipelines.build of a robot collection (the background build's target)."""
+  from data_pipelines import build as build_lib  # noqa: PLC0415
 
-  def __init__(self, robot_dir: pathlib.Path, tfds_dir: pathlib.Path, task: str,
-               log: pathlib.Path):
-    self.log = log
-    log.parent.mkdir(parents=True, exist_ok=True)
-    # The child arms its own parent-death signal (a preexec_fn would run in a fork of this
-    # process, whose JAX threads make that unsafe), then stops if its parent is already gone.
-    child = ("import os, sys\n"
-             "from experiments.train_processes import die_with_parent\n"
-             "die_with_parent()\n"
-             f"if os.getppid() != {os.getpid()}: sys.exit(143)\n"
-             "from data_pipelines.build import main\n"
-             "sys.exit(main(sys.argv[1:]))\n")
-    cmd = [sys.executable, "-c", child, f"--config={task}", f"--robot={robot_dir}",
-           f"--out={tfds_dir}"]
-    # The build's masks need little of the card that this process's collection holds.
-    env = dict(os.environ, XLA_PYTHON_CLIENT_PREALLOCATE="false")
-    root = pathlib.Path(__file__).resolve().parents[1]
-    env["PYTHONPATH"] = os.pathsep.join(filter(None, [str(root), env.get("PYTHONPATH")]))
-    with open(log, "ab") as f:
-      self.proc = subprocess.Popen(cmd, stdout=f, stderr=subprocess.STDOUT, env=env)
-    print(f"data.source=sim: building the robot dataset in process {self.proc.pid} while the "
-          f"human recordings are collected; its console: {log}", flush=True)
+  report = build_lib.build(pathlib.Path(robot_dir), pathlib.Path(tfds_dir), task,
+                           embodiment="robot")
+  print(f"built {report['episodes_read']} episodes, {report['steps']} steps", flush=True)
+  for s in report["skipped"]:
+    print(f"skipped {s['file']}: {s['error']}", flush=True)
 
-  def wait(self) -> None:
-    from experiments import train_processes  # noqa: PLC0415
 
-    code = self.proc.wait()
-    if code != 0:
-      raise RuntimeError(f"the robot dataset's build (process {self.proc.pid}) exited with "
-                         f"{code}; the end of {self.log}:\n{train_processes.tail(self.log)}")
+def _build_in_background(robot_dir: pathlib.Path, tfds_dir: pathlib.Path, task: str,
+                         log: pathlib.Path):
+  """build_robot in a spawned child, console to `log`; wait() raises a failure with its log."""
+  from experiments import train_processes  # noqa: PLC0415
 
-  def stop(self) -> None:
-    if self.proc.poll() is None:
-      self.proc.terminate()
-      self.proc.wait()
+  return train_processes.Background(
+      [("the robot dataset", log, build_robot, (str(robot_dir), str(tfds_dir), task))],
+      verb="building while the human recordings are collected", required=True)
 
 
 def needs_collection(config) -> bool:
@@ -128,8 +107,8 @@ def resolve(config, collect_robot=None, collect_hand=None, build=None, backgroun
             f"{where['robot']}, then building {robot_ds}", flush=True)
       (collect_robot or collect.collect_robot)(config, where["robot"], int(s.robot_episodes))
       if need_hand and background:
-        pending = _BackgroundBuild(where["robot"], where["tfds"], config.task,
-                                   where["robot"].parent / BUILD_LOG)
+        pending = _build_in_background(where["robot"], where["tfds"], config.task,
+                                       where["robot"].parent / BUILD_LOG)
       else:
         build(where["robot"], where["tfds"], config.task, embodiment="robot")
     if need_hand:

@@ -184,41 +184,53 @@ def compile_train_steps(config_dict: dict) -> None:
 class Background:
   """Jobs run in spawned children while this process does something else, `processes` at a
   time: [(label, log path, target, args)], target a module-level function. Used to compile
-  programs into the persistent compilation cache ahead of their use (experiments.sweep).
+  programs into the persistent compilation cache ahead of their use (experiments.sweep) and to
+  build the robot dataset while the human recordings are collected (experiments.sim_data).
 
-  wait() returns once all are done and reports each; a failed one is only reported (what it
-  compiled is then compiled where it is used). stop() ends them. The children allocate GPU
-  memory on demand: compiling needs little of the card.
+  wait() returns once all are done and reports each. A failed job is only reported (what it
+  compiled is then compiled where it is used), unless `required`: then wait() raises the failures
+  together, each with the end of its log. stop() ends them. The children allocate GPU memory on
+  demand: what they do needs little of the card.
   """
 
-  def __init__(self, jobs: list, processes: int = 1, verb: str = "compiling"):
-    self.pending, self.verb = list(jobs), verb
-    self.processes, self.running = max(1, processes), []
+  def __init__(self, jobs: list, processes: int = 1, verb: str = "compiling ahead",
+               required: bool = False):
+    self.pending, self.verb, self.required = list(jobs), verb, required
+    self.processes, self.running, self.started = max(1, processes), [], []
     self.ctx = multiprocessing.get_context("spawn")
     self._fill()
 
   def _fill(self) -> None:
     while self.pending and len(self.running) < self.processes:
       label, log, target, args = self.pending.pop(0)
+      pathlib.Path(log).parent.mkdir(parents=True, exist_ok=True)
+      pathlib.Path(log).touch()  # the console printed below exists from now on
       p = self.ctx.Process(target=_job_child, args=(str(log), target, args),
                            name=f"{self.verb} {label}")
       with _environment({"XLA_PYTHON_CLIENT_PREALLOCATE": "false"}):
         p.start()  # a spawned child copies the environment now
       self.running.append((label, log, p))
-      print(f"{label}: {self.verb} ahead in process {p.pid}; its console: {log}", flush=True)
+      self.started.append(p)
+      print(f"{label}: {self.verb} in process {p.pid}; its console: {log}", flush=True)
 
   def wait(self) -> None:
-    t0 = time.perf_counter()
+    t0, failed = time.perf_counter(), []
     while self.running:
       label, log, p = self.running.pop(0)
       p.join()
       if p.exitcode == 0:
-        print(f"{label}: done {self.verb} ahead ({time.perf_counter() - t0:.0f} s waited)",
-              flush=True)
+        print(f"{label}: done {self.verb} ({time.perf_counter() - t0:.0f} s waited)", flush=True)
       else:
-        print(f"{label}: {self.verb} ahead failed (exit code {p.exitcode}); it is done where "
-              f"it is used. The end of {log}:\n{tail(pathlib.Path(log))}", flush=True)
+        report = (f"{label}: {self.verb} in process {p.pid} failed (exit code {p.exitcode})"
+                  f"; the end of {log}:\n{tail(pathlib.Path(log))}")
+        if self.required:
+          failed.append(report)
+        else:
+          print(report.replace("; the end", "; it is done where it is used. The end", 1),
+                flush=True)
       self._fill()
+    if failed:
+      raise RuntimeError("\n".join(failed))
 
   def stop(self) -> None:
     self.pending = []

@@ -11,7 +11,7 @@ import pytest
 
 import robot_collection as rc
 from data_pipelines import build as build_lib
-from experiments import sim_data
+from experiments import sim_data, train_processes
 from experiments.configs import bowl
 
 
@@ -113,11 +113,11 @@ def test_a_failed_child_build_is_raised_with_its_log_and_a_failure_here_stops_it
                                                                                   monkeypatch):
   c = _config(tmp_path, "egomimic")
   rec = _Recorder()  # its robot collector writes nothing: the child's build fails
-  with pytest.raises(RuntimeError, match=r"robot dataset's build .* exited with (.|\n)*"
-                                         r"robot_build.log(.|\n)*Manual directory"):
+  with pytest.raises(RuntimeError, match=r"the robot dataset: building .* failed \(exit code "
+                                         r"1\)(.|\n)*robot_build.log(.|\n)*Manual directory"):
     sim_data.resolve(c, **rec.kwargs(background=True))
   builds = []
-  real = sim_data._BackgroundBuild
+  real = train_processes.Background
 
   class Recorded(real):
     def __init__(self, *a, **k):
@@ -127,11 +127,12 @@ def test_a_failed_child_build_is_raised_with_its_log_and_a_failure_here_stops_it
   def collect_hand(config, out, episodes):
     raise KeyboardInterrupt  # stopped while recording
 
-  monkeypatch.setattr(sim_data, "_BackgroundBuild", Recorded)
+  monkeypatch.setattr(train_processes, "Background", Recorded)
   with pytest.raises(KeyboardInterrupt):
     sim_data.resolve(_config(tmp_path / "again", "egomimic"),
                      **dict(rec.kwargs(background=True), collect_hand=collect_hand))
-  assert len(builds) == 1 and builds[0].proc.poll() is not None  # not left running
+  assert len(builds) == 1 and len(builds[0].started) == 1
+  assert not builds[0].started[0].is_alive()  # not left running
 
 
 @pytest.mark.slow

@@ -2,6 +2,7 @@
 child is reported by name without stopping the others."""
 
 import json
+import re
 
 import pytest
 
@@ -84,7 +85,8 @@ def test_a_failed_compile_ahead_is_reported_and_not_raised(tmp_path, capsys):
   ahead = train_processes.precompiling({tmp_path / "bad": c}, processes=1)
   ahead.wait()
   printed = capsys.readouterr().out
-  assert "compiling ahead failed (exit code 1)" in printed and "no_such_method" in printed
+  assert re.search(r"compiling ahead in process \d+ failed \(exit code 1\); it is done where",
+                   printed) and "no_such_method" in printed
   assert (tmp_path / "bad" / train_processes.PRECOMPILE_LOG).is_file()
   ahead.stop()
 
