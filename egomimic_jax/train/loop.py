@@ -195,31 +195,51 @@ def _meta(config, stage: methods.Stage, sources: dict, step: int) -> dict:
                                 if stage.uses_hand or e == ROBOT}}
 
 
+def stage_key(config, stage_index: int) -> jax.Array:
+  """The key a stage's train steps draw from (the same on every process)."""
+  return jax.random.fold_in(jax.random.key(config.seed), stage_index)
+
+
+def stage_program(config, stage: methods.Stage, stage_index: int, specs: dict, mesh,
+                  planner_variables=None) -> tuple:
+  """(program, init_fn, init_fn's args, jitted train step) of one stage as run_stage trains it.
+
+  specs: {ROBOT: spec[, HAND: spec]}, the batches the sources give; planner_variables: the
+  trained planner's, for a stage that starts from them (MimicPlay's low level).
+  """
+  prog = methods.program(config, stage)
+  init_fn = methods.make_init_fn(prog, specs)
+  init_key = jax.random.fold_in(jax.random.key(config.seed), 1000 + stage_index)
+  args = (init_key,) if planner_variables is None else (init_key, planner_variables)
+  return prog, init_fn, args, methods.compiled_step(prog, sharding.replicated(mesh))
+
+
+def abstract_state(init_fn, args: tuple, mesh):
+  """The train state init_fn(*args) makes, as shapes replicated on the mesh (no computation)."""
+  abstract = jax.eval_shape(init_fn, *args)
+  return sharding.with_shardings(abstract, jax.tree.map(lambda _: sharding.replicated(mesh),
+                                                        abstract))
+
+
 def run_stage(config, stage: methods.Stage, stage_index: int, workdir: pathlib.Path, mesh,
               sources: dict, writer: _Writer, planner_variables=None) -> dict:
   """Trains one stage to stage.steps (resuming if it has checkpoints) -> its summary dict."""
-  prog = methods.program(config, stage)
-  specs = {e: s.spec() for e, s in sources.items()}
-  init_fn = methods.make_init_fn(prog, specs)
-  init_key = jax.random.fold_in(jax.random.key(config.seed), 1000 + stage_index)
+  _, init_fn, args, step_fn = stage_program(
+      config, stage, stage_index, {e: s.spec() for e, s in sources.items()}, mesh,
+      planner_variables)
   # Made inside a jit with a replicated output, not device_put: on many hosts the mesh holds
   # devices this process cannot address, and every process computes the same key.
-  rng = jax.jit(lambda: jax.random.fold_in(jax.random.key(config.seed), stage_index),
-                out_shardings=sharding.replicated(mesh))()
+  rng = jax.jit(lambda: stage_key(config, stage_index), out_shardings=sharding.replicated(mesh))()
   ckpt = ckpt_lib.Checkpointer(workdir / "checkpoints" / stage.name, config.train.keep_checkpoints,
                                config.train.async_checkpoints)
-  args = (init_key,) if planner_variables is None else (init_key, planner_variables)
   start = ckpt.latest_step()
   if start is None:
     state, abstract = sharding.init_replicated(init_fn, mesh, *args)
     start = 0
   else:
-    abstract = jax.eval_shape(init_fn, *args)
-    abstract = sharding.with_shardings(abstract, jax.tree.map(lambda _: sharding.replicated(mesh),
-                                                              abstract))
+    abstract = abstract_state(init_fn, args, mesh)
     state, _ = ckpt.restore(abstract, start)
     log.info("%s: resumed from %s at step %d", stage.name, ckpt.directory, start)
-  step_fn = methods.compiled_step(prog, sharding.replicated(mesh))
   robot, hand = sources[ROBOT], (sources[HAND] if stage.uses_hand else None)
   log_every, ckpt_every = config.train.log_every, config.train.checkpoint_every
   n_params = sum(int(np.prod(x.shape)) for x in jax.tree.leaves(abstract.params))

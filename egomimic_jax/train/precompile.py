@@ -8,9 +8,9 @@ for each of four runs compiling at once on an H200). When the persistent cache i
 the training process later, which then loads it in seconds: experiments.sweep compiles its runs'
 steps this way while the simulated data are still being collected.
 
-What is compiled is what loop.run_stage calls: methods.compiled_step of each stage, lowered on the
-abstract state (replicated on the mesh), the batches of schema.batch_spec at the config's sizes
-(split over the mesh's data axis) and the run's key, with nothing read from a dataset. The batches
+What is compiled is what loop.run_stage calls (loop.stage_program): each stage's step, lowered
+on the abstract state (replicated on the mesh), the batches of schema.batch_spec at the config's
+sizes (split over the mesh's data axis) and the run's key, with nothing read from a dataset. The batches
 are those the loader makes with data.overlay_on="host" (the default); a run that draws its overlay
 on the device feeds other inputs and compiles its own step.
 """
@@ -23,7 +23,7 @@ import jax
 
 from egomimic_jax.data import schema
 from egomimic_jax.data.schema import HAND, ROBOT
-from egomimic_jax.train import methods, sharding
+from egomimic_jax.train import loop, methods, sharding
 
 
 def _batch_specs(config, mesh) -> dict:
@@ -48,17 +48,13 @@ def train_steps(config, mesh=None) -> dict:
   out, planner_variables = {}, None
   for i, stage in enumerate(methods.stages(config)):
     t = time.perf_counter()
-    prog = methods.program(config, stage)
-    init_fn = methods.make_init_fn(prog, specs)
-    key = jax.random.key(0)
-    args = (key,) if planner_variables is None else (key, planner_variables)
-    abstract = jax.eval_shape(init_fn, *args)
-    state = sharding.with_shardings(abstract, jax.tree.map(lambda _: rep, abstract))
-    rng = jax.eval_shape(lambda: jax.random.fold_in(jax.random.key(config.seed), i))
+    _, init_fn, args, step_fn = loop.stage_program(config, stage, i, specs, mesh,
+                                                   planner_variables)
+    state = loop.abstract_state(init_fn, args, mesh)
+    rng = jax.eval_shape(lambda i=i: loop.stage_key(config, i))
     rng = jax.ShapeDtypeStruct(rng.shape, rng.dtype, sharding=rep)
-    step_fn = methods.compiled_step(prog, rep)
     step_fn.lower(state, specs[ROBOT], specs[HAND] if stage.uses_hand else None, rng).compile()
     out[stage.name] = time.perf_counter() - t
     if stage.name == "planner":
-      planner_variables = abstract.variables()
+      planner_variables = state.variables()
   return out
