@@ -103,12 +103,9 @@ def parse_columns(entries) -> dict:
 
 def run_config(base, method: str, seed: int, data):
   """A copy of the config for one run: method, seed and (data=(robot, hand)) its datasets."""
-  import ml_collections  # noqa: PLC0415
-
   from egomimic_jax.train import methods  # noqa: PLC0415
 
-  c = ml_collections.ConfigDict(base.to_dict())
-  c.method, c.seed = method, int(seed)
+  c = _with_method(base, method, seed)
   if data is not None:
     robot, hand = data
     c.data.source = "tfds"
@@ -120,6 +117,30 @@ def run_config(base, method: str, seed: int, data):
   else:
     from experiments import sim_data  # noqa: PLC0415
     c = sim_data.resolve(c)  # data.source=sim: the simulated datasets, built once, shared
+  return c
+
+
+def run_configs(base, plan: dict) -> dict:
+  """{workdir: run_config(base, *plan[workdir])} in plan's order. Runs on human data resolve
+  first: when the simulated data are to be collected, the first resolve then collects both
+  datasets, so the robot dataset can build while the human recordings are collected
+  (experiments.sim_data); a robot-only run first would build it alone, before them."""
+  from egomimic_jax.train import methods  # noqa: PLC0415
+
+  def on_hand(workdir) -> bool:
+    method, seed, _ = plan[workdir]
+    return bool(methods.resolve(_with_method(base, method, seed)).data.hand)
+
+  order = sorted(plan, key=lambda w: not on_hand(w))  # stable: plan's order otherwise
+  resolved = {w: run_config(base, *plan[w]) for w in order}
+  return {w: resolved[w] for w in plan}
+
+
+def _with_method(base, method: str, seed: int):
+  import ml_collections  # noqa: PLC0415
+
+  c = ml_collections.ConfigDict(base.to_dict())
+  c.method, c.seed = method, int(seed)
   return c
 
 
@@ -277,7 +298,7 @@ def main(argv):
           for label, d in data.items() for method in F.methods for seed in F.seeds}
   ahead = compile_ahead(F.config, plan, F.parallel) if F.compile_ahead else None
   try:
-    runs = {w: run_config(F.config, *p) for w, p in plan.items()}  # collects simulated data
+    runs = run_configs(F.config, plan)  # collects the simulated data
     if ahead is not None:
       ahead.wait()
   finally:

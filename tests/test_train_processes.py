@@ -79,6 +79,26 @@ def test_compiling_ahead_is_planned_only_where_data_are_to_be_collected(tmp_path
   assert planned == [([tmp_path / "act_config_s0"], 4)]
 
 
+def test_runs_on_human_data_resolve_their_simulated_data_first(tmp_path, monkeypatch):
+  """sweep.run_configs: the first resolve is of a run on human data, so that one resolve collects
+  both datasets (and builds the robot one beside the human collection); the runs keep plan's
+  order."""
+  from experiments import sim_data  # noqa: PLC0415
+
+  resolved = []
+  monkeypatch.setattr(sim_data, "resolve", lambda c: resolved.append(c.method) or c)
+  base = config("act")
+  base.data.source = "sim"
+  plan = {tmp_path / m: (m, 0, None) for m in ("act", "egomimic_no_human", "egomimic", "mimicplay")}
+  plan[tmp_path / "given"] = ("act", 0, ("robot_ds", ""))
+  runs = sweep.run_configs(base, plan)
+  assert list(runs) == list(plan)
+  assert [c.method for c in runs.values()] == ["act", "egomimic_no_human", "egomimic",
+                                               "mimicplay", "act"]
+  assert resolved == ["egomimic", "mimicplay", "act", "egomimic_no_human"]
+  assert runs[tmp_path / "given"].data.robot_dataset == "robot_ds"
+
+
 def test_a_failed_compile_ahead_is_reported_and_not_raised(tmp_path, capsys):
   c = config("act")
   c.method = "no_such_method"  # precompile.train_steps raises in the child
