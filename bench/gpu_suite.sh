@@ -105,6 +105,11 @@
 #                                       loader with threads and with 4 and 8 worker processes,
 #                                       again with the overlay drawn on the device, the build of
 #                                       the 16 (needs .wheels_tfds; about 8 minutes)
+#   bash bench/gpu_suite.sh OUT_DIR 23  the loader alone for the last 5 minutes of a budget: 2
+#                                       sim-default episodes collected at batch 2, the loader on
+#                                       them with the overlay drawn on the device, with 8 threads
+#                                       and with 4, 8 and 12 worker processes (needs .wheels_tfds;
+#                                       about 3.5 minutes)
 # The second H100 lease of 2026-12-21: the evaluation program at E x P = 1024 did not finish its
 # first episode in 450 s (XLA: a very slow compile of a loop_minimum_fusion), the profiled train
 # step not in 190 s, the robot collection not in 90 s: their boxes are longer now, each its own
@@ -372,5 +377,12 @@ case "$part" in
         --episodes=16 --config.collect.batch=16 --out=/tmp/bench_robot
     loader_and_build 110 90 100 --workers 0 --processes 4 8
     ;;
-  *) echo "part $part: expected 0 to 22" >&2; exit 2 ;;
+  23)  # issue 3's loader target in about 3.5 minutes
+    run 110 collect_robot python3 -m experiments.collect --config=bowl.py --embodiment=robot \
+        --episodes=2 --config.collect.batch=2 --out=/tmp/bench_robot
+    run 95 loader_device python3 bench/bench_loader.py --robot /tmp/bench_robot --batch 64 \
+        --steps 30 --workers 8 0 --processes 4 8 12 --overlay_on device --overlay_hw "" \
+        --out "$out/loader_device.json"
+    ;;
+  *) echo "part $part: expected 0 to 23" >&2; exit 2 ;;
 esac
