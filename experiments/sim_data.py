@@ -40,25 +40,17 @@ def folders(config) -> dict[str, pathlib.Path]:
   return {"robot": root / "robot", "aria": root / "aria", "tfds": root / "tfds"}
 
 
-def build_robot(robot_dir: str, tfds_dir: str, task: str) -> None:
-  """data_pipelines.build of a robot collection (the background build's target)."""
-  from data_pipelines import build as build_lib  # noqa: PLC0415
-
-  report = build_lib.build(pathlib.Path(robot_dir), pathlib.Path(tfds_dir), task,
-                           embodiment="robot")
-  print(f"built {report['episodes_read']} episodes, {report['steps']} steps", flush=True)
-  for s in report["skipped"]:
-    print(f"skipped {s['file']}: {s['error']}", flush=True)
-
-
 def _build_in_background(robot_dir: pathlib.Path, tfds_dir: pathlib.Path, task: str,
                          log: pathlib.Path):
-  """build_robot in a spawned child, console to `log`; wait() raises a failure with its log."""
+  """data_pipelines.build's command line for the robot collection in a spawned child, console to
+  `log`; wait() raises a failure with its log."""
+  from data_pipelines import build as build_lib  # noqa: PLC0415
   from experiments import train_processes  # noqa: PLC0415
 
-  return train_processes.Background(
-      [("the robot dataset", log, build_robot, (str(robot_dir), str(tfds_dir), task))],
-      verb="building while the human recordings are collected", required=True)
+  argv = [f"--config={task}", f"--robot={robot_dir}", f"--out={tfds_dir}"]
+  return train_processes.Background([("the robot dataset", log, build_lib.main, (argv,))],
+                                    verb="building while the human recordings are collected",
+                                    required=True)
 
 
 def needs_collection(config) -> bool:

@@ -184,14 +184,11 @@ def compile_ahead(base, plan: dict, processes: int):
 
   if not cache_on():
     return None
-  import ml_collections  # noqa: PLC0415
-
   todo, programs = {}, set()
   for workdir, (method, seed, d) in plan.items():
     if d is not None:
       continue  # its datasets are given: no collection to overlap with
-    c = ml_collections.ConfigDict(base.to_dict())
-    c.method, c.seed = method, seed
+    c = _with_method(base, method, seed)
     program = json.dumps({**c.to_dict(), "seed": None}, sort_keys=True, default=str)
     if program in programs:
       continue  # another seed of the same run: the same program (the seed is a step input)

@@ -221,13 +221,12 @@ class Background:
       if p.exitcode == 0:
         print(f"{label}: done {self.verb} ({time.perf_counter() - t0:.0f} s waited)", flush=True)
       else:
-        report = (f"{label}: {self.verb} in process {p.pid} failed (exit code {p.exitcode})"
-                  f"; the end of {log}:\n{tail(pathlib.Path(log))}")
+        head = f"{label}: {self.verb} in process {p.pid} failed (exit code {p.exitcode})"
+        end = f"the end of {log}:\n{tail(pathlib.Path(log))}"
         if self.required:
-          failed.append(report)
+          failed.append(f"{head}; {end}")
         else:
-          print(report.replace("; the end", "; it is done where it is used. The end", 1),
-                flush=True)
+          print(f"{head}; it is done where it is used. {end[0].upper()}{end[1:]}", flush=True)
       self._fill()
     if failed:
       raise RuntimeError("\n".join(failed))

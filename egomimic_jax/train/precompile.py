@@ -10,9 +10,9 @@ steps this way while the simulated data are still being collected.
 
 What is compiled is what loop.run_stage calls (loop.stage_program): each stage's step, lowered
 on the abstract state (replicated on the mesh), the batches of schema.batch_spec at the config's
-sizes (split over the mesh's data axis) and the run's key, with nothing read from a dataset. The batches
-are those the loader makes with data.overlay_on="host" (the default); a run that draws its overlay
-on the device feeds other inputs and compiles its own step.
+sizes (split over the mesh's data axis) and the run's key, with nothing read from a dataset. The
+batches are those the loader makes with data.overlay_on="host" (the default); a run that draws its
+overlay on the device feeds other inputs and compiles its own step.
 """
 
 from __future__ import annotations
