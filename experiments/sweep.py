@@ -173,7 +173,8 @@ def compile_eval_ahead(runs: dict, out_dir, kwargs: dict):
     return None
   job = (str(out_dir), pathlib.Path(out_dir).parent / "compile_eval.log", compile_eval_job,
          ([c.to_dict() for c in runs.values()], kwargs))
-  return train_processes.Background([job], 1, verb="compiling the evaluation ahead")
+  return train_processes.Background([job], 1, verb="compiling the evaluation ahead",
+                                    niceness=train_processes.AHEAD_NICENESS)
 
 
 def compile_ahead(base, plan: dict, processes: int):

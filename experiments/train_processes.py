@@ -165,9 +165,12 @@ def train_in_processes(runs: dict, processes: int, poll_s: float = 1.0) -> dict:
 PRECOMPILE_LOG = "precompile.log"
 
 
-def _job_child(log: str, target, args: tuple) -> None:
-  """A background job's body: console to `log`, then target(*args)."""
+def _job_child(log: str, target, args: tuple, niceness: int = 0) -> None:
+  """A background job's body: console to `log`, its niceness raised by `niceness` (before any
+  thread starts, so XLA's compile threads inherit it), then target(*args)."""
   _console_to(log)
+  if niceness:
+    os.nice(niceness)
   target(*args)
 
 
@@ -191,11 +194,18 @@ class Background:
   compiled is then compiled where it is used), unless `required`: then wait() raises the failures
   together, each with the end of its log. stop() ends them. The children allocate GPU memory on
   demand: what they do needs little of the card.
+
+  `niceness` (added to this process's; 0 keeps it) lowers the children's CPU priority: a job
+  that is only ahead of its use (a compile) should not slow what it overlaps. On one H200 host (16
+  cores, 2026-12-24) four train-step compiles at normal priority took 236 to 311 s beside the
+  robot collection, and the collection (its own compile, then its threaded frame compression)
+  took 326 s, against 137 s in an earlier sitting without them.
   """
 
   def __init__(self, jobs: list, processes: int = 1, verb: str = "compiling ahead",
-               required: bool = False):
+               required: bool = False, niceness: int = 0):
     self.pending, self.verb, self.required = list(jobs), verb, required
+    self.niceness = niceness
     self.processes, self.running, self.started = max(1, processes), [], []
     self.ctx = multiprocessing.get_context("spawn")
     self._fill()
@@ -205,7 +215,7 @@ class Background:
       label, log, target, args = self.pending.pop(0)
       pathlib.Path(log).parent.mkdir(parents=True, exist_ok=True)
       pathlib.Path(log).touch()  # the console printed below exists from now on
-      p = self.ctx.Process(target=_job_child, args=(str(log), target, args),
+      p = self.ctx.Process(target=_job_child, args=(str(log), target, args, self.niceness),
                            name=f"{self.verb} {label}")
       with _environment({"XLA_PYTHON_CLIENT_PREALLOCATE": "false"}):
         p.start()  # a spawned child copies the environment now
@@ -240,7 +250,12 @@ class Background:
     self.running = []
 
 
+AHEAD_NICENESS = 10  # a compile ahead of its use yields the cores to the work it overlaps
+
+
 def precompiling(runs: dict, processes: int) -> Background:
-  """{workdir: config}: each run's train steps compiled ahead, console <workdir>/precompile.log."""
+  """{workdir: config}: each run's train steps compiled ahead at a lower CPU priority
+  (AHEAD_NICENESS), console <workdir>/precompile.log."""
   return Background([(str(w), pathlib.Path(w) / PRECOMPILE_LOG, compile_train_steps,
-                      (c.to_dict(),)) for w, c in runs.items()], processes)
+                      (c.to_dict(),)) for w, c in runs.items()], processes,
+                    niceness=AHEAD_NICENESS)

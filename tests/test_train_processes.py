@@ -2,6 +2,7 @@
 child is reported by name without stopping the others."""
 
 import json
+import os
 import re
 
 import pytest
@@ -115,7 +116,7 @@ def test_the_evaluation_is_compiled_ahead_only_while_runs_are_left_to_train(runs
                                                                             monkeypatch):
   jobs = []
   monkeypatch.setattr(train_processes, "Background",
-                      lambda js, processes, verb: jobs.extend(js) or "ok")
+                      lambda js, processes, verb, niceness: jobs.extend(js) or "ok")
   kwargs = dict(task="bowl", scene="default", episodes=3)
   monkeypatch.delenv("JAX_COMPILATION_CACHE_DIR", raising=False)
   assert sweep.compile_eval_ahead(runs, tmp_path / "eval_default", kwargs) is None
@@ -129,3 +130,17 @@ def test_the_evaluation_is_compiled_ahead_only_while_runs_are_left_to_train(runs
   (tmp_path / "done" / "summary.json").write_text(json.dumps(
       {"task": "bowl", "policies": [{"name": "new_run"}]}))
   assert sweep.compile_eval_ahead(unfinished, tmp_path / "done", kwargs) is None  # evaluated
+
+
+def test_background_jobs_run_at_the_niceness_they_are_given(tmp_path):
+  """A compile ahead of its use runs below the priority of the work it overlaps: `nice` in a shell
+  the job starts reports the job's niceness."""
+  base = os.nice(0)
+  jobs = [(name, tmp_path / f"{name}.log", os.system, (f"nice > {tmp_path / name}.txt",))
+          for name in ("lowered", "kept")]
+  lowered = train_processes.Background(jobs[:1], niceness=train_processes.AHEAD_NICENESS)
+  kept = train_processes.Background(jobs[1:])
+  lowered.wait()
+  kept.wait()
+  assert int((tmp_path / "lowered.txt").read_text()) == min(19, base + 10)
+  assert int((tmp_path / "kept.txt").read_text()) == base
