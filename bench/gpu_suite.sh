@@ -94,13 +94,14 @@
 #   bash bench/gpu_suite.sh OUT_DIR 21  a whole Table I in one sitting (bowl.py:quick): 64 robot
 #                                       and 64 human episodes collected and built, ACT, MimicPlay,
 #                                       EgoMimic without and with human data trained at once, all
-#                                       four evaluated in both scenes; one 540 s box a call
+#                                       four evaluated in both scenes, then on 45 of the scenes
+#                                       they were trained on; one 540 s box a call
 #                                       (SWEEP_BOX=seconds for a last, shorter call), run again on
 #                                       the same warm machine to resume (needs every wheel folder
 #                                       but .wheels_gl); the reports, logs and videos come back as
-#                                       sweep_quick.tar.gz. On an H200 (2026-12-24) about 1,300 s
-#                                       of commands in 3 calls, before the steps were compiled
-#                                       during collection and the robot build moved beside it
+#                                       sweep_quick.tar.gz. On an H200 (2026-12-24) 1,562 s of
+#                                       commands in 3 calls with the compiles ahead at normal
+#                                       priority (about 1,300 s in 3 calls before them)
 #   bash bench/gpu_suite.sh OUT_DIR 22  part 20 for a nearly spent device budget: 16 episodes, the
 #                                       loader with threads and with 4 and 8 worker processes,
 #                                       again with the overlay drawn on the device, the build of
@@ -370,6 +371,12 @@ case "$part" in
     run "${SWEEP_BOX:-540}" sweep_quick python3 -m experiments.sweep --config=bowl.py:quick \
         --config.data.sim.root=/tmp/quick_sim --methods=$methods \
         --parallel=4 --scenes=default,new --out=/tmp/sweep_quick
+    # the same policies on the 45 first scenes they were trained on (the collection's seed): do
+    # they fit their data, whatever they do on the grid (the programs are the grid's: cache hits)
+    runs=$(ls -d /tmp/sweep_quick/runs/*_s0 2>/dev/null | paste -sd, -)
+    [ -f /tmp/sweep_quick/eval_new/summary.json ] && run 240 eval_collected python3 -m \
+        experiments.evaluate --config=bowl.py:quick --layout=collected --seed=0 --episodes=45 \
+        --checkpoints="$runs" --out=/tmp/sweep_quick/eval_collected
     quick_results /tmp/sweep_quick /tmp/quick_sim "$out/sweep_quick.tar.gz"
     ;;
   22)  # part 20 in about 6 minutes

@@ -216,14 +216,15 @@ def _cpu_sized(c: ml_collections.ConfigDict) -> None:
 
 def _quick_sized(c: ml_collections.ConfigDict) -> None:
   """A whole results table in one sitting on one GPU: collection, both builds, the four Table I
-  trainings at once (experiments.sweep --parallel=4) and one batched evaluation in both scenes
-  (on an H200, 2026-12-24, before the sweep compiled ahead: about 1,100 s to the evaluation;
-  docs/PERFORMANCE.md). The paper's model as in the sim default; what shrinks is the data (64 robot
-  demonstrations and 64 human recordings, collected and built on the same machine), the images
-  (a quarter of the sim default's pixels: the head camera's f = 66.6 px, so the toy spans about 5
-  to 12 pixels) and the training (3000 steps at 32 + 32, at twice the paper's learning rate
-  for its 40x fewer steps). A session's device time and the little a session can carry between
-  machines (no checkpoint of this model fits) are why a table must be made in one sitting."""
+  trainings at once (experiments.sweep --parallel=4) and one batched evaluation in both scenes (on
+  an H200, 2026-12-24: 1,562 s of commands in three calls, the sweep resuming in each; the table is
+  in the README, stage times in docs/PERFORMANCE.md). The paper's model as in the sim default; what
+  shrinks is the data (64 robot demonstrations and 64 human recordings, collected and built on the
+  same machine), the images (a quarter of the sim default's pixels: the head camera's f = 66.6 px,
+  so the toy spans about 5 to 12 pixels) and the training (3000 steps at 32 + 32, at twice the
+  paper's learning rate for its 40x fewer steps). A session's device time and the little a session
+  can carry between machines (no checkpoint of this model fits) are why a table must be made in one
+  sitting."""
   c.collect.head_hw = (120, 160)
   c.collect.wrist_hw = (60, 80)
   c.collect.hand.rgb_size = 256
