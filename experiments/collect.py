@@ -30,7 +30,7 @@ from egomimic_jax.sim import cameras as cam_lib
 from egomimic_jax.sim import env as env_lib
 from egomimic_jax.sim import garment, groceries_env, laundry_env, objects, scene, worlds
 from egomimic_jax.train import sharding
-from experiments import config_loading, write_pool
+from experiments import collection_settings, config_loading, write_pool
 
 
 def define_flags() -> None:
@@ -257,10 +257,11 @@ def main(argv):
 def collect_robot(cfg, out: pathlib.Path, episodes: int, collector=None) -> list[int]:
   """Robot episodes 0..episodes-1 of the config's task into `out` (ALOHA HDF5 + calibration.json)
   -> the ids collected now. Episodes already under their final names are kept; what an
-  interrupted run left (`*.tmp`) is removed first. An episode's content depends on (seed, id)
+  interrupted run left (`*.tmp`) is removed first. A folder collected with other settings
+  (collection.json: experiments/collection_settings.py) is refused, naming the fields. An episode's content depends on (seed, id)
   alone, so a resumed collection holds what an uninterrupted one would. `collector`: a
   RobotCollector of `cfg` to reuse (one is built otherwise)."""
-  out.mkdir(parents=True, exist_ok=True)
+  collection_settings.check(out, cfg, "robot", write=True)
   for stale in out.glob("*.tmp"):
     stale.unlink()
   todo = [i for i in range(episodes) if not (out / f"episode_{i:06d}.hdf5").exists()]
@@ -303,9 +304,10 @@ def collect_hand(cfg, out: pathlib.Path, episodes: int, collector=None) -> list[
   """Human recordings (experiments/human_recorder.py) of the config's task (bowl, laundry or
   groceries) for episodes 0..episodes-1 into `out` -> the ids recorded now. A recording counts as
   complete once its trajectory is written (the last file); what an interrupted run left of the
-  others is removed first. `collector`: a HumanCollector of `cfg` to reuse."""
+  others is removed first; a folder recorded with other settings is refused (collection.json).
+  `collector`: a HumanCollector of `cfg` to reuse."""
   from experiments import human_recorder  # noqa: PLC0415 (the robot path does not need it)
-  out.mkdir(parents=True, exist_ok=True)
+  collection_settings.check(out, cfg, "hand", write=True)
   todo = [i for i in range(episodes) if not human_recorder.is_complete(out, i)]
   for i in todo:
     human_recorder.remove_partial(out, i)

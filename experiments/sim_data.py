@@ -9,12 +9,15 @@ recordings, so a first run needs nothing else:
                                   trains on human data
   <data.sim.root>/<task>/tfds/    both built (data_pipelines.build), what the loader reads
 
-`resolve(config)` returns the config with data.source="tfds" and the two dataset folders filled
-in. What already exists is reused as it is: collection resumes where it stopped and a built
-dataset is not rebuilt (delete the folder to start over). The datasets take the config's
-collect.* and data.head_hw sizes; a folder collected at other sizes is refused by the loader with
-the sizes it has. On several hosts (JAX_COORDINATOR_ADDRESS set) the datasets must already exist:
-one process builds them first, as a hand launch cannot let every host write the same folders.
+`resolve(config)` returns the config with data.source="tfds" and the two dataset folders filled in.
+What already exists is reused: collection resumes where it stopped and a built dataset is not
+rebuilt (delete the folder to start over). The collections are made at data.sim.seed, whatever the
+run's training seed, so the runs of a sweep's seeds share them. A collection folder keeps the
+settings its episodes were made with (experiments/collection_settings.py); a config that asks for
+others (another scene, episode length, image size, collection seed...) is refused with the fields
+that differ, rather than served episodes it did not ask for, and so is a built dataset of another
+episode count. On several hosts (JAX_COORDINATOR_ADDRESS set) the datasets must already exist: one
+process builds them first, as a hand launch cannot let every host write the same folders.
 
 When both datasets are missing, the robot dataset can be built in a second process while the human
 recordings are collected (`background`; default: on hosts with at least 8 cores, where the two
@@ -29,6 +32,8 @@ import os
 import pathlib
 
 import ml_collections
+
+from experiments import collection_settings
 
 BACKGROUND_MIN_CORES = 8
 BUILD_LOG = "robot_build.log"
@@ -51,6 +56,32 @@ def _build_in_background(robot_dir: pathlib.Path, tfds_dir: pathlib.Path, task: 
   return train_processes.Background([("the robot dataset", log, build_lib.main, (argv,))],
                                     verb="building while the human recordings are collected",
                                     required=True)
+
+
+def collection_config(config):
+  """A copy of `config` at the collections' seed (data.sim.seed; absent: config.seed), what the
+  collectors are given."""
+  out = ml_collections.ConfigDict(config.to_dict())
+  out.seed = int(config.data.sim.get("seed", config.seed))
+  return out
+
+
+def _check_built(dataset: pathlib.Path, episodes: int, field: str, source: pathlib.Path) -> None:
+  """Raises ValueError when a built dataset's build_report.json counts other than `episodes`
+  episodes (read and skipped): the config asks for more or fewer than were built."""
+  import json  # noqa: PLC0415
+
+  from data_pipelines import build as build_lib  # noqa: PLC0415
+
+  path = dataset / build_lib.REPORT
+  if not path.is_file():
+    return
+  report = json.loads(path.read_text())
+  built = int(report.get("episodes_read", 0)) + int(report.get("episodes_skipped", 0))
+  if built != episodes:
+    raise ValueError(f"{path}: episodes_read + episodes_skipped = {built}, but data.sim.{field} "
+                     f"asks for {episodes}; delete {dataset} to build it again from {source} "
+                     "(the missing episodes are collected first)")
 
 
 def needs_collection(config) -> bool:
@@ -79,8 +110,15 @@ def resolve(config, collect_robot=None, collect_hand=None, build=None, backgroun
 
   uses_hand = bool(methods.resolve(config).data.hand)
   where, s = folders(config), config.data.sim
+  collecting = collection_config(config)
+  collection_settings.check(where["robot"], collecting, "robot")
+  if uses_hand:
+    collection_settings.check(where["aria"], collecting, "hand")
   robot_ds = build_lib.dataset_dir(where["tfds"], config.task, "robot")
   hand_ds = build_lib.dataset_dir(where["tfds"], config.task, "hand")
+  _check_built(robot_ds, int(s.robot_episodes), "robot_episodes", where["robot"])
+  if uses_hand:
+    _check_built(hand_ds, int(s.hand_episodes), "hand_episodes", where["aria"])
   need_robot, need_hand = not robot_ds.is_dir(), uses_hand and not hand_ds.is_dir()
   if (need_robot or need_hand) and os.environ.get("JAX_COORDINATOR_ADDRESS"):
     missing = [str(p) for p, need in ((robot_ds, need_robot), (hand_ds, need_hand)) if need]
@@ -97,7 +135,7 @@ def resolve(config, collect_robot=None, collect_hand=None, build=None, backgroun
     if need_robot:
       print(f"data.source=sim: collecting {s.robot_episodes} robot episodes into "
             f"{where['robot']}, then building {robot_ds}", flush=True)
-      (collect_robot or collect.collect_robot)(config, where["robot"], int(s.robot_episodes))
+      (collect_robot or collect.collect_robot)(collecting, where["robot"], int(s.robot_episodes))
       if need_hand and background:
         pending = _build_in_background(where["robot"], where["tfds"], config.task,
                                        where["robot"].parent / BUILD_LOG)
@@ -106,7 +144,7 @@ def resolve(config, collect_robot=None, collect_hand=None, build=None, backgroun
     if need_hand:
       print(f"data.source=sim: recording {s.hand_episodes} human episodes into {where['aria']}, "
             f"then building {hand_ds}", flush=True)
-      (collect_hand or collect.collect_hand)(config, where["aria"], int(s.hand_episodes))
+      (collect_hand or collect.collect_hand)(collecting, where["aria"], int(s.hand_episodes))
       build(where["aria"], where["tfds"], config.task, embodiment="hand",
             image_hw=tuple(config.data.head_hw), point="palm")
     if pending is not None:

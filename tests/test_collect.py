@@ -85,7 +85,7 @@ def test_a_rerun_collects_only_what_is_missing_and_matches_a_straight_run(collec
   (resumed / "episode_000001.hdf5.tmp").write_bytes(b"cut short")
   assert collect.collect_robot(cfg, resumed, 2, collector=c) == [1]
   assert sorted(p.name for p in resumed.iterdir()) == sorted(p.name for p in straight.iterdir()) \
-      == ["calibration.json", "episode_000000.hdf5", "episode_000001.hdf5"]
+      == ["calibration.json", "collection.json", "episode_000000.hdf5", "episode_000001.hdf5"]
   assert (resumed / "episode_000000.hdf5").stat().st_mtime_ns == kept
   assert collect.collect_robot(cfg, resumed, 2, collector=c) == []  # complete: nothing to do
   for name in ("episode_000000.hdf5", "episode_000001.hdf5"):

@@ -20,13 +20,15 @@ class _Recorder:
   the dataset folder, as the real one does at its end."""
 
   def __init__(self):
-    self.calls = []
+    self.calls, self.seeds = [], []
 
   def collect_robot(self, config, out, episodes):
     self.calls.append(("robot", pathlib.Path(out), episodes))
+    self.seeds.append(config.seed)
 
   def collect_hand(self, config, out, episodes):
     self.calls.append(("hand", pathlib.Path(out), episodes))
+    self.seeds.append(config.seed)
 
   def build(self, source, out, task, embodiment, **options):
     self.calls.append(("build", embodiment, pathlib.Path(source), options))
@@ -74,6 +76,48 @@ def test_a_method_with_human_data_also_records_and_builds_the_hand_dataset(tmp_p
   assert rec.calls[2][2] == 4
   assert rec.calls[3][3] == {"image_hw": tuple(c.data.head_hw), "point": "palm"}
   assert out.data.hand_dataset == str(build_lib.dataset_dir(root / "tfds", "bowl", "hand"))
+
+
+def test_every_training_seed_shares_the_collections_made_at_the_data_seed(tmp_path):
+  c = _config(tmp_path, "egomimic")
+  c.seed = 5  # a sweep's second training seed
+  rec = _Recorder()
+  sim_data.resolve(c, **rec.kwargs())
+  assert rec.seeds == [0, 0]  # data.sim.seed, not the training seed
+  c.seed = 0
+  again = _Recorder()
+  sim_data.resolve(c, **again.kwargs())
+  assert again.calls == []
+
+
+def test_data_collected_with_other_settings_are_refused_not_reused(tmp_path):
+  """Human recordings made in the default scene do not serve a config that asks for them in the
+  new one (the datasets are already built: nothing would otherwise look at them)."""
+  from experiments import collection_settings
+
+  c = _config(tmp_path, "egomimic")
+  root = tmp_path / "bowl"
+  collection_settings.check(root / "aria", sim_data.collection_config(c), "hand", write=True)
+  sim_data.resolve(c, **_Recorder().kwargs())
+  c.collect.hand.scene_variant = "new"
+  with pytest.raises(ValueError, match=r"aria/collection.json: the hand episodes .*"
+                                       r"hand.scene_variant: recorded 'default'"):
+    sim_data.resolve(c, **_Recorder().kwargs())
+  robot_only = _config(tmp_path, "act")  # its human recordings are not looked at
+  robot_only.collect.hand.scene_variant = "new"
+  assert sim_data.resolve(robot_only, **_Recorder().kwargs()).data.source == "tfds"
+
+
+def test_a_built_dataset_of_another_episode_count_is_refused(tmp_path):
+  c = _config(tmp_path, "act")
+  out = sim_data.resolve(c, **_Recorder().kwargs())
+  report = pathlib.Path(out.data.robot_dataset) / build_lib.REPORT
+  report.write_text(json.dumps({"episodes_read": 3, "episodes_skipped": 1}))
+  assert sim_data.resolve(c, **_Recorder().kwargs()).data.robot_dataset == out.data.robot_dataset
+  c.data.sim.robot_episodes = 6
+  with pytest.raises(ValueError, match=r"build_report.json: episodes_read \+ episodes_skipped = "
+                                       r"4, but data.sim.robot_episodes asks for 6; delete"):
+    sim_data.resolve(c, **_Recorder().kwargs())
 
 
 def test_several_hosts_need_the_datasets_built_first(tmp_path, monkeypatch):
