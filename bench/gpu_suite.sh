@@ -111,6 +111,11 @@
 #                                       them with the overlay drawn on the device, with 8 threads
 #                                       and with 4, 8 and 12 worker processes (needs .wheels_tfds;
 #                                       about 3.5 minutes)
+#   bash bench/gpu_suite.sh OUT_DIR 24  the new-scene test in one sitting (bowl.py:quick): human
+#                                       recordings made in the new scene, EgoMimic with and
+#                                       without them evaluated in both scenes; like part 21, a
+#                                       540 s box a call, run again to resume (about 1,200 s of
+#                                       commands expected, not yet measured)
 # The second H100 lease of 2026-12-21: the evaluation program at E x P = 1024 did not finish its
 # first episode in 450 s (XLA: a very slow compile of a loop_minimum_fusion), the profiled train
 # step not in 190 s, the robot collection not in 90 s: their boxes are longer now, each its own
@@ -391,5 +396,15 @@ case "$part" in
         --steps 30 --workers 8 0 --processes 4 8 12 --overlay_on device --overlay_hw "" \
         --out "$out/loader_device.json"
     ;;
-  *) echo "part $part: expected 0 to 23" >&2; exit 2 ;;
+  24)  # issue 5 section 4's new-scene test in one sitting: robot data in the default scene, the
+    # human recordings in the new one (its own data root: the quick Table I's recordings are of
+    # the default scene, and a collection folder refuses other settings), EgoMimic with and
+    # without them, both evaluated in the new scene and the default; resumes as part 21 does
+    run "${SWEEP_BOX:-540}" sweep_new_scene python3 -m experiments.sweep --config=bowl.py:quick \
+        --config.data.sim.root=/tmp/quick_sim_new_human --config.collect.hand.scene_variant=new \
+        --methods=egomimic_no_human,egomimic --parallel=2 --scenes=new,default \
+        --out=/tmp/sweep_new_scene
+    quick_results /tmp/sweep_new_scene /tmp/quick_sim_new_human "$out/sweep_new_scene.tar.gz"
+    ;;
+  *) echo "part $part: expected 0 to 24" >&2; exit 2 ;;
 esac
