@@ -397,14 +397,14 @@ case "$part" in
         --out "$out/loader_device.json"
     ;;
   24)  # issue 5 section 4's new-scene test in one sitting: robot data in the default scene, the
-    # human recordings in the new one (its own data root: the quick Table I's recordings are of
-    # the default scene, and a collection folder refuses other settings), EgoMimic with and
-    # without them, both evaluated in the new scene and the default; resumes as part 21 does
+    # human recordings in the new one (kept in aria_new/ and tfds_new/ beside part 21's: its robot
+    # collection, where this machine has it, is reused), EgoMimic with and without them, both
+    # evaluated in the new scene and the default; resumes as part 21 does
     run "${SWEEP_BOX:-540}" sweep_new_scene python3 -m experiments.sweep --config=bowl.py:quick \
-        --config.data.sim.root=/tmp/quick_sim_new_human --config.collect.hand.scene_variant=new \
+        --config.data.sim.root=/tmp/quick_sim --config.collect.hand.scene_variant=new \
         --methods=egomimic_no_human,egomimic --parallel=2 --scenes=new,default \
         --out=/tmp/sweep_new_scene
-    quick_results /tmp/sweep_new_scene /tmp/quick_sim_new_human "$out/sweep_new_scene.tar.gz"
+    quick_results /tmp/sweep_new_scene /tmp/quick_sim "$out/sweep_new_scene.tar.gz"
     ;;
   *) echo "part $part: expected 0 to 24" >&2; exit 2 ;;
 esac

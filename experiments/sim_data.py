@@ -8,16 +8,20 @@ recordings, so a first run needs nothing else:
   <data.sim.root>/<task>/aria/    data.sim.hand_episodes human recordings, only for a method that
                                   trains on human data
   <data.sim.root>/<task>/tfds/    both built (data_pipelines.build), what the loader reads
+  <data.sim.root>/<task>/aria_new/, tfds_new/   human recordings made in the new scene
+                                  (collect.hand.scene_variant="new") and their build, beside the
+                                  default scene's: one robot collection serves both
 
 `resolve(config)` returns the config with data.source="tfds" and the two dataset folders filled in.
 What already exists is reused: collection resumes where it stopped and a built dataset is not
 rebuilt (delete the folder to start over). The collections are made at data.sim.seed, whatever the
 run's training seed, so the runs of a sweep's seeds share them. A collection folder keeps the
 settings its episodes were made with (experiments/collection_settings.py); a config that asks for
-others (another scene, episode length, image size, collection seed...) is refused with the fields
-that differ, rather than served episodes it did not ask for, and so is a built dataset of another
-episode count. On several hosts (JAX_COORDINATOR_ADDRESS set) the datasets must already exist: one
-process builds them first, as a hand launch cannot let every host write the same folders.
+others (another robot scene, episode length, image size, collection seed...) is refused with the
+fields that differ, rather than served episodes it did not ask for, and so is a built dataset of
+another episode count. On several hosts (JAX_COORDINATOR_ADDRESS set) the datasets must already
+exist: one process builds them first, as a hand launch cannot let every host write the same
+folders.
 
 When both datasets are missing, the robot dataset can be built in a second process while the human
 recordings are collected (`background`; default: on hosts with at least 8 cores, where the two
@@ -40,9 +44,25 @@ BUILD_LOG = "robot_build.log"
 
 
 def folders(config) -> dict[str, pathlib.Path]:
-  """{'robot', 'aria', 'tfds'}: where data.source=sim keeps the config's task's data."""
+  """{'robot', 'aria', 'tfds', 'hand_tfds'}: where data.source=sim keeps the config's task's data
+  (the TFDS roots the robot and the hand dataset are built under). Human recordings made in
+  another scene than the default (collect.hand.scene_variant, the paper's new-scene test) are kept
+  and built beside the default ones, in aria_<variant>/ and tfds_<variant>/, so that both share
+  one robot collection."""
   root = pathlib.Path(config.data.sim.root) / config.task
-  return {"robot": root / "robot", "aria": root / "aria", "tfds": root / "tfds"}
+  variant = str(config.collect.hand.get("scene_variant", "default"))
+  suffix = "" if variant == "default" else f"_{variant}"
+  return {"robot": root / "robot", "aria": root / f"aria{suffix}", "tfds": root / "tfds",
+          "hand_tfds": root / f"tfds{suffix}"}
+
+
+def dataset_dirs(config) -> dict[str, pathlib.Path]:
+  """{'robot', 'hand'}: the built datasets' folders under folders(config)."""
+  from data_pipelines import build as build_lib  # noqa: PLC0415
+
+  where = folders(config)
+  return {"robot": build_lib.dataset_dir(where["tfds"], config.task, "robot"),
+          "hand": build_lib.dataset_dir(where["hand_tfds"], config.task, "hand")}
 
 
 def _build_in_background(robot_dir: pathlib.Path, tfds_dir: pathlib.Path, task: str,
@@ -89,12 +109,11 @@ def needs_collection(config) -> bool:
   config's method trains on."""
   if config.data.source != "sim":
     return False
-  from data_pipelines import build as build_lib  # noqa: PLC0415
   from egomimic_jax.train import methods  # noqa: PLC0415
 
-  where = folders(config)
+  built = dataset_dirs(config)
   need = ["robot"] + (["hand"] if methods.resolve(config).data.hand else [])
-  return any(not build_lib.dataset_dir(where["tfds"], config.task, e).is_dir() for e in need)
+  return any(not built[e].is_dir() for e in need)
 
 
 def resolve(config, collect_robot=None, collect_hand=None, build=None, background=None):
@@ -114,8 +133,7 @@ def resolve(config, collect_robot=None, collect_hand=None, build=None, backgroun
   collection_settings.check(where["robot"], collecting, "robot")
   if uses_hand:
     collection_settings.check(where["aria"], collecting, "hand")
-  robot_ds = build_lib.dataset_dir(where["tfds"], config.task, "robot")
-  hand_ds = build_lib.dataset_dir(where["tfds"], config.task, "hand")
+  robot_ds, hand_ds = dataset_dirs(config).values()
   _check_built(robot_ds, int(s.robot_episodes), "robot_episodes", where["robot"])
   if uses_hand:
     _check_built(hand_ds, int(s.hand_episodes), "hand_episodes", where["aria"])
@@ -145,7 +163,7 @@ def resolve(config, collect_robot=None, collect_hand=None, build=None, backgroun
       print(f"data.source=sim: recording {s.hand_episodes} human episodes into {where['aria']}, "
             f"then building {hand_ds}", flush=True)
       (collect_hand or collect.collect_hand)(collecting, where["aria"], int(s.hand_episodes))
-      build(where["aria"], where["tfds"], config.task, embodiment="hand",
+      build(where["aria"], where["hand_tfds"], config.task, embodiment="hand",
             image_hw=tuple(config.data.head_hw), point="palm")
     if pending is not None:
       pending.wait()

@@ -91,21 +91,36 @@ def test_every_training_seed_shares_the_collections_made_at_the_data_seed(tmp_pa
 
 
 def test_data_collected_with_other_settings_are_refused_not_reused(tmp_path):
-  """Human recordings made in the default scene do not serve a config that asks for them in the
-  new one (the datasets are already built: nothing would otherwise look at them)."""
+  """Human recordings made with one hand-tracking noise do not serve a config that asks for
+  another (the datasets are already built: nothing would otherwise look at them)."""
   from experiments import collection_settings
 
   c = _config(tmp_path, "egomimic")
   root = tmp_path / "bowl"
   collection_settings.check(root / "aria", sim_data.collection_config(c), "hand", write=True)
   sim_data.resolve(c, **_Recorder().kwargs())
-  c.collect.hand.scene_variant = "new"
+  c.collect.hand.tracking_noise = 0.01
   with pytest.raises(ValueError, match=r"aria/collection.json: the hand episodes .*"
-                                       r"hand.scene_variant: recorded 'default'"):
+                                       r"hand.tracking_noise: recorded 0.004"):
     sim_data.resolve(c, **_Recorder().kwargs())
   robot_only = _config(tmp_path, "act")  # its human recordings are not looked at
-  robot_only.collect.hand.scene_variant = "new"
+  robot_only.collect.hand.tracking_noise = 0.01
   assert sim_data.resolve(robot_only, **_Recorder().kwargs()).data.source == "tfds"
+
+
+def test_human_recordings_of_the_new_scene_sit_beside_the_default_ones(tmp_path):
+  """The paper's new-scene test: recordings in the new scene are collected and built in their own
+  folders, and the robot collection of the default-scene runs is reused."""
+  c = _config(tmp_path, "egomimic")
+  sim_data.resolve(c, **_Recorder().kwargs())
+  c.collect.hand.scene_variant = "new"
+  rec = _Recorder()
+  out = sim_data.resolve(c, **rec.kwargs())
+  root = tmp_path / "bowl"
+  assert [x[:2] for x in rec.calls] == [("hand", root / "aria_new"), ("build", "hand")]
+  assert out.data.hand_dataset == str(build_lib.dataset_dir(root / "tfds_new", "bowl", "hand"))
+  assert out.data.robot_dataset == str(build_lib.dataset_dir(root / "tfds", "bowl", "robot"))
+  assert not sim_data.needs_collection(c)
 
 
 def test_a_built_dataset_of_another_episode_count_is_refused(tmp_path):
