@@ -116,6 +116,10 @@
 #                                       without them evaluated in both scenes; like part 21, a
 #                                       540 s box a call, run again to resume (about 1,200 s of
 #                                       commands expected, not yet measured)
+#   bash bench/gpu_suite.sh OUT_DIR 25  Table II in one sitting (bowl.py:quick): EgoMimic, w/o line,
+#                                       w/o line and mask, w/o action normalization trained at
+#                                       once and evaluated in both scenes; as part 21 (about 1,300
+#                                       s of commands expected, not yet measured)
 # The second H100 lease of 2026-12-21: the evaluation program at E x P = 1024 did not finish its
 # first episode in 450 s (XLA: a very slow compile of a loop_minimum_fusion), the profiled train
 # step not in 190 s, the robot collection not in 90 s: their boxes are longer now, each its own
@@ -406,5 +410,14 @@ case "$part" in
         --out=/tmp/sweep_new_scene
     quick_results /tmp/sweep_new_scene /tmp/quick_sim "$out/sweep_new_scene.tar.gz"
     ;;
-  *) echo "part $part: expected 0 to 24" >&2; exit 2 ;;
+  25)  # issue 5 section 4's Table II in one sitting: EgoMimic and its three ablations of the
+    # paper (without the line; without line and mask; without action normalization; the one
+    # without human data is Table I's) on bowl.py:quick's data, evaluated in both scenes; resumes
+    # as part 21 does, and after part 21 on the same machine reuses its data and EgoMimic run
+    run "${SWEEP_BOX:-540}" sweep_ablations python3 -m experiments.sweep --config=bowl.py:quick \
+        --config.data.sim.root=/tmp/quick_sim \
+        --methods=egomimic,no_line,no_line_no_mask,no_action_norm --parallel=4 --scenes=default,new --out=/tmp/sweep_quick
+    quick_results /tmp/sweep_quick /tmp/quick_sim "$out/sweep_ablations.tar.gz"
+    ;;
+  *) echo "part $part: expected 0 to 25" >&2; exit 2 ;;
 esac
