@@ -256,11 +256,11 @@ def main(argv):
 
 def collect_robot(cfg, out: pathlib.Path, episodes: int, collector=None) -> list[int]:
   """Robot episodes 0..episodes-1 of the config's task into `out` (ALOHA HDF5 + calibration.json)
-  -> the ids collected now. Episodes already under their final names are kept; what an
-  interrupted run left (`*.tmp`) is removed first. A folder collected with other settings
-  (collection.json: experiments/collection_settings.py) is refused, naming the fields. An episode's content depends on (seed, id)
-  alone, so a resumed collection holds what an uninterrupted one would. `collector`: a
-  RobotCollector of `cfg` to reuse (one is built otherwise)."""
+  -> the ids collected now. Episodes already under their final names are kept; what an interrupted
+  run left (`*.tmp`) is removed first. A folder collected with other settings (collection.json:
+  experiments/collection_settings.py) is refused, naming the fields. An episode's content depends
+  on (seed, id) alone, so a resumed collection holds what an uninterrupted one would. `collector`:
+  a RobotCollector of `cfg` to reuse (one is built otherwise)."""
   collection_settings.check(out, cfg, "robot", write=True)
   for stale in out.glob("*.tmp"):
     stale.unlink()

@@ -59,10 +59,9 @@ def _flat(d: dict, prefix: str = "") -> dict:
 def differences(recorded: dict, wanted: dict) -> list[str]:
   """'field: recorded X, the config asks for Y' for every dotted field that differs."""
   a, b = _flat(recorded), _flat(wanted)
-  missing = object()
-  return [f"{k}: recorded {a.get(k, missing)!r}, the config asks for {b.get(k, missing)!r}"
-          .replace(repr(missing), "nothing") for k in sorted(set(a) | set(b))
-          if a.get(k, missing) != b.get(k, missing)]
+  shown = lambda d, k: repr(d[k]) if k in d else "nothing"
+  return [f"{k}: recorded {shown(a, k)}, the config asks for {shown(b, k)}"
+          for k in sorted(set(a) | set(b)) if (k in a, a.get(k)) != (k in b, b.get(k))]
 
 
 def read(folder) -> dict | None:

@@ -19,8 +19,8 @@ run's training seed, so the runs of a sweep's seeds share them. A collection fol
 settings its episodes were made with (experiments/collection_settings.py); a config that asks for
 others (another robot scene, episode length, image size, collection seed...) is refused with the
 fields that differ, rather than served episodes it did not ask for, and so is a built dataset of
-another episode count. On several hosts (JAX_COORDINATOR_ADDRESS set) the datasets must already
-exist: one process builds them first, as a hand launch cannot let every host write the same
+fewer episodes than asked for. On several hosts (JAX_COORDINATOR_ADDRESS set) the datasets must
+already exist: one process builds them first, as a hand launch cannot let every host write the same
 folders.
 
 When both datasets are missing, the robot dataset can be built in a second process while the human
@@ -87,8 +87,9 @@ def collection_config(config):
 
 
 def _check_built(dataset: pathlib.Path, episodes: int, field: str, source: pathlib.Path) -> None:
-  """Raises ValueError when a built dataset's build_report.json counts other than `episodes`
-  episodes (read and skipped): the config asks for more or fewer than were built."""
+  """Raises ValueError when a built dataset's build_report.json counts fewer than `episodes`
+  episodes (read and skipped): the config asks for more than were built. (A build reads every
+  episode of its folder, so one of more episodes than asked for is what the folder holds.)"""
   import json  # noqa: PLC0415
 
   from data_pipelines import build as build_lib  # noqa: PLC0415
@@ -98,7 +99,7 @@ def _check_built(dataset: pathlib.Path, episodes: int, field: str, source: pathl
     return
   report = json.loads(path.read_text())
   built = int(report.get("episodes_read", 0)) + int(report.get("episodes_skipped", 0))
-  if built != episodes:
+  if built < episodes:
     raise ValueError(f"{path}: episodes_read + episodes_skipped = {built}, but data.sim.{field} "
                      f"asks for {episodes}; delete {dataset} to build it again from {source} "
                      "(the missing episodes are collected first)")

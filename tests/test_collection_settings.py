@@ -77,3 +77,8 @@ def test_a_damaged_file_is_named(tmp_path):
     cs.check(tmp_path, bowl.get_config("smoke"), "robot")
   with pytest.raises(ValueError, match="embodiment 'arm'"):
     cs.settings(bowl.get_config("smoke"), "arm")
+
+
+def test_differences_name_fields_only_one_side_has():
+  assert cs.differences({"a": {"b": 1}, "c": 2}, {"a": {"b": 1}, "d": None}) == [
+      "c: recorded 2, the config asks for nothing", "d: recorded nothing, the config asks for None"]

@@ -123,12 +123,14 @@ def test_human_recordings_of_the_new_scene_sit_beside_the_default_ones(tmp_path)
   assert not sim_data.needs_collection(c)
 
 
-def test_a_built_dataset_of_another_episode_count_is_refused(tmp_path):
+def test_a_built_dataset_of_fewer_episodes_than_asked_for_is_refused(tmp_path):
   c = _config(tmp_path, "act")
   out = sim_data.resolve(c, **_Recorder().kwargs())
   report = pathlib.Path(out.data.robot_dataset) / build_lib.REPORT
   report.write_text(json.dumps({"episodes_read": 3, "episodes_skipped": 1}))
   assert sim_data.resolve(c, **_Recorder().kwargs()).data.robot_dataset == out.data.robot_dataset
+  c.data.sim.robot_episodes = 3  # fewer: the build read the folder's 4
+  sim_data.resolve(c, **_Recorder().kwargs())
   c.data.sim.robot_episodes = 6
   with pytest.raises(ValueError, match=r"build_report.json: episodes_read \+ episodes_skipped = "
                                        r"4, but data.sim.robot_episodes asks for 6; delete"):
