@@ -99,7 +99,9 @@
 #                                       (SWEEP_BOX=seconds for a last, shorter call), run again on
 #                                       the same warm machine to resume (needs every wheel folder
 #                                       but .wheels_gl); the reports, logs and videos come back as
-#                                       sweep_quick.tar.gz. On an H200 (2026-12-24) 1,562 s of
+#                                       sweep_quick.tar.gz; QUICK_FLAGS="--config.train.steps=N"
+#                                       (any sweep flags) trains longer, or resumes finished runs
+#                                       to N. On an H200 (2026-12-24) 1,562 s of
 #                                       commands in 3 calls with the compiles ahead at normal
 #                                       priority (about 1,300 s in 3 calls before them)
 #   bash bench/gpu_suite.sh OUT_DIR 22  part 20 for a nearly spent device budget: 16 episodes, the
@@ -379,7 +381,7 @@ case "$part" in
       echo "no OpenCV here: no human recordings, methods $methods only" | tee -a "$out/gpu.txt"; }
     run "${SWEEP_BOX:-540}" sweep_quick python3 -m experiments.sweep --config=bowl.py:quick \
         --config.data.sim.root=/tmp/quick_sim --methods=$methods \
-        --parallel=4 --scenes=default,new --out=/tmp/sweep_quick
+        --parallel=4 --scenes=default,new --out=/tmp/sweep_quick ${QUICK_FLAGS:-}
     # the same policies on the 45 first scenes they were trained on (the collection's seed): do
     # they fit their data, whatever they do on the grid (the programs are the grid's: cache hits)
     runs=$(ls -d /tmp/sweep_quick/runs/*_s0 2>/dev/null | paste -sd, -)
@@ -407,7 +409,7 @@ case "$part" in
     run "${SWEEP_BOX:-540}" sweep_new_scene python3 -m experiments.sweep --config=bowl.py:quick \
         --config.data.sim.root=/tmp/quick_sim --config.collect.hand.scene_variant=new \
         --methods=egomimic_no_human,egomimic --parallel=2 --scenes=new,default \
-        --out=/tmp/sweep_new_scene
+        --out=/tmp/sweep_new_scene ${QUICK_FLAGS:-}
     quick_results /tmp/sweep_new_scene /tmp/quick_sim "$out/sweep_new_scene.tar.gz"
     ;;
   25)  # issue 5 section 4's Table II in one sitting: EgoMimic and its three ablations of the
@@ -416,7 +418,8 @@ case "$part" in
     # as part 21 does, and after part 21 on the same machine reuses its data and EgoMimic run
     run "${SWEEP_BOX:-540}" sweep_ablations python3 -m experiments.sweep --config=bowl.py:quick \
         --config.data.sim.root=/tmp/quick_sim \
-        --methods=egomimic,no_line,no_line_no_mask,no_action_norm --parallel=4 --scenes=default,new --out=/tmp/sweep_quick
+        --methods=egomimic,no_line,no_line_no_mask,no_action_norm --parallel=4 \
+        --scenes=default,new --out=/tmp/sweep_quick ${QUICK_FLAGS:-}
     quick_results /tmp/sweep_quick /tmp/quick_sim "$out/sweep_ablations.tar.gz"
     ;;
   *) echo "part $part: expected 0 to 25" >&2; exit 2 ;;

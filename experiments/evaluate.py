@@ -181,7 +181,9 @@ def run(checkpoints, out, *, task: str = "bowl", names=None, episodes: int | Non
   info.update(task=task, scene=scene, **options, layout=layout, episodes=episodes, seed=seed,
               episode_s=episode_s, infer_every_s=rcfg.infer_every_s, execute_s=rcfg.execute_s,
               ensemble=rcfg.ensemble, devices=info["groups"][0]["devices"],
-              robot_s_per_wall_s=info["robot_s"] / max(info["wall_s"], 1e-9), command=command)
+              robot_s_per_wall_s=info["robot_s"] / max(info["wall_s"], 1e-9), command=command,
+              checkpoints={p.name: dict(checkpoint=p.meta["checkpoint"], step=p.meta["step"])
+                           for p in pols if "checkpoint" in p.meta})
   out = pathlib.Path(out)
   title = f"{tasks.get(task).title}, {scene} scene"
   if options.get("shirt_colors", "train") != "train":

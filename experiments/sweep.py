@@ -32,7 +32,8 @@ Layout under --out, and what a rerun skips:
   runs/<method>_<data>_s<seed>/   a cotrain workdir; skipped when its last stage's final
                                   checkpoint exists (a partial run resumes from its checkpoint)
   eval_<scene>[_<colors>_colors]/ experiments.evaluate's reports of every run; skipped when its
-                                  summary.json is of the task and lists exactly the sweep's runs
+                                  summary.json is of the task and lists exactly the sweep's runs,
+                                  each at the newest checkpoint it has
   table_i.*, table_ii.*           methods x scenes over all seeds (Markdown, CSV, JSON), with the
                                   task's cells (laundry: points, SR; groceries: + Open Bag)
 """
@@ -164,12 +165,11 @@ def compile_eval_job(config_dicts: list, kwargs: dict) -> None:
 
 def compile_eval_ahead(runs: dict, out_dir, kwargs: dict):
   """train_processes.Background compiling the evaluation into out_dir (evaluate_all's kwargs) while
-  unfinished runs train, when the persistent cache is on; else None."""
+  unfinished runs train, when the persistent cache is on; else None. A run left to train ends at a
+  checkpoint no earlier evaluation saw, so the evaluation runs again after training (evaluated)."""
   from experiments import train_processes  # noqa: PLC0415
 
-  names = [pathlib.Path(w).name for w in runs]
-  if (not cache_on() or evaluated(out_dir, names, kwargs.get("task", "bowl"))
-          or all(is_finished(c, w) for w, c in runs.items())):
+  if not cache_on() or all(is_finished(c, w) for w, c in runs.items()):
     return None
   job = (str(out_dir), pathlib.Path(out_dir).parent / "compile_eval.log", compile_eval_job,
          ([c.to_dict() for c in runs.values()], kwargs))
@@ -230,25 +230,35 @@ def train_all(runs: dict, parallel: int = 1) -> None:
     loop.train(config, workdir)
 
 
-def evaluated(out_dir, names, task: str) -> bool:
-  """Whether out_dir's summary (of `task`) lists exactly these run names."""
+def evaluated(out_dir, names, task: str, workdirs=None) -> bool:
+  """Whether out_dir's summary (of `task`) lists exactly these run names and, given the runs'
+  `workdirs` (in the order of `names`), evaluated each at the newest checkpoint it has now: a run
+  trained further since (more steps, a resumed stage) is evaluated again, not reported from its
+  older checkpoint."""
+  from egomimic_jax.eval import policies  # noqa: PLC0415
+
   summary = pathlib.Path(out_dir) / "summary.json"
   if not summary.is_file():
     return False
   prev = json.loads(summary.read_text())
-  return (sorted(p["name"] for p in prev["policies"]) == sorted(names)
-          and prev.get("task", "bowl") == task)
+  if (sorted(p["name"] for p in prev["policies"]) != sorted(names)
+          or prev.get("task", "bowl") != task):
+    return False
+  if workdirs is None:
+    return True
+  steps = {n: c.get("step") for n, c in prev.get("info", {}).get("checkpoints", {}).items()}
+  return all(steps.get(n) == policies.latest_step(w) for n, w in zip(names, workdirs))
 
 
 def evaluate_all(workdirs, out_dir, scene: str, task: str = "bowl", **kwargs) -> pathlib.Path:
   """experiments.evaluate of every run on `task` into out_dir, unless its summary (of that task)
-  already lists them all."""
+  already lists them all at their newest checkpoints."""
   from experiments import evaluate  # noqa: PLC0415
 
   out_dir = pathlib.Path(out_dir)
   names = [pathlib.Path(w).name for w in workdirs]
-  if evaluated(out_dir, names, task):
-    print(f"{out_dir}: evaluated, skipped", flush=True)
+  if evaluated(out_dir, names, task, workdirs):
+    print(f"{out_dir}: evaluated at every run's newest checkpoint, skipped", flush=True)
     return out_dir
   evaluate.run([str(w) for w in workdirs], out_dir, task=task, names=names, scene=scene, **kwargs)
   return out_dir

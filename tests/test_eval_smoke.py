@@ -124,6 +124,8 @@ def test_sweep_skips_finished_runs_and_evaluations(checkpoints, tmp_path):
   tables = sweep.write_tables(tmp_path, {"bowl (default)": ev})
   assert "| ACT |" in tables["table_i"].read_text()
   stamp = (ev / "summary.json").stat().st_mtime_ns
+  recorded = json.loads((ev / "summary.json").read_text())["info"]["checkpoints"]
+  assert {n: c["step"] for n, c in recorded.items()} == {w.name: 2 for w in runs}
   sweep.evaluate_all(list(runs), tmp_path / "eval_default", "default", **kw)  # done: skipped
   assert (ev / "summary.json").stat().st_mtime_ns == stamp
 

@@ -126,10 +126,34 @@ def test_the_evaluation_is_compiled_ahead_only_while_runs_are_left_to_train(runs
   label, log, target, (dicts, kw) = jobs[0]
   assert target is sweep.compile_eval_job and kw == kwargs and len(dicts) == 1
   assert log == tmp_path / "compile_eval.log"
-  (tmp_path / "done").mkdir()
-  (tmp_path / "done" / "summary.json").write_text(json.dumps(
+  jobs.clear()
+  (tmp_path / "done").mkdir()  # an earlier evaluation of the run: it is evaluated again once
+  (tmp_path / "done" / "summary.json").write_text(json.dumps(  # trained, so compiled ahead too
       {"task": "bowl", "policies": [{"name": "new_run"}]}))
-  assert sweep.compile_eval_ahead(unfinished, tmp_path / "done", kwargs) is None  # evaluated
+  assert sweep.compile_eval_ahead(unfinished, tmp_path / "done", kwargs) == "ok" and jobs
+
+
+def test_an_evaluation_is_skipped_only_at_every_runs_newest_checkpoint(tmp_path):
+  """sweep.evaluated: a run trained on since its evaluation (a newer numbered checkpoint) makes
+  the evaluation stale; a summary written before checkpoints were recorded is stale too."""
+  runs = [tmp_path / "act_s0", tmp_path / "act_s1"]
+  for w in runs:
+    (w / "checkpoints" / "policy" / "2").mkdir(parents=True)
+  out = tmp_path / "eval_default"
+  out.mkdir()
+  summary = {"task": "bowl", "policies": [{"name": "act_s0"}, {"name": "act_s1"}],
+             "info": {"checkpoints": {w.name: {"checkpoint": str(w), "step": 2} for w in runs}}}
+  (out / "summary.json").write_text(json.dumps(summary))
+  names = [w.name for w in runs]
+  assert sweep.evaluated(out, names, "bowl", runs)
+  assert not sweep.evaluated(out, names, "laundry", runs)
+  assert not sweep.evaluated(out, names[:1], "bowl", runs[:1])
+  (runs[1] / "checkpoints" / "policy" / "4").mkdir()  # act_s1 trained to 4 steps since
+  assert not sweep.evaluated(out, names, "bowl", runs)
+  assert sweep.evaluated(out, names, "bowl")  # by names alone
+  del summary["info"]
+  (out / "summary.json").write_text(json.dumps(summary))
+  assert not sweep.evaluated(out, names[:1], "bowl", runs[:1])
 
 
 def test_background_jobs_run_at_the_niceness_they_are_given(tmp_path):

@@ -227,6 +227,17 @@ def stage_dir(path) -> pathlib.Path:
                           "numbered checkpoint steps")
 
 
+def latest_step(path) -> int | None:
+  """The newest numbered checkpoint of a run folder's deployable stage (stage_dir), read from the
+  folder names alone (what from_checkpoint loads by default); None where there is none."""
+  try:
+    sdir = stage_dir(path)
+  except FileNotFoundError:
+    return None
+  steps = [int(p.name) for p in sdir.iterdir() if p.name.isdigit() and p.is_dir()]
+  return max(steps) if steps else None
+
+
 def _deployed(config, stage: str, module, variables, norm: dict, where: str):
   """(spec, params) of a trained stage's module and variables as the evaluation runs them."""
   from egomimic_jax.train import methods  # noqa: PLC0415
