@@ -130,14 +130,12 @@ def resolve(config, collect_robot=None, collect_hand=None, build=None, backgroun
 
   uses_hand = bool(methods.resolve(config).data.hand)
   where, s = folders(config), config.data.sim
-  collecting = collection_config(config)
-  collection_settings.check(where["robot"], collecting, "robot")
-  if uses_hand:
-    collection_settings.check(where["aria"], collecting, "hand")
-  robot_ds, hand_ds = dataset_dirs(config).values()
-  _check_built(robot_ds, int(s.robot_episodes), "robot_episodes", where["robot"])
-  if uses_hand:
-    _check_built(hand_ds, int(s.hand_episodes), "hand_episodes", where["aria"])
+  collecting, built = collection_config(config), dataset_dirs(config)
+  robot_ds, hand_ds = built["robot"], built["hand"]
+  for embodiment, folder in [("robot", where["robot"])] + [("hand", where["aria"])] * uses_hand:
+    collection_settings.check(folder, collecting, embodiment)
+    _check_built(built[embodiment], int(s[f"{embodiment}_episodes"]), f"{embodiment}_episodes",
+                 folder)
   need_robot, need_hand = not robot_ds.is_dir(), uses_hand and not hand_ds.is_dir()
   if (need_robot or need_hand) and os.environ.get("JAX_COORDINATOR_ADDRESS"):
     missing = [str(p) for p, need in ((robot_ds, need_robot), (hand_ds, need_hand)) if need]
