@@ -101,7 +101,8 @@
 #                                       but .wheels_gl); the reports, logs and videos come back as
 #                                       sweep_quick.tar.gz; QUICK_FLAGS="--config.train.steps=N"
 #                                       (any sweep flags) trains longer, or resumes finished runs
-#                                       to N. On an H200 (2026-12-24) 1,562 s of
+#                                       to N; QUICK_METHODS, QUICK_PARALLEL and QUICK_SCENES
+#                                       (default,new) replace the sweep's. On an H200 (2026-12-24) 1,562 s of
 #                                       commands in 3 calls with the compiles ahead at normal
 #                                       priority (about 1,300 s in 3 calls before them)
 #   bash bench/gpu_suite.sh OUT_DIR 22  part 20 for a nearly spent device budget: 16 episodes, the
@@ -138,9 +139,14 @@ mkdir -p "$out" "$logs"
 export PYTHONUNBUFFERED=1 MUJOCO_GL="${MUJOCO_GL:-egl}"
 export JAX_COMPILATION_CACHE_DIR="${JAX_COMPILATION_CACHE_DIR:-/tmp/egomimic_jax_cache}"
 mkdir -p "$JAX_COMPILATION_CACHE_DIR"
-run() {  # run SECONDS NAME CMD...
+run() {  # run SECONDS NAME CMD...; SUITE_S=N: no box ends later than N s after the suite's start
   local secs="$1" name="$2"
   shift 2
+  if [ -n "${SUITE_S:-}" ]; then  # 20 s kept for the reports' tarball
+    local left=$((SUITE_S - SECONDS - 20))
+    [ "$left" -lt "$secs" ] && secs=$left
+    [ "$secs" -lt 5 ] && { echo "== $name skipped: SUITE_S=$SUITE_S spent"; return 124; }
+  fi
   echo "== $name (limit ${secs}s) $(date -u +%H:%M:%S)"
   timeout "$secs" "$@" 2>&1 | grep -v -i "import warp" | tee "$logs/$name.log"
 }
@@ -376,18 +382,26 @@ case "$part" in
   21)  # issue 5 section 4 in one sitting: bowl.py:quick's Table I; again on the same warm machine,
     # the sweep resumes where the box ended (collection where it stopped, runs from checkpoints)
     # the human recordings' video needs OpenCV; without it, the two methods of robot data alone
-    methods=act,mimicplay,egomimic_no_human,egomimic
+    methods=${QUICK_METHODS:-act,mimicplay,egomimic_no_human,egomimic}
     python3 -c "import cv2" 2>/dev/null || { methods=act,egomimic_no_human;
       echo "no OpenCV here: no human recordings, methods $methods only" | tee -a "$out/gpu.txt"; }
-    run "${SWEEP_BOX:-540}" sweep_quick python3 -m experiments.sweep --config=bowl.py:quick \
-        --config.data.sim.root=/tmp/quick_sim --methods=$methods \
-        --parallel=4 --scenes=default,new --out=/tmp/sweep_quick ${QUICK_FLAGS:-}
+    quick_sweep() {  # quick_sweep LOG SCENES: the sweep's box is SWEEP_BOX, 540 s unless set
+      run "${SWEEP_BOX:-540}" "$1" python3 -m experiments.sweep --config=bowl.py:quick \
+          --config.data.sim.root=/tmp/quick_sim --methods=$methods \
+          --parallel=${QUICK_PARALLEL:-4} --scenes="$2" --out=/tmp/sweep_quick ${QUICK_FLAGS:-}
+    }
+    quick_sweep sweep_quick default
     # the same policies on the 45 first scenes they were trained on (the collection's seed): do
     # they fit their data, whatever they do on the grid (the programs are the grid's: cache hits)
     runs=$(ls -d /tmp/sweep_quick/runs/*_s0 2>/dev/null | paste -sd, -)
-    [ -f /tmp/sweep_quick/eval_new/summary.json ] && run 240 eval_collected python3 -m \
-        experiments.evaluate --config=bowl.py:quick --layout=collected --seed=0 --episodes=45 \
-        --checkpoints="$runs" --out=/tmp/sweep_quick/eval_collected
+    done_default=/tmp/sweep_quick/eval_default/summary.json
+    [ -f $done_default ] && [ ! -f /tmp/sweep_quick/eval_collected/summary.json ] &&
+      run 240 eval_collected python3 -m experiments.evaluate --config=bowl.py:quick \
+          --layout=collected --seed=0 --episodes=45 --checkpoints="$runs" \
+          --out=/tmp/sweep_quick/eval_collected
+    # then the scene neither dataset saw, unless QUICK_SCENES=default
+    [ -f $done_default ] && [ "${QUICK_SCENES:-default,new}" != default ] &&
+      quick_sweep sweep_quick_scenes "${QUICK_SCENES:-default,new}"
     quick_results /tmp/sweep_quick /tmp/quick_sim "$out/sweep_quick.tar.gz"
     ;;
   22)  # part 20 in about 6 minutes

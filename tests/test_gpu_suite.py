@@ -36,3 +36,22 @@ def test_gpu_benchmarks_import_without_opencv_and_orbax():
   out = subprocess.run([sys.executable, "-c", code], cwd=root, capture_output=True, text=True,
                        env=dict(os.environ, JAX_PLATFORMS="cpu"), timeout=300)
   assert out.returncode == 0 and "ok" in out.stdout, out.stderr[-2000:]
+
+
+def _suite_function(name: str) -> str:
+  text = SUITE.read_text()
+  start = text.index(f"\n{name}() {{") + 1
+  return text[start:text.index("\n}\n", start) + 3]
+
+
+def test_suite_time_clips_every_box(tmp_path):
+  """SUITE_S=N: a box that would end later than N s after the start is cut to fit, and one with
+  under 5 s left is skipped, so that the reports still get packed inside the device's limit."""
+  script = (_suite_function("run") + f"logs={tmp_path}\n"
+            "run 100 clipped bash -c 'echo started; sleep 30'; echo rc=$?\n"
+            "SUITE_S=10 run 100 skipped echo never; echo rc=$?\n")
+  out = subprocess.run(["bash", "-c", script], capture_output=True, text=True, timeout=60,
+                       env=dict(os.environ, SUITE_S="28"))
+  assert "(limit 8s)" in out.stdout and "started" in out.stdout, out.stdout
+  assert "skipped: SUITE_S=10 spent" in out.stdout and "never" not in out.stdout, out.stdout
+  assert out.stdout.count("rc=") == 2, out.stdout
