@@ -6,11 +6,14 @@
   python -m experiments.sweep --config=bowl.py:smoke --methods=act,egomimic --seeds=0 \
     --episodes=3 --episode_s=2 --out=/tmp/sweep_smoke    # CPU-sized, simulated data built first
   python -m experiments.sweep --config=laundry.py --data=all:ROBOT_DATASET:HAND_DATASET \
-    --out=sweeps/laundry          # add --config.env.shirt_colors=heldout for the unseen colors
+    --shirt_colors=train,heldout --out=sweeps/laundry    # and the unseen shirt colors
 
 The config's task is what is trained and evaluated (bowl, laundry, groceries), with its env
 settings (episode length, laundry's shirt colors); --episodes defaults to the paper's 5 per
-placement of the task (eval/conditions.py), --episode_s to the config's. The paper's Table I has
+placement of the task (eval/conditions.py), --episode_s to the config's.
+--shirt_colors=train,heldout evaluates laundry's runs with both palettes, a column each (the
+unseen-color test), while they train on the config's palette (--config.env.shirt_colors=heldout
+would collect and train on the held-out colors too). The paper's Table I has
 all three tasks as columns: --columns=LABEL:EVAL_DIR (repeatable) adds other sweeps' evaluation
 folders to this sweep's tables, e.g. after the laundry and groceries sweeps
   python -m experiments.sweep --config=bowl.py ... --out=sweeps/bowl \
@@ -62,6 +65,10 @@ def define_flags() -> None:
   flags.DEFINE_list("seeds", ["0"], "Training seeds.")
   flags.DEFINE_multi_string("data", [], "LABEL:ROBOT_DATASET[:HAND_DATASET] (repeatable).")
   flags.DEFINE_list("scenes", ["default"], "Scenes to evaluate in (default, new).")
+  flags.DEFINE_list("shirt_colors", [], "Laundry: the shirt palettes to evaluate with (train, "
+                    "heldout: the paper's unseen-color test), each scene's column once per "
+                    "palette; the runs train on the config's env.shirt_colors (default: that "
+                    "palette alone).")
   flags.DEFINE_integer("episodes", None, "Evaluation episodes per policy and scene (default: 5 "
                        "per placement of the task).")
   flags.DEFINE_float("episode_s", None, "Evaluation episode length (s; default: the config's).")
@@ -270,6 +277,25 @@ def eval_dir_name(scene: str, options: dict) -> str:
   return f"eval_{scene}" if colors == "train" else f"eval_{scene}_{colors}_colors"
 
 
+def evaluations(settings: dict, scenes, shirt_colors=()) -> list[tuple[str, str, str, dict]]:
+  """(column label, folder name, scene, env options) of every evaluation of a sweep: each scene,
+  and for laundry each shirt palette of `shirt_colors` (empty: the config's, in `settings`)."""
+  from experiments import evaluate  # noqa: PLC0415
+
+  task, options = settings["task"], dict(settings["options"])
+  if shirt_colors and task != "laundry":
+    raise ValueError(f"--shirt_colors={','.join(shirt_colors)}: the task is {task!r}; only "
+                     "laundry has shirt palettes")
+  palettes = list(shirt_colors) or [options.get("shirt_colors", "train")]
+  out = []
+  for scene in scenes:
+    for colors in palettes:
+      opts = dict(options, shirt_colors=colors) if task == "laundry" else options
+      out.append((evaluate.column_label(task, scene, opts), eval_dir_name(scene, opts), scene,
+                  opts))
+  return out
+
+
 def write_tables(out, eval_dirs: dict) -> dict:
   """Table I and II over every evaluation ({column label: eval folder}) into `out`."""
   from egomimic_jax.eval import report  # noqa: PLC0415
@@ -316,10 +342,11 @@ def main(argv):
   command = "python -m experiments.sweep " + shlex.join(sys.argv[1:])
   settings = evaluate.task_settings(F.config, episode_s=F.episode_s)
   del settings["scene"]  # the sweep's --scenes
-  first = F.scenes[0]  # every scene runs the default scene's programs
-  ahead = (compile_eval_ahead(runs, out / eval_dir_name(first, settings["options"]),
-                              dict(settings, scene=first, episodes=F.episodes,
-                                   rollout_config=rcfg))
+  columns = evaluations(settings, F.scenes, F.shirt_colors)
+  _, first_dir, first, first_options = columns[0]  # every scene runs the same programs
+  ahead = (compile_eval_ahead(runs, out / first_dir,
+                              dict(settings, scene=first, options=first_options,
+                                   episodes=F.episodes, rollout_config=rcfg))
            if F.compile_ahead else None)
   try:
     train_all(runs, F.parallel)
@@ -329,11 +356,9 @@ def main(argv):
     if ahead is not None:
       ahead.stop()
   evals = {}
-  for s in F.scenes:
-    label = evaluate.column_label(settings["task"], s, settings["options"])
-    evals[label] = evaluate_all(list(runs), out / eval_dir_name(s, settings["options"]), s,
-                                **settings, episodes=F.episodes, rollout_config=rcfg,
-                                command=command)
+  for label, folder, scene, options in columns:
+    evals[label] = evaluate_all(list(runs), out / folder, scene, **dict(settings, options=options),
+                                episodes=F.episodes, rollout_config=rcfg, command=command)
   write_tables(out, {**evals, **more})
 
 

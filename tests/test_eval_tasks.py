@@ -280,6 +280,26 @@ def test_evaluate_takes_the_task_from_the_config():
       "groceries")
 
 
+def test_sweep_evaluates_laundry_with_each_palette_asked_for():
+  from experiments import evaluate, sweep
+  from experiments.configs import bowl, laundry
+
+  s = evaluate.task_settings(laundry.get_config())
+  cols = sweep.evaluations(s, ["default", "new"], ["train", "heldout"])
+  assert [(c[0], c[1]) for c in cols] == [
+      ("laundry (default)", "eval_default"),
+      ("laundry (default, heldout colors)", "eval_default_heldout_colors"),
+      ("laundry (new)", "eval_new"), ("laundry (new, heldout colors)", "eval_new_heldout_colors")]
+  assert [c[3]["shirt_colors"] for c in cols] == ["train", "heldout"] * 2
+  assert [c[2] for c in cols] == ["default", "default", "new", "new"]
+  assert s["options"] == {"shirt_colors": "train"}  # the runs' settings are left as they were
+  assert [c[1] for c in sweep.evaluations(s, ["default"])] == ["eval_default"]
+  b = evaluate.task_settings(bowl.get_config())
+  assert sweep.evaluations(b, ["new"]) == [("bowl (new)", "eval_new", "new", {})]
+  with pytest.raises(ValueError, match="--shirt_colors=heldout: the task is 'bowl'"):
+    sweep.evaluations(b, ["default"], ["heldout"])
+
+
 def test_evaluate_refuses_policies_of_another_task(tmp_path):
   from egomimic_jax.eval import replay
   from experiments import evaluate

@@ -11,7 +11,8 @@ Collect robot demonstrations (the bimanual scripted teleoperator, ALOHA HDF5):
 A CPU-sized run (2 episodes of 6 s at small images: 561 s on the loaded 2-core CPU, mostly
 compilation; 6 s leaves time for the first stage only, so 0-1 points):
   python -m experiments.collect --config=laundry.py:smoke --embodiment=robot --episodes=2 --out=data/smoke_laundry
-Unseen shirt colors (the paper's held-out test): --config.env.shirt_colors=heldout.
+Unseen shirt colors (the paper's held-out test): --config.env.shirt_colors=heldout to evaluate
+with them; a sweep takes --shirt_colors=train,heldout (its runs train on the training colors).
 
 Build the robot dataset (robot_dataset/laundry; episodes of another task are skipped) and train:
   python -m data_pipelines.build --config=laundry.py --robot=data/laundry/robot --out=data/tfds
