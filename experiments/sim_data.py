@@ -23,17 +23,24 @@ fewer episodes than asked for. On several hosts (JAX_COORDINATOR_ADDRESS set) th
 already exist: one process builds them first, as a hand launch cannot let every host write the same
 folders.
 
-When both datasets are missing, the robot dataset can be built in a second process while the human
-recordings are collected (`background`; default: on hosts with at least 8 cores, where the two
-use different cores and a whole quick sitting gains minutes; on fewer cores they would only
-share them). Its console goes to <data.sim.root>/<task>/robot_build.log; a failed build is raised
-with the end of that log once the recordings are done, and the child ends with this process.
+When both datasets are missing and data.sim.background is on ("auto": on hosts with at least 8
+cores, where the two sides use different cores; on fewer they would only share them), the human side
+(recordings, then the hand build) runs in a thread of this process beside the robot collection,
+so that the two collections' compiles overlap and share one device, and the robot dataset is then
+built in a second process. Before the overlap (one H100, 16 host cores, 2026-12-24) the sides
+ran one after the other: robot collection 219 s, human collection 211 s (151 s of it compiling),
+hand build about 200 s, the robot build (256 s) beside the last two; the overlap's gain is not yet
+measured there. The build's console goes to <data.sim.root>/<task>/robot_build.log. A failure of
+the robot collection is raised at once (the human thread ends with the process); one of the
+human side or of the child's build once the robot side is done, and the child ends with this
+process.
 """
 
 from __future__ import annotations
 
 import os
 import pathlib
+import threading
 
 import ml_collections
 
@@ -105,6 +112,43 @@ def _check_built(dataset: pathlib.Path, episodes: int, field: str, source: pathl
                      "(the missing episodes are collected first)")
 
 
+def _background_setting(value) -> bool:
+  """data.sim.background: "auto" (on with BACKGROUND_MIN_CORES cores or more), "on" or "off"."""
+  value = {True: "on", False: "off"}.get(value, value)
+  if value not in ("auto", "on", "off"):
+    raise ValueError(f"data.sim.background={value!r}: expected 'auto', 'on' or 'off'")
+  return value == "on" or (value == "auto" and (os.cpu_count() or 1) >= BACKGROUND_MIN_CORES)
+
+
+class _Side:
+  """`fn()` in a daemon thread of this process, begun at once; join() waits and raises what it
+  raised. The two collections share this process's devices and compilation cache; their work is
+  mostly compiling, device time and compression, outside the GIL."""
+
+  def __init__(self, fn, label: str):
+    self.label, self.error = label, None
+
+    def body():
+      try:
+        fn()
+      except BaseException as e:  # noqa: BLE001 (raised again by join, in the caller's thread)
+        self.error = e
+
+    self.thread = threading.Thread(target=body, name=label, daemon=True)
+    self.thread.start()
+
+  def join(self) -> None:
+    self.thread.join()
+    if self.error is not None:
+      raise RuntimeError(f"{self.label} failed: {self.error!r}") from self.error
+
+  def abandon(self) -> None:
+    """This process failed or was stopped first: the thread cannot be stopped from here; it ends
+    with the process (what it wrote is resumed by the next run)."""
+    if self.thread.is_alive():
+      print(f"{self.label}: left to end with this process", flush=True)
+
+
 def needs_collection(config) -> bool:
   """Whether resolve(config) would collect: data.source="sim" with a dataset missing that the
   config's method trains on."""
@@ -121,8 +165,9 @@ def resolve(config, collect_robot=None, collect_hand=None, build=None, backgroun
   """A copy of `config` reading the simulated datasets (collected and built when missing);
   `config` itself when data.source is not "sim". The three callables replace
   experiments.collect.collect_robot / collect_hand and data_pipelines.build.build (tests);
-  `background` (None: by core count; module docstring) builds the robot dataset in a child
-  process while the human recordings are collected, with data_pipelines.build's command line."""
+  `background` (None: data.sim.background; module docstring) collects and builds the human data in a
+  thread beside the robot collection, then builds the robot dataset in a child process with
+  data_pipelines.build's command line."""
   if config.data.source != "sim":
     return config
   from data_pipelines import build as build_lib  # noqa: PLC0415 (TFDS: only when building)
@@ -146,30 +191,46 @@ def resolve(config, collect_robot=None, collect_hand=None, build=None, backgroun
     from experiments import collect  # noqa: PLC0415
     build = build or build_lib.build
   if background is None:
-    background = (os.cpu_count() or 1) >= BACKGROUND_MIN_CORES
-  pending = None
+    background = _background_setting(s.get("background", "auto"))
+
+  def robot_side():
+    print(f"data.source=sim: collecting {s.robot_episodes} robot episodes into "
+          f"{where['robot']}, then building {robot_ds}", flush=True)
+    (collect_robot or collect.collect_robot)(collecting, where["robot"], int(s.robot_episodes))
+    if need_hand and background:
+      return _build_in_background(where["robot"], where["tfds"], config.task,
+                                  where["robot"].parent / BUILD_LOG)
+    build(where["robot"], where["tfds"], config.task, embodiment="robot")
+    return None
+
+  def hand_side():
+    print(f"data.source=sim: recording {s.hand_episodes} human episodes into {where['aria']}, "
+          f"then building {hand_ds}", flush=True)
+    (collect_hand or collect.collect_hand)(collecting, where["aria"], int(s.hand_episodes))
+    build(where["aria"], where["hand_tfds"], config.task, embodiment="hand",
+          image_hw=tuple(config.data.head_hw), point="palm")
+
+  pending = hand = side = None
   try:
+    if need_robot and need_hand and background:
+      hand = _Side(hand_side, "the human recordings and their build")  # beside the robot's
     if need_robot:
-      print(f"data.source=sim: collecting {s.robot_episodes} robot episodes into "
-            f"{where['robot']}, then building {robot_ds}", flush=True)
-      (collect_robot or collect.collect_robot)(collecting, where["robot"], int(s.robot_episodes))
-      if need_hand and background:
-        pending = _build_in_background(where["robot"], where["tfds"], config.task,
-                                       where["robot"].parent / BUILD_LOG)
-      else:
-        build(where["robot"], where["tfds"], config.task, embodiment="robot")
-    if need_hand:
-      print(f"data.source=sim: recording {s.hand_episodes} human episodes into {where['aria']}, "
-            f"then building {hand_ds}", flush=True)
-      (collect_hand or collect.collect_hand)(collecting, where["aria"], int(s.hand_episodes))
-      build(where["aria"], where["hand_tfds"], config.task, embodiment="hand",
-            image_hw=tuple(config.data.head_hw), point="palm")
-    if pending is not None:
+      pending = robot_side()
+    if need_hand and hand is None:
+      hand_side()
+    if hand is not None:
+      hand, side = None, hand
+      side.thread.join()
+    if pending is not None:  # the robot build ends even when the human side failed
       pending.wait()
       pending = None
+    if side is not None:
+      side.join()  # raises the human side's failure
   finally:
     if pending is not None:  # this process failed or was stopped first
       pending.stop()
+    if hand is not None:
+      hand.abandon()
   out = ml_collections.ConfigDict(config.to_dict())
   out.data.source = "tfds"
   out.data.robot_dataset = str(robot_ds)

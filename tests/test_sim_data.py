@@ -143,31 +143,58 @@ def test_several_hosts_need_the_datasets_built_first(tmp_path, monkeypatch):
     sim_data.resolve(_config(tmp_path, "act"), **_Recorder().kwargs())
 
 
-def test_the_robot_build_runs_in_a_child_while_the_human_recordings_are_collected(tmp_path):
-  """background=True: the real data_pipelines.build command line builds the robot dataset in a
-  second process, started before the human collection and waited for after the hand build."""
+def test_the_human_side_runs_beside_the_robot_collection_then_the_robot_build_in_a_child(
+    tmp_path):
+  """background=True: the human recordings are collected (and built) in a thread while the robot
+  episodes are collected, and the real data_pipelines.build command line then builds the robot
+  dataset in a second process."""
+  import threading
+
   c = _config(tmp_path, "egomimic")
   rec = _Recorder()
-  started = []
+  hand_started, seen = threading.Event(), []
+
+  def collect_robot(config, out, episodes):
+    seen.append(hand_started.wait(timeout=60))  # the human side began before this ended
+    rec.collect_robot(config, out, episodes)
+    rc.write_collection(pathlib.Path(out), corrupt=False)
+
+  def collect_hand(config, out, episodes):
+    hand_started.set()
+    seen.append(threading.current_thread() is not threading.main_thread())
+    rec.collect_hand(config, out, episodes)
+
+  root = tmp_path / "bowl"
+  out = sim_data.resolve(c, **dict(rec.kwargs(background=True), collect_robot=collect_robot,
+                                   collect_hand=collect_hand))
+  assert sorted(seen) == [True, True]
+  assert sorted(x[:2] for x in rec.calls) == [("build", "hand"), ("hand", root / "aria"),
+                                              ("robot", root / "robot")]
+  assert [x[0] for x in rec.calls if x[0] != "robot"] == ["hand", "build"]
+  assert (root / sim_data.BUILD_LOG).is_file()  # the robot build's child
+  report = json.loads((pathlib.Path(out.data.robot_dataset) / "build_report.json").read_text())
+  episodes = sum(len(n) for n in rc.names())
+  assert report["steps"] == episodes * rc.T and report["episodes_read"] == episodes
+  assert pathlib.Path(out.data.hand_dataset).is_dir()
+
+
+def test_a_failure_on_the_human_side_is_raised_after_the_robot_side(tmp_path):
+  c = _config(tmp_path, "egomimic")
+  rec = _Recorder()
+
+  def collect_hand(config, out, episodes):
+    raise ValueError("no recorder")
 
   def collect_robot(config, out, episodes):
     rec.collect_robot(config, out, episodes)
     rc.write_collection(pathlib.Path(out), corrupt=False)
 
-  def collect_hand(config, out, episodes):
-    started.append(log.is_file())  # the child was started before this
-    rec.collect_hand(config, out, episodes)
-
-  root = tmp_path / "bowl"
-  log = root / sim_data.BUILD_LOG
-  out = sim_data.resolve(c, **dict(rec.kwargs(background=True), collect_robot=collect_robot,
-                                   collect_hand=collect_hand))
-  assert started == [True]
-  assert [x[:2] for x in rec.calls] == [("robot", root / "robot"), ("hand", root / "aria"),
-                                        ("build", "hand")]
-  report = json.loads((pathlib.Path(out.data.robot_dataset) / "build_report.json").read_text())
-  episodes = sum(len(n) for n in rc.names())
-  assert report["steps"] == episodes * rc.T and report["episodes_read"] == episodes
+  with pytest.raises(RuntimeError, match=r"the human recordings and their build failed: "
+                                         r"ValueError\('no recorder'\)"):
+    sim_data.resolve(c, **dict(rec.kwargs(background=True), collect_hand=collect_hand,
+                               collect_robot=collect_robot))
+  assert rec.calls[0][0] == "robot"  # the robot side went on, its build too
+  assert sim_data.dataset_dirs(c)["robot"].is_dir()
 
 
 def test_a_failed_child_build_is_raised_with_its_log_and_a_failure_here_stops_it(tmp_path,
@@ -185,13 +212,12 @@ def test_a_failed_child_build_is_raised_with_its_log_and_a_failure_here_stops_it
       super().__init__(*a, **k)
       builds.append(self)
 
-  def collect_hand(config, out, episodes):
-    raise KeyboardInterrupt  # stopped while recording
+    def wait(self):
+      raise KeyboardInterrupt  # stopped while waiting for the build
 
   monkeypatch.setattr(train_processes, "Background", Recorded)
   with pytest.raises(KeyboardInterrupt):
-    sim_data.resolve(_config(tmp_path / "again", "egomimic"),
-                     **dict(rec.kwargs(background=True), collect_hand=collect_hand))
+    sim_data.resolve(_config(tmp_path / "again", "egomimic"), **rec.kwargs(background=True))
   assert len(builds) == 1 and len(builds[0].started) == 1
   assert not builds[0].started[0].is_alive()  # not left running
 
@@ -215,3 +241,13 @@ def test_the_smoke_configs_first_run_builds_its_data_and_trains_on_it(tmp_path):
   assert "data source: tfds" in summary, summary
   last = json.loads((tmp_path / "run" / "metrics.jsonl").read_text().splitlines()[-1])
   assert last["step"] == 10 and "hand/l1_pose" in last and "robot/l1_joints" in last
+
+
+def test_the_background_setting_is_auto_on_or_off(monkeypatch):
+  monkeypatch.setattr(sim_data.os, "cpu_count", lambda: 2)
+  assert [sim_data._background_setting(v) for v in ("auto", "on", "off", True)] == [
+      False, True, False, True]
+  monkeypatch.setattr(sim_data.os, "cpu_count", lambda: 16)
+  assert sim_data._background_setting("auto")
+  with pytest.raises(ValueError, match="data.sim.background='yes'"):
+    sim_data._background_setting("yes")
