@@ -85,7 +85,8 @@
 #                                       collection's program's HLO (collect_render_hlo.tar.gz)
 #   bash bench/gpu_suite.sh OUT_DIR 19  the evaluation at E x P = 1024 against both baselines on
 #                                       an H100, then the Groceries physics at 1024 and 4096
-#                                       (about 8.5 minutes; what part 18's lease runs second)
+#                                       (at most 10.8 minutes: run it with SUITE_S; what part
+#                                       18's lease runs second)
 #   bash bench/gpu_suite.sh OUT_DIR 20  issue 3 on the GPU host: a sim-default robot collection of
 #                                       32 episodes, the loader on 2 of them with threads and with
 #                                       4, 8 and 12 worker processes, then with the overlay drawn
@@ -113,7 +114,7 @@
 #                                       sim-default episodes collected at batch 2, the loader on
 #                                       them with the overlay drawn on the device, with 8 threads
 #                                       and with 4, 8 and 12 worker processes (needs .wheels_tfds;
-#                                       about 3.5 minutes)
+#                                       about 5 minutes)
 #   bash bench/gpu_suite.sh OUT_DIR 24  the new-scene test in one sitting (bowl.py:quick): human
 #                                       recordings made in the new scene, EgoMimic with and
 #                                       without them evaluated in both scenes; like part 21, a
@@ -370,7 +371,7 @@ case "$part" in
         tar czf "$out/collect_render_hlo.tar.gz" -T -) && ls -la "$out/collect_render_hlo.tar.gz"
     ;;
   19)  # issue 5's evaluation speedup on an H100, issue 7's Groceries physics on the GPU
-    eval_1024 250 eval
+    eval_1024 400 eval
     run 250 physics_groceries python3 bench/bench_physics.py --scenes groceries \
         --batches 1024,4096 --steps 20 --out "$out/physics_groceries.json"
     ;;
@@ -409,8 +410,9 @@ case "$part" in
         --episodes=16 --config.collect.batch=16 --out=/tmp/bench_robot
     loader_and_build 110 90 100 --workers 0 --processes 4 8
     ;;
-  23)  # issue 3's loader target in about 3.5 minutes
-    run 110 collect_robot python3 -m experiments.collect --config=bowl.py --embodiment=robot \
+  23)  # issue 3's loader target in about 5 minutes (the collection's compile: 110 s did not do
+      # on a cold cache, one H200, 2026-12-24)
+    run 200 collect_robot python3 -m experiments.collect --config=bowl.py --embodiment=robot \
         --episodes=2 --config.collect.batch=2 --out=/tmp/bench_robot
     run 95 loader_device python3 bench/bench_loader.py --robot /tmp/bench_robot --batch 64 \
         --steps 30 --workers 8 0 --processes 4 8 12 --overlay_on device --overlay_hw "" \
