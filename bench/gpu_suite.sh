@@ -103,7 +103,8 @@
 #                                       sweep_quick.tar.gz; QUICK_FLAGS="--config.train.steps=N"
 #                                       (any sweep flags) trains longer, or resumes finished runs
 #                                       to N; QUICK_METHODS, QUICK_PARALLEL and QUICK_SCENES
-#                                       (default,new) replace the sweep's. On an H200 (2026-12-24) 1,562 s of
+#                                       (default,new) replace the sweep's, QUICK_CONFIG
+#                                       (laundry.py:quick...) its config. On an H200 (2026-12-24) 1,562 s of
 #                                       commands in 3 calls with the compiles ahead at normal
 #                                       priority (about 1,300 s in 3 calls before them)
 #   bash bench/gpu_suite.sh OUT_DIR 22  part 20 for a nearly spent device budget: 16 episodes, the
@@ -386,8 +387,9 @@ case "$part" in
     methods=${QUICK_METHODS:-act,mimicplay,egomimic_no_human,egomimic}
     python3 -c "import cv2" 2>/dev/null || { methods=act,egomimic_no_human;
       echo "no OpenCV here: no human recordings, methods $methods only" | tee -a "$out/gpu.txt"; }
+    quick=${QUICK_CONFIG:-bowl.py:quick}  # laundry.py:quick, groceries.py:quick: their columns
     quick_sweep() {  # quick_sweep LOG SCENES: the sweep's box is SWEEP_BOX, 540 s unless set
-      run "${SWEEP_BOX:-540}" "$1" python3 -m experiments.sweep --config=bowl.py:quick \
+      run "${SWEEP_BOX:-540}" "$1" python3 -m experiments.sweep --config=$quick \
           --config.data.sim.root=/tmp/quick_sim --methods=$methods \
           --parallel=${QUICK_PARALLEL:-4} --scenes="$2" --out=/tmp/sweep_quick ${QUICK_FLAGS:-}
     }
@@ -397,7 +399,7 @@ case "$part" in
     runs=$(ls -d /tmp/sweep_quick/runs/*_s0 2>/dev/null | paste -sd, -)
     done_default=/tmp/sweep_quick/eval_default/summary.json
     [ -f $done_default ] && [ ! -f /tmp/sweep_quick/eval_collected/summary.json ] &&
-      run 240 eval_collected python3 -m experiments.evaluate --config=bowl.py:quick \
+      run 240 eval_collected python3 -m experiments.evaluate --config=$quick \
           --layout=collected --seed=0 --episodes=45 --checkpoints="$runs" \
           --out=/tmp/sweep_quick/eval_collected
     # then the scene neither dataset saw, unless QUICK_SCENES=default
