@@ -210,7 +210,7 @@ def resolve(config, collect_robot=None, collect_hand=None, build=None, backgroun
     build(where["aria"], where["hand_tfds"], config.task, embodiment="hand",
           image_hw=tuple(config.data.head_hw), point="palm")
 
-  pending = hand = side = None
+  pending = hand = None
   try:
     if need_robot and need_hand and background:
       hand = _Side(hand_side, "the human recordings and their build")  # beside the robot's
@@ -219,18 +219,17 @@ def resolve(config, collect_robot=None, collect_hand=None, build=None, backgroun
     if need_hand and hand is None:
       hand_side()
     if hand is not None:
-      hand, side = None, hand
-      side.thread.join()
+      hand.thread.join()
     if pending is not None:  # the robot build ends even when the human side failed
       pending.wait()
       pending = None
-    if side is not None:
-      side.join()  # raises the human side's failure
+    if hand is not None:
+      hand.join()  # raises the human side's failure
   finally:
     if pending is not None:  # this process failed or was stopped first
       pending.stop()
     if hand is not None:
-      hand.abandon()
+      hand.abandon()  # when it still runs
   out = ml_collections.ConfigDict(config.to_dict())
   out.data.source = "tfds"
   out.data.robot_dataset = str(robot_ds)
