@@ -23,17 +23,19 @@ fewer episodes than asked for. On several hosts (JAX_COORDINATOR_ADDRESS set) th
 already exist: one process builds them first, as a hand launch cannot let every host write the same
 folders.
 
-When both datasets are missing and data.sim.background is on ("auto": on hosts with at least 8
-cores, where the two sides use different cores; on fewer they would only share them), the human side
-(recordings, then the hand build) runs in a thread of this process beside the robot collection,
-so that the two collections' compiles overlap and share one device, and the robot dataset is then
-built in a second process. Before the overlap (one H100, 16 host cores, 2026-12-24) the sides
-ran one after the other: robot collection 219 s, human collection 211 s (151 s of it compiling),
-hand build about 200 s, the robot build (256 s) beside the last two; the overlap's gain is not yet
-measured there. The build's console goes to <data.sim.root>/<task>/robot_build.log. A failure of
-the robot collection is raised at once (the human thread ends with the process); one of the
-human side or of the child's build once the robot side is done, and the child ends with this
-process.
+When both datasets are missing and data.sim.background is on ("auto": on hosts of 2 or more
+cores), the human side (recordings, then the hand build) runs in a thread of this process beside
+the robot collection, so that the two collections' compiles overlap and share one device, and the
+robot dataset is then built in a second process. On this project's 2-core CPU (2026-12-24,
+bowl.py:smoke with 4 + 4 episodes) that took 187 s against 226 s one after the other, with the
+same episodes (actions and joint positions equal, the human recordings' CSV and JSON files equal
+byte for byte, both built datasets of the same size). On one H100 (16 host cores, 2026-12-24)
+the sides ran one after the other: robot collection 219 s, human collection 211 s (151 s of it
+compiling), hand build about 200 s, the robot build (256 s) beside the last two; the overlap's
+gain there is not yet measured. The build's console goes to <data.sim.root>/<task>/robot_build.log.
+A failure of the robot collection is raised at once (the human thread ends with the process); one
+of the human side or of the child's build once the robot side is done, and the child ends with
+this process.
 """
 
 from __future__ import annotations
@@ -46,7 +48,7 @@ import ml_collections
 
 from experiments import collection_settings
 
-BACKGROUND_MIN_CORES = 8
+BACKGROUND_MIN_CORES = 2
 BUILD_LOG = "robot_build.log"
 
 
@@ -81,8 +83,7 @@ def _build_in_background(robot_dir: pathlib.Path, tfds_dir: pathlib.Path, task: 
 
   argv = [f"--config={task}", f"--robot={robot_dir}", f"--out={tfds_dir}"]
   return train_processes.Background([("the robot dataset", log, build_lib.main, (argv,))],
-                                    verb="building while the human recordings are collected",
-                                    required=True)
+                                    verb="building", required=True)
 
 
 def collection_config(config):

@@ -244,10 +244,10 @@ def test_the_smoke_configs_first_run_builds_its_data_and_trains_on_it(tmp_path):
 
 
 def test_the_background_setting_is_auto_on_or_off(monkeypatch):
-  monkeypatch.setattr(sim_data.os, "cpu_count", lambda: 2)
+  monkeypatch.setattr(sim_data.os, "cpu_count", lambda: 1)
   assert [sim_data._background_setting(v) for v in ("auto", "on", "off", True)] == [
       False, True, False, True]
-  monkeypatch.setattr(sim_data.os, "cpu_count", lambda: 16)
+  monkeypatch.setattr(sim_data.os, "cpu_count", lambda: 2)
   assert sim_data._background_setting("auto")
   with pytest.raises(ValueError, match="data.sim.background='yes'"):
     sim_data._background_setting("yes")

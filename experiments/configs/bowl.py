@@ -155,7 +155,7 @@ def _add_training(c: ml_collections.ConfigDict) -> None:
   c.data.sim.hand_episodes = 100  # recorded only for methods that train on human data
   c.data.sim.seed = 0  # the collections' seed, one for every training seed (config.seed)
   # the human side beside the robot collection, the robot build in a child (sim_data.resolve's
-  # `background`): "auto" (on hosts of 8 or more cores), "on" or "off"
+  # `background`): "auto" (on hosts of 2 or more cores), "on" or "off"
   c.data.sim.background = "auto"
   c.data.robot_dataset = ""  # data.source=tfds: a built dataset folder (data_pipelines.build)
   c.data.hand_dataset = ""  # the hand dataset's folder, for methods with human data
