@@ -13,9 +13,9 @@ settings (episode length, laundry's shirt colors); --episodes defaults to the pa
 placement of the task (eval/conditions.py), --episode_s to the config's.
 --shirt_colors=train,heldout evaluates laundry's runs with both palettes, a column each (the
 unseen-color test), while they train on the config's palette (--config.env.shirt_colors=heldout
-would collect and train on the held-out colors too). The paper's Table I has
-all three tasks as columns: --columns=LABEL:EVAL_DIR (repeatable) adds other sweeps' evaluation
-folders to this sweep's tables, e.g. after the laundry and groceries sweeps
+would collect and train on the held-out colors too). The paper's Table I has all three tasks as
+columns: --columns=LABEL:EVAL_DIR (repeatable) adds other sweeps' evaluation folders to this
+sweep's tables, e.g. after the laundry and groceries sweeps
   python -m experiments.sweep --config=bowl.py ... --out=sweeps/bowl \
     --columns="laundry (default):sweeps/laundry/eval_default" \
     --columns="groceries (default):sweeps/groceries/eval_default"
@@ -287,6 +287,13 @@ def evaluations(settings: dict, scenes, shirt_colors=()) -> list[tuple[str, str,
     raise ValueError(f"--shirt_colors={','.join(shirt_colors)}: the task is {task!r}; only "
                      "laundry has shirt palettes")
   palettes = list(shirt_colors) or [options.get("shirt_colors", "train")]
+  if shirt_colors:  # before any training, not at the evaluation's env
+    from egomimic_jax.sim import laundry_env  # noqa: PLC0415
+
+    unknown = [p for p in palettes if p not in laundry_env.SHIRT_PALETTES]
+    if unknown:
+      raise ValueError(f"--shirt_colors={','.join(shirt_colors)}: {', '.join(unknown)} unknown; "
+                       f"expected some of {', '.join(laundry_env.SHIRT_PALETTES)}")
   out = []
   for scene in scenes:
     for colors in palettes:

@@ -298,6 +298,9 @@ def test_sweep_evaluates_laundry_with_each_palette_asked_for():
   assert sweep.evaluations(b, ["new"]) == [("bowl (new)", "eval_new", "new", {})]
   with pytest.raises(ValueError, match="--shirt_colors=heldout: the task is 'bowl'"):
     sweep.evaluations(b, ["default"], ["heldout"])
+  with pytest.raises(ValueError, match="--shirt_colors=train,plaid: plaid unknown; expected "
+                                       "some of train, heldout"):
+    sweep.evaluations(s, ["default"], ["train", "plaid"])
 
 
 def test_evaluate_refuses_policies_of_another_task(tmp_path):
