@@ -194,9 +194,12 @@ def resolve(config, collect_robot=None, collect_hand=None, build=None, backgroun
   if background is None:
     background = _background_setting(s.get("background", "auto"))
 
+  def say(line):  # one write, so that the two sides' lines do not interleave
+    print(line + "\n", end="", flush=True)
+
   def robot_side():
-    print(f"data.source=sim: collecting {s.robot_episodes} robot episodes into "
-          f"{where['robot']}, then building {robot_ds}", flush=True)
+    say(f"data.source=sim: collecting {s.robot_episodes} robot episodes into {where['robot']}, "
+        f"then building {robot_ds}")
     (collect_robot or collect.collect_robot)(collecting, where["robot"], int(s.robot_episodes))
     if need_hand and background:
       return _build_in_background(where["robot"], where["tfds"], config.task,
@@ -205,8 +208,8 @@ def resolve(config, collect_robot=None, collect_hand=None, build=None, backgroun
     return None
 
   def hand_side():
-    print(f"data.source=sim: recording {s.hand_episodes} human episodes into {where['aria']}, "
-          f"then building {hand_ds}", flush=True)
+    say(f"data.source=sim: recording {s.hand_episodes} human episodes into {where['aria']}, "
+        f"then building {hand_ds}")
     (collect_hand or collect.collect_hand)(collecting, where["aria"], int(s.hand_episodes))
     build(where["aria"], where["hand_tfds"], config.task, embodiment="hand",
           image_hw=tuple(config.data.head_hw), point="palm")
