@@ -27,9 +27,10 @@ When both datasets are missing and data.sim.background is on ("auto": on hosts o
 cores), the human side (recordings, then the hand build) runs in a thread of this process beside
 the robot collection, so that the two collections' compiles overlap and share one device, and the
 robot dataset is then built in a second process. On this project's 2-core CPU (2026-12-24,
-bowl.py:smoke with 4 + 4 episodes) that took 187 s against 226 s one after the other, with the
-same episodes (actions and joint positions equal, the human recordings' CSV and JSON files equal
-byte for byte, both built datasets of the same size). On one H100 (16 host cores, 2026-12-24)
+bowl.py:smoke with 4 + 4 episodes, two pairs of runs in either order) that took 187 and 209 s
+against 226 and 271 s one after the other, with the same episodes (actions and joint positions
+equal, the human recordings' CSV and JSON files equal byte for byte, both built datasets of the
+same size). On one H100 (16 host cores, 2026-12-24)
 the sides ran one after the other: robot collection 219 s, human collection 211 s (151 s of it
 compiling), hand build about 200 s, the robot build (256 s) beside the last two; the overlap's
 gain there is not yet measured. The build's console goes to <data.sim.root>/<task>/robot_build.log.
