@@ -104,9 +104,10 @@
 #                                       (any sweep flags) trains longer, or resumes finished runs
 #                                       to N; QUICK_METHODS, QUICK_PARALLEL and QUICK_SCENES
 #                                       (default,new) replace the sweep's, QUICK_CONFIG
-#                                       (laundry.py:quick...) its config. On an H200 (2026-12-24) 1,562 s of
-#                                       commands in 3 calls with the compiles ahead at normal
-#                                       priority (about 1,300 s in 3 calls before them)
+#                                       (laundry.py:quick...) its config. On an H200
+#                                       (2026-12-24) 1,562 s of commands in 3 calls with the
+#                                       compiles ahead at normal priority (about 1,300 s in 3
+#                                       calls before them)
 #   bash bench/gpu_suite.sh OUT_DIR 22  part 20 for a nearly spent device budget: 16 episodes, the
 #                                       loader with threads and with 4 and 8 worker processes,
 #                                       again with the overlay drawn on the device, the build of
