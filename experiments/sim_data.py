@@ -30,13 +30,12 @@ robot dataset is then built in a second process. On this project's 2-core CPU (2
 bowl.py:smoke with 4 + 4 episodes, two pairs of runs in either order) that took 187 and 209 s
 against 226 and 271 s one after the other, with the same episodes (actions and joint positions
 equal, the human recordings' CSV and JSON files equal byte for byte, both built datasets of the
-same size). On one H100 (16 host cores, 2026-12-24)
-the sides ran one after the other: robot collection 219 s, human collection 211 s (151 s of it
-compiling), hand build about 200 s, the robot build (256 s) beside the last two; the overlap's
-gain there is not yet measured. The build's console goes to <data.sim.root>/<task>/robot_build.log.
-A failure of the robot collection is raised at once (the human thread ends with the process); one
-of the human side or of the child's build once the robot side is done, and the child ends with
-this process.
+same size). On one H100 (16 host cores, 2026-12-24) the sides ran one after the other: robot
+collection 219 s, human collection 211 s (151 s of it compiling), hand build about 200 s, the
+robot build (256 s) beside the last two; the overlap's gain there is not yet measured. The
+build's console goes to <data.sim.root>/<task>/robot_build.log. A failure of the robot collection
+is raised at once (the human thread ends with the process); one of the human side or of the
+child's build once the robot side is done, and the child ends with this process.
 """
 
 from __future__ import annotations
@@ -123,9 +122,10 @@ def _background_setting(value) -> bool:
 
 
 class _Side:
-  """`fn()` in a daemon thread of this process, begun at once; join() waits and raises what it
-  raised. The two collections share this process's devices and compilation cache; their work is
-  mostly compiling, device time and compression, outside the GIL."""
+  """`fn()` in a daemon thread of this process, begun at once; wait() waits for it and
+  raise_failure() raises what it raised. The two collections share this process's devices and
+  compilation cache; their work is mostly compiling, device time and compression, outside the
+  GIL."""
 
   def __init__(self, fn, label: str):
     self.label, self.error = label, None
@@ -133,14 +133,17 @@ class _Side:
     def body():
       try:
         fn()
-      except BaseException as e:  # noqa: BLE001 (raised again by join, in the caller's thread)
+      except BaseException as e:  # noqa: BLE001 (raised again by raise_failure, in the caller's thread)
         self.error = e
 
     self.thread = threading.Thread(target=body, name=label, daemon=True)
     self.thread.start()
 
-  def join(self) -> None:
+  def wait(self) -> None:
     self.thread.join()
+
+  def raise_failure(self) -> None:
+    """Raises what fn raised, named by the label; nothing when it returned."""
     if self.error is not None:
       raise RuntimeError(f"{self.label} failed: {self.error!r}") from self.error
 
@@ -224,12 +227,12 @@ def resolve(config, collect_robot=None, collect_hand=None, build=None, backgroun
     if need_hand and hand is None:
       hand_side()
     if hand is not None:
-      hand.thread.join()
+      hand.wait()
     if pending is not None:  # the robot build ends even when the human side failed
       pending.wait()
       pending = None
     if hand is not None:
-      hand.join()  # raises the human side's failure
+      hand.raise_failure()
   finally:
     if pending is not None:  # this process failed or was stopped first
       pending.stop()

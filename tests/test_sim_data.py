@@ -26,6 +26,11 @@ class _Recorder:
     self.calls.append(("robot", pathlib.Path(out), episodes))
     self.seeds.append(config.seed)
 
+  def collect_robot_writing(self, config, out, episodes):
+    """collect_robot, and real episode files written, for the real build."""
+    self.collect_robot(config, out, episodes)
+    rc.write_collection(pathlib.Path(out), corrupt=False)
+
   def collect_hand(self, config, out, episodes):
     self.calls.append(("hand", pathlib.Path(out), episodes))
     self.seeds.append(config.seed)
@@ -156,8 +161,7 @@ def test_the_human_side_runs_beside_the_robot_collection_then_the_robot_build_in
 
   def collect_robot(config, out, episodes):
     seen.append(hand_started.wait(timeout=60))  # the human side began before this ended
-    rec.collect_robot(config, out, episodes)
-    rc.write_collection(pathlib.Path(out), corrupt=False)
+    rec.collect_robot_writing(config, out, episodes)
 
   def collect_hand(config, out, episodes):
     hand_started.set()
@@ -185,14 +189,10 @@ def test_a_failure_on_the_human_side_is_raised_after_the_robot_side(tmp_path):
   def collect_hand(config, out, episodes):
     raise ValueError("no recorder")
 
-  def collect_robot(config, out, episodes):
-    rec.collect_robot(config, out, episodes)
-    rc.write_collection(pathlib.Path(out), corrupt=False)
-
   with pytest.raises(RuntimeError, match=r"the human recordings and their build failed: "
                                          r"ValueError\('no recorder'\)"):
     sim_data.resolve(c, **dict(rec.kwargs(background=True), collect_hand=collect_hand,
-                               collect_robot=collect_robot))
+                               collect_robot=rec.collect_robot_writing))
   assert rec.calls[0][0] == "robot"  # the robot side went on, its build too
   assert sim_data.dataset_dirs(c)["robot"].is_dir()
 
