@@ -133,7 +133,7 @@ class _Side:
     def body():
       try:
         fn()
-      except BaseException as e:  # noqa: BLE001 (raised again by raise_failure, in the caller's thread)
+      except BaseException as e:  # noqa: BLE001 (raise_failure raises it in the caller's thread)
         self.error = e
 
     self.thread = threading.Thread(target=body, name=label, daemon=True)
