@@ -164,13 +164,16 @@ def _add_training(c: ml_collections.ConfigDict) -> None:
   c.data.robot_batch = 64
   c.data.hand_batch = 64
   # Worker processes per dataset reading its batches (0: threads in the training process). On a
-  # host with many cores the threads' Python is the loader's bound (docs/PERFORMANCE.md, "Robot
-  # dataset loader"); each process opens the dataset once when training starts.
+  # host with many cores the threads' Python is the loader's bound: on the GPU machine's 16 cores
+  # 8 processes read 5,179 sim-default samples/s against 1,500 for threads (docs/PERFORMANCE.md,
+  # "Robot dataset loader"); each process opens the dataset once when training starts.
   c.data.loader_processes = 0
   # Where the visual mode is drawn (the same pixels either way): "host" (the loader, numpy),
   # "device" (the train step, data/device_overlay.py: a loader thread reads about 1.2x the
   # samples) or "auto" (the device on an accelerator, the host on a CPU backend, where
-  # drawing on the device costs more). "host" until the GPU machine has measured "device".
+  # drawing on the device costs more). "host": the train steps compiled ahead
+  # (train/precompile.py) are those of host-drawn batches; on the GPU host the loader reads about
+  # 1.3x the samples with "device" (docs/PERFORMANCE.md).
   c.data.overlay_on = "host"
   # None: the method decides (methods.py); set to override. Honoured by the dataset loader.
   c.data.hand = placeholder(bool)
