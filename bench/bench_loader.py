@@ -3,10 +3,13 @@
   python bench/bench_loader.py --robot /tmp/smoke_collect --batch 64 --out loader_bench.json
   python bench/bench_loader.py --dataset data/tfds/robot_dataset/bowl/1.1.0
   python bench/bench_loader.py --robot /tmp/smoke_collect --png docs/results/robot_mask_line.png
+  python bench/bench_loader.py --robot /tmp/robot --hand /tmp/aria --processes 4 8
 
 --robot builds the robot dataset of a collection first (into a temporary folder, build time
-reported); --dataset reads one already built. Timed, each after `--warmup` batches, with the
-overlay of `--visual_mode` (default mask_line, the egomimic method's) on the head images:
+reported); --dataset reads one already built; --hand builds a hand dataset of a folder of Aria
+recordings at the robot dataset's head size (--hand_dataset reads one already built). Timed, each
+after `--warmup` batches, with the overlay of `--visual_mode` (default mask_line, the egomimic
+method's) on the head images:
   read_raw: get(step) without prefetch and without overlay ("no_line_no_mask": masks not decoded)
   read:     get(step) without prefetch: random-access reads, zlib inflate, overlay, stacking,
             normalization
@@ -16,6 +19,10 @@ overlay of `--visual_mode` (default mask_line, the egomimic method's) on the hea
             processes reading, DatasetSource(processes=N); their start is in the warm-up)
   device:   device_batch(step): prefetched (default threads) and placed on a mesh over all devices
             (put_batch)
+  paired:   with --hand or --hand_dataset, a robot and a hand source read side by side as a
+            co-training reads them (one batch of each per step, samples counted over both):
+            with the loader's default threads, then once per `--processes` count (N processes
+            for each source)
 Steps are consecutive, so every batch is a fresh random draw of records (no cache reuse).
 `--overlay_on device` times the same rows with the drawing left to the train step
 (DatasetSource(overlay_on="device")): read and prefetch then stack the masks and lines instead of
@@ -88,6 +95,25 @@ def overlay_ms(batch: int, height: int, width: int, reps: int) -> dict:
   return dict(overlay_hw=[height, width], overlay_host_ms=host, overlay_device_ms=device)
 
 
+def paired_rows(robot: str, hand: str, a, on: dict) -> dict:
+  """{key: samples/s} of a robot and a hand source read side by side (module docstring)."""
+  out = {}
+  rows = [({}, "paired_threads_samples_per_s")]
+  rows += [(dict(processes=n), f"paired_{n}_processes_samples_per_s") for n in a.processes]
+  for kwargs, key in rows:
+    sources = [loader.DatasetSource(path, emb, a.batch, prefetch=a.prefetch, **on, **kwargs)
+               for path, emb in ((robot, schema.ROBOT), (hand, schema.HAND))]
+
+    def both(s):
+      for src in sources:
+        src.get(s)
+
+    out[key] = rate(both, 2 * a.batch, a.steps, a.warmup)
+    for src in sources:
+      src.close()
+  return out
+
+
 def save_png(path, source: loader.DatasetSource, raw: loader.DatasetSource, rows: int):
   from PIL import Image
 
@@ -106,6 +132,10 @@ def main(argv=None) -> int:
   g = p.add_mutually_exclusive_group(required=True)
   g.add_argument("--robot", help="collection folder to build first")
   g.add_argument("--dataset", help="built dataset folder (…/robot_dataset/<task>/<version>)")
+  h = p.add_mutually_exclusive_group()
+  h.add_argument("--hand", help="folder of Aria recordings to build first (the paired rows)")
+  h.add_argument("--hand_dataset",
+                 help="built hand dataset folder (…/hand_dataset/<task>/<version>)")
   p.add_argument("--batch", type=int, default=64)
   p.add_argument("--steps", type=int, default=30)
   p.add_argument("--warmup", type=int, default=3)
@@ -167,6 +197,16 @@ def main(argv=None) -> int:
     result["device_samples_per_s"] = rate(placed, a.batch, a.steps, a.warmup)
     result["devices"] = f"{mesh.devices.size} x {mesh.devices.flat[0].platform}"
     dev.close()
+    hand = a.hand_dataset
+    if a.hand:
+      t = time.perf_counter()
+      report = build.build(a.hand, tmp, "bowl", progress=False, embodiment="hand",
+                           image_hw=tuple(raw.head_hw))
+      result.update(hand_build_s=time.perf_counter() - t, hand_build_steps=report["steps"],
+                    hand_head_bytes_per_frame=report["head_bytes_per_frame"])
+      hand = report["dataset_dir"]
+    if hand:
+      result.update(paired_rows(path, hand, a, on))
   if a.overlay_hw:
     h, w = (int(x) for x in a.overlay_hw.split("x"))
     result.update(overlay_ms(a.batch, h, w, a.overlay_reps))

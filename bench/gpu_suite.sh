@@ -126,6 +126,12 @@
 #                                       w/o line and mask, w/o action normalization trained at
 #                                       once and evaluated in both scenes; as part 21 (about 1,300
 #                                       s of commands expected, not yet measured)
+#   bash bench/gpu_suite.sh OUT_DIR 26  the loader as a co-training reads it: 2 sim-default robot
+#                                       episodes and 4 human recordings collected, a robot and a
+#                                       hand source read side by side with the overlay drawn on
+#                                       the device, with threads and with 4 and 8 worker
+#                                       processes each (needs .wheels_tfds and OpenCV; about 9
+#                                       minutes, not yet run)
 # The second H100 lease of 2026-12-21: the evaluation program at E x P = 1024 did not finish its
 # first episode in 450 s (XLA: a very slow compile of a loop_minimum_fusion), the profiled train
 # step not in 190 s, the robot collection not in 90 s: their boxes are longer now, each its own
@@ -441,5 +447,14 @@ case "$part" in
         --scenes=default,new --out=/tmp/sweep_quick ${QUICK_FLAGS:-}
     quick_results /tmp/sweep_quick /tmp/quick_sim "$out/sweep_ablations.tar.gz"
     ;;
-  *) echo "part $part: expected 0 to 25" >&2; exit 2 ;;
+  26)  # issue 3's loader target as a co-training meets it: both sources, side by side
+    run 200 collect_robot python3 -m experiments.collect --config=bowl.py --embodiment=robot \
+        --episodes=2 --config.collect.batch=2 --out=/tmp/bench_robot
+    run 240 collect_hand python3 -m experiments.collect --config=bowl.py --embodiment=hand \
+        --episodes=4 --config.collect.hand.batch=4 --out=/tmp/bench_hand
+    run 150 loader_paired python3 bench/bench_loader.py --robot /tmp/bench_robot \
+        --hand /tmp/bench_hand --batch 64 --steps 30 --workers 0 --processes 4 8 \
+        --overlay_on device --overlay_hw "" --out "$out/loader_paired.json"
+    ;;
+  *) echo "part $part: expected 0 to 26" >&2; exit 2 ;;
 esac
