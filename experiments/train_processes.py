@@ -96,12 +96,19 @@ def _exit_on_signal(signum, frame) -> None:
 
 
 def child_environment(processes: int, environ=None) -> dict:
-  """The variables a child needs beyond the parent's: on-demand GPU memory for > 1 process."""
+  """The variables a child needs beyond the parent's, for `processes` trainings at once: on-demand
+  GPU memory, and how many trainings share the host's cores (the loader's "auto" worker
+  processes divide them: data/loader.py auto_processes)."""
+  from egomimic_jax.data.loader import RUNS_ON_HOST_ENV  # noqa: PLC0415 (TFDS: not at import)
+
   environ = os.environ if environ is None else environ
+  out = {}
   if processes > 1 and not ({"XLA_PYTHON_CLIENT_PREALLOCATE", "XLA_PYTHON_CLIENT_MEM_FRACTION"}
                             & set(environ)):
-    return {"XLA_PYTHON_CLIENT_PREALLOCATE": "false"}
-  return {}
+    out["XLA_PYTHON_CLIENT_PREALLOCATE"] = "false"
+  if processes > 1 and RUNS_ON_HOST_ENV not in environ:
+    out[RUNS_ON_HOST_ENV] = str(processes)
+  return out
 
 
 def train_in_processes(runs: dict, processes: int, poll_s: float = 1.0) -> dict:

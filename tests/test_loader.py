@@ -233,6 +233,57 @@ def _tfds_config(method, dataset, **data):
   return methods.resolve(c)
 
 
+def test_auto_processes_divide_the_cores_among_the_runs_and_sources():
+  assert [loader.auto_processes(c) for c in (1, 2, 7, 8, 16, 32, 64)] == [0, 0, 0, 2, 4, 8, 8]
+  assert [loader.auto_processes(16, r) for r in (1, 2, 3, 4)] == [4, 2, 0, 0]
+  assert loader.auto_processes(64, 4) == 4
+  env = {loader.RUNS_ON_HOST_ENV: "2"}
+  assert loader.resolve_processes("auto", cores=16, environ=env) == 2
+  assert loader.resolve_processes("auto", cores=16, environ={}) == 4
+  assert loader.resolve_processes(3) == loader.resolve_processes("3") == 3
+  for bad in ("many", -1, 1.5, True):
+    with pytest.raises(ValueError, match="data.loader_processes=.*'auto' or a whole number"):
+      loader.resolve_processes(bad)
+  with pytest.raises(ValueError, match=f"{loader.RUNS_ON_HOST_ENV}='x'"):
+    loader.resolve_processes("auto", cores=16, environ={loader.RUNS_ON_HOST_ENV: "x"})
+
+
+def test_too_little_shared_memory_is_refused_and_auto_reads_with_threads(dataset, monkeypatch):
+  from egomimic_jax.train import loop
+
+  monkeypatch.setattr(loader, "_shm_free_bytes", lambda path="/dev/shm": 0)
+  with pytest.raises(OSError, match=r"need \d+ MiB; /dev/shm has 0 MiB free"):
+    loader.DatasetSource(dataset, schema.ROBOT, B, prefetch=0, processes=1)
+  mesh = sharding.make_mesh()
+  monkeypatch.setattr(loader.os, "cpu_count", lambda: 16)  # "auto": 4 processes, no room
+  monkeypatch.delenv(loader.RUNS_ON_HOST_ENV, raising=False)
+  src = loop.make_sources(_tfds_config("act", dataset, loader_processes="auto"), mesh)[
+      schema.ROBOT]
+  assert src.processes == 0 and src._procs is None
+  with pytest.raises(OSError, match="/dev/shm"):
+    loop.make_sources(_tfds_config("act", dataset, loader_processes=1), mesh)
+
+
+def _batch_in_a_child(dataset, out):
+  """A spawned child's worker process reads batch 1 (a training started by a sweep's trainer)."""
+  src = loader.DatasetSource(dataset, schema.ROBOT, B, prefetch=0, processes=1)
+  np.save(out, src.get(1)["proprio"])
+  src.close()
+
+
+def test_a_training_child_reads_in_worker_processes_of_its_own(dataset, tmp_path):
+  import multiprocessing
+
+  out = tmp_path / "proprio.npy"
+  p = multiprocessing.get_context("spawn").Process(target=_batch_in_a_child,
+                                                   args=(str(dataset), str(out)))
+  p.start()
+  p.join(120)
+  assert p.exitcode == 0
+  want = loader.DatasetSource(dataset, schema.ROBOT, B, prefetch=0).get(1)["proprio"]
+  np.testing.assert_array_equal(np.load(out), want)
+
+
 def test_training_loop_reads_the_dataset_for_data_source_tfds(dataset):
   from egomimic_jax.train import loop
 
@@ -245,6 +296,11 @@ def test_training_loop_reads_the_dataset_for_data_source_tfds(dataset):
   raw = loop.make_sources(_tfds_config("act", dataset, mask=False, line=False), mesh)
   assert raw[schema.ROBOT].visual_mode == "no_line_no_mask"
   assert sources[schema.ROBOT].overlay_on == "host"
+  assert sources[schema.ROBOT].processes == loader.resolve_processes("auto")  # the default
+  procs = loop.make_sources(_tfds_config("act", dataset, loader_processes=1), mesh)[schema.ROBOT]
+  assert procs.processes == 1
+  jax.tree.map(np.testing.assert_array_equal, procs.get(0), sources[schema.ROBOT].get(0))
+  procs.close()
   for place, want in (("device", "device"), ("auto", "host")):  # auto: the host on a CPU backend
     assert loop.make_sources(_tfds_config("act", dataset, overlay_on=place), mesh)[
         schema.ROBOT].overlay_on == want

@@ -7,6 +7,7 @@ import re
 
 import pytest
 
+from egomimic_jax.data import loader
 from egomimic_jax.train import loop
 from experiments import sweep, train_processes
 from train_setup import config
@@ -53,10 +54,15 @@ def test_a_failing_run_is_named_with_its_log_and_the_others_finish(tmp_path):
   assert sweep.is_finished(good, tmp_path / "good")
 
 
-def test_children_allocate_gpu_memory_on_demand_unless_told_otherwise():
-  assert train_processes.child_environment(2, {}) == {"XLA_PYTHON_CLIENT_PREALLOCATE": "false"}
+def test_children_allocate_gpu_memory_on_demand_and_share_the_cores_unless_told_otherwise():
+  runs = loader.RUNS_ON_HOST_ENV
+  assert train_processes.child_environment(2, {}) == {"XLA_PYTHON_CLIENT_PREALLOCATE": "false",
+                                                      runs: "2"}
   assert train_processes.child_environment(1, {}) == {}
-  assert train_processes.child_environment(3, {"XLA_PYTHON_CLIENT_MEM_FRACTION": ".2"}) == {}
+  assert train_processes.child_environment(3, {"XLA_PYTHON_CLIENT_MEM_FRACTION": ".2"}) == {
+      runs: "3"}
+  assert train_processes.child_environment(3, {runs: "1"}) == {
+      "XLA_PYTHON_CLIENT_PREALLOCATE": "false"}
   with pytest.raises(ValueError, match="at least 1"):
     train_processes.train_in_processes({}, processes=0)
 

@@ -43,11 +43,12 @@ decoder (which stays the fallback for a dataset with fields of other kinds).
 Processes (`processes=N`): the reading happens in N worker processes instead, each with its own
 reader of the dataset and its own GIL; the background threads then only wait for them and place
 the batches. Meant for hosts with many cores, where threads scale poorly (on the GPU machine's
-16-core host 8 threads read 1.6x what one does: docs/PERFORMANCE.md, "Robot dataset loader");
-on 2 cores the two read alike. The workers are started with `spawn` (the parent may hold JAX's
-threads, which `fork` must not copy), each opening the dataset once, a few seconds; a batch comes
-back through a block of shared memory the parent hands out and copies from (`_SharedSlots`:
-pickling 22 MB batches cost more than reading them). The batches are the same either way (each
+16-core host 8 threads read 1.6x what one does, 8 processes 3.4x what 8 threads do:
+docs/PERFORMANCE.md, "Robot dataset loader"); on 2 cores the two read alike. A config's "auto"
+picks their number (auto_processes). The workers are started with `spawn` (the parent may hold
+JAX's threads, which `fork` must not copy), each opening the dataset once, a few seconds; a batch
+comes back through a block of shared memory the parent hands out and copies from
+(`_SharedSlots`: pickling 22 MB batches cost more than reading them). The batches are the same either way (each
 is a pure function of its step).
 
 The dataset folder is what data_pipelines/build.py writes; it is opened with TFDS's generic
@@ -74,10 +75,45 @@ from egomimic_jax.data import batch_overlay, device_overlay, masking, record_dec
 from egomimic_jax.data.normalization import NormStats, normalize
 
 NORM_STATS = "norm_stats.json"
+# Trainings sharing this host's cores (set for its children by a trainer of several runs at once):
+# the `"auto"` worker-process count divides the cores among them (auto_processes).
+RUNS_ON_HOST_ENV = "EGOMIMIC_RUNS_ON_HOST"
+AUTO_MIN_CORES = 8  # below this many cores, "auto" reads with threads (processes match them)
 # What a batch of each embodiment reads from a record (schema.py).
 _BATCH_KEYS = {schema.ROBOT: ("proprio", "pose_actions", "pose_mask", "joint_actions", "joint_mask"),
                schema.HAND: ("proprio", "pose_actions", "pose_mask")}
 _CAMERAS = {schema.ROBOT: ("head",) + schema.WRIST_CAMERAS, schema.HAND: ("head",)}
+
+
+def auto_processes(cores: int, runs_on_host: int = 1) -> int:
+  """Worker processes per dataset source for `"auto"`: a quarter of the cores a run gets (each
+  run reads two sources, and the processes share the cores with the training), at most 8; 0
+  (threads) on hosts of fewer than AUTO_MIN_CORES cores or where fewer than 2 would be left, since
+  one process reads about what the threads do (docs/PERFORMANCE.md, "Robot dataset loader": on a
+  16-core host 4 processes read 2,741 sim-default samples/s, 8 threads 1,501)."""
+  if cores < AUTO_MIN_CORES:
+    return 0
+  n = min(8, cores // (4 * max(1, runs_on_host)))
+  return n if n >= 2 else 0
+
+
+def resolve_processes(value, cores: int | None = None, environ=None) -> int:
+  """A config's data.loader_processes (a whole number, also as a str, or "auto": auto_processes of
+  this host's cores and RUNS_ON_HOST_ENV) -> the worker-process count."""
+  if value == "auto":
+    environ = os.environ if environ is None else environ
+    cores = (os.cpu_count() or 1) if cores is None else cores
+    try:
+      runs = int(environ.get(RUNS_ON_HOST_ENV, "1"))
+    except ValueError:
+      raise ValueError(f"{RUNS_ON_HOST_ENV}={environ[RUNS_ON_HOST_ENV]!r}: expected a whole "
+                       "number of trainings on this host") from None
+    return auto_processes(cores, runs)
+  if isinstance(value, str) and value.isdigit():  # a str field overridden from the command line
+    value = int(value)
+  if isinstance(value, bool) or not isinstance(value, int) or value < 0:
+    raise ValueError(f"data.loader_processes={value!r}: expected 'auto' or a whole number >= 0")
+  return value
 
 
 def permutation(n: int, seed: int, embodiment: int, epoch: int) -> np.ndarray:
@@ -316,6 +352,15 @@ class DatasetSource:
       self._slots.close()
 
 
+def _shm_free_bytes(path: str = "/dev/shm") -> int | None:
+  """Bytes free in the shared-memory file system (None where there is no such folder)."""
+  try:
+    st = os.statvfs(path)
+  except (OSError, AttributeError):
+    return None
+  return st.f_bavail * st.f_frsize
+
+
 class _SharedSlots:
   """Shared-memory blocks a worker process writes a batch into (processes=N): the batch's arrays
   cross without pickling, and the parent copies them out (numpy copies outside the GIL) before the
@@ -329,6 +374,11 @@ class _SharedSlots:
       self.layout.append((np.dtype(leaf.dtype).str, tuple(leaf.shape), offset))
       offset += -(-int(np.prod(leaf.shape)) * np.dtype(leaf.dtype).itemsize // 64) * 64
     self.blocks = {}
+    free = _shm_free_bytes()
+    if free is not None and free < count * offset:  # tmpfs grants the blocks, then a write faults
+      raise OSError(f"loader processes: {count} shared-memory blocks of {offset / 2**20:.1f} MiB "
+                    f"(one batch each) need {count * offset / 2**20:.0f} MiB; /dev/shm has "
+                    f"{free / 2**20:.0f} MiB free: use fewer processes or threads (processes=0)")
     try:
       for _ in range(count):
         shm = shared_memory.SharedMemory(create=True, size=max(offset, 1))

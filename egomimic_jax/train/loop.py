@@ -80,12 +80,19 @@ def _dataset_sources(config, mesh) -> dict:
       raise ValueError(f"data.source=tfds: set data.{name}_dataset to a built dataset folder"
                        + ("" if emb == ROBOT else " (or train a method without human data)"))
     sharding.local_batch_size(b, mesh)
-    src = loader.DatasetSource(path, emb, b, chunk=d.chunk, seed=config.seed,
-                               action_norm=bool(d.action_norm), process_index=jax.process_index(),
-                               process_count=jax.process_count(), place=place,
-                               visual_mode=visual_mode,
-                               processes=int(d.get("loader_processes", 0)),
-                               overlay_on=overlay_on)
+    src = functools.partial(loader.DatasetSource, path, emb, b, chunk=d.chunk, seed=config.seed,
+                            action_norm=bool(d.action_norm), process_index=jax.process_index(),
+                            process_count=jax.process_count(), place=place,
+                            visual_mode=visual_mode, overlay_on=overlay_on)
+    asked = d.get("loader_processes", 0)
+    processes = loader.resolve_processes(asked)
+    try:
+      src = src(processes=processes)
+    except OSError as e:  # "auto" on a host whose /dev/shm cannot hold the batches: threads
+      if asked != "auto" or not processes:
+        raise
+      logging.warning("%s: %s; reading with threads", path, e)
+      src = src(processes=0)
     hw = [tuple(d.head_hw)] + ([tuple(d.wrist_hw)] if emb == ROBOT else [])
     if [src.head_hw] + ([src.wrist_hw] if emb == ROBOT else []) != hw:
       # The hand dataset has head images only, rectified to a size chosen at build time.

@@ -163,11 +163,13 @@ def _add_training(c: ml_collections.ConfigDict) -> None:
   # data.head_hw / data.wrist_hw: the collected sizes, shared with collect.* in get_config.
   c.data.robot_batch = 64
   c.data.hand_batch = 64
-  # Worker processes per dataset reading its batches (0: threads in the training process). On a
-  # host with many cores the threads' Python is the loader's bound: on the GPU machine's 16 cores
-  # 8 processes read 5,179 sim-default samples/s against 1,500 for threads (docs/PERFORMANCE.md,
-  # "Robot dataset loader"); each process opens the dataset once when training starts.
-  c.data.loader_processes = 0
+  # Worker processes per dataset reading its batches: a number (0: threads in the training
+  # process) or "auto" (a quarter of the cores each training gets, at most 8; threads on hosts of
+  # fewer than 8 cores or where /dev/shm cannot hold the batches: data/loader.py auto_processes).
+  # On a host with many cores the threads' Python is the loader's bound: on the GPU machine's 16
+  # cores 8 processes read 5,179 sim-default samples/s, 4 read 2,741, threads 1,500
+  # (docs/PERFORMANCE.md, "Robot dataset loader"); each process opens the dataset once.
+  c.data.loader_processes = ml_collections.FieldReference("auto", field_type=object)
   # Where the visual mode is drawn (the same pixels either way): "host" (the loader, numpy),
   # "device" (the train step, data/device_overlay.py: a loader thread reads about 1.2x the
   # samples) or "auto" (the device on an accelerator, the host on a CPU backend, where
