@@ -72,6 +72,32 @@ def test_resume_2_plus_2_equals_4(straight, tmp_path):
   assert f"| {loss[-1]:.4f} |" in (tmp_path / "summary.md").read_text()
 
 
+def test_sources_train_makes_are_closed_also_when_it_dies(tmp_path, monkeypatch):
+  """A loader's worker processes and shared memory end with the training that made them."""
+  c = train_setup.config(METHOD, steps=4)
+  closed = []
+
+  class Closing:
+    def __init__(self, real, emb):
+      self.real, self.emb = real, emb
+
+    def close(self):
+      closed.append(self.emb)
+
+    def __getattr__(self, name):
+      return getattr(self.real, name)
+
+  made = {e: Closing(s, e) for e, s in _sources(c, kill_at=2).items()}
+  monkeypatch.setattr(loop, "make_sources", lambda config, mesh: made)
+  with pytest.raises(_Killed):
+    loop.train(c, tmp_path)
+  assert sorted(closed) == sorted(made)
+  closed.clear()
+  given = {e: Closing(s, e) for e, s in _sources(c).items()}
+  loop.train(c, tmp_path / "given", sources=given)  # sources given are the caller's to close
+  assert closed == []
+
+
 def test_nonfinite_loss_stops_with_the_step_and_keeps_the_last_good_checkpoint(tmp_path):
   c = train_setup.config(METHOD, steps=4)
   with pytest.raises(loop.NonFiniteLossError, match="at step 3"):

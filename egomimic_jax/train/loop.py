@@ -303,7 +303,8 @@ def train(config, workdir, sources: dict | None = None) -> dict:
   workdir = pathlib.Path(workdir)
   workdir.mkdir(parents=True, exist_ok=True)
   mesh = sharding.make_mesh()
-  if sources is None:
+  owned = sources is None  # sources made here are closed here (worker processes, shared memory)
+  if owned:
     sources = make_sources(config, mesh)
     if config.data.source == "synthetic":
       log.warning(SYNTHETIC_WARNING)
@@ -321,6 +322,9 @@ def train(config, workdir, sources: dict | None = None) -> dict:
       results.append(r)
   finally:
     writer.close()
+    for src in sources.values() if owned else ():
+      if hasattr(src, "close"):
+        src.close()
   wall = time.perf_counter() - t_start
   if jax.process_index() == 0:
     write_text_atomic(workdir / "summary.md", _summary_md(config, results, wall))
