@@ -48,8 +48,8 @@ docs/PERFORMANCE.md, "Robot dataset loader"); on 2 cores the two read alike. A c
 picks their number (auto_processes). The workers are started with `spawn` (the parent may hold
 JAX's threads, which `fork` must not copy), each opening the dataset once, a few seconds; a batch
 comes back through a block of shared memory the parent hands out and copies from
-(`_SharedSlots`: pickling 22 MB batches cost more than reading them). The batches are the same either way (each
-is a pure function of its step).
+(`_SharedSlots`: pickling 22 MB batches cost more than reading them). The batches are the same
+either way (each is a pure function of its step).
 
 The dataset folder is what data_pipelines/build.py writes; it is opened with TFDS's generic
 reader (`tfds.builder_from_directory`), no TensorFlow and no import of data_pipelines.

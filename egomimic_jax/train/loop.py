@@ -91,7 +91,7 @@ def _dataset_sources(config, mesh) -> dict:
     except OSError as e:  # "auto" on a host whose /dev/shm cannot hold the batches: threads
       if asked != "auto" or not processes:
         raise
-      logging.warning("%s: %s; reading with threads", path, e)
+      log.warning("%s: %s; reading with threads", path, e)
       src = src(processes=0)
     hw = [tuple(d.head_hw)] + ([tuple(d.wrist_hw)] if emb == ROBOT else [])
     if [src.head_hw] + ([src.wrist_hw] if emb == ROBOT else []) != hw:
