@@ -32,7 +32,10 @@ against 226 and 271 s one after the other, with the same episodes (actions and j
 equal, the human recordings' CSV and JSON files equal byte for byte, both built datasets of the
 same size). On one H100 (16 host cores, 2026-12-24) the sides ran one after the other: robot
 collection 219 s, human collection 211 s (151 s of it compiling), hand build about 200 s, the
-robot build (256 s) beside the last two; the overlap's gain there is not yet measured. The
+robot build (256 s) beside the last two. On one H200 with the overlap (2026-12-24, 64 + 64
+bowl.py:quick episodes) both collections took 203 s side by side, then the hand build 143 s
+beside the robot build's 196 s: the data were ready about 400 s after the start, against 615 s
+for the same stages one after the other there (docs/PERFORMANCE.md, "A fourth quick sitting"). The
 build's console goes to <data.sim.root>/<task>/robot_build.log. A failure of the robot collection
 is raised at once (the human thread ends with the process); one of the human side or of the
 child's build once the robot side is done, and the child ends with this process.
