@@ -130,8 +130,8 @@
 #                                       episodes and 4 human recordings collected, a robot and a
 #                                       hand source read side by side with the overlay drawn on
 #                                       the device, with threads and with 4 and 8 worker
-#                                       processes each (needs .wheels_tfds and OpenCV; about 9
-#                                       minutes, not yet run)
+#                                       processes each (needs .wheels_tfds and OpenCV; the
+#                                       collections run at once: about 7 minutes, not yet run)
 # The second H100 lease of 2026-12-21: the evaluation program at E x P = 1024 did not finish its
 # first episode in 450 s (XLA: a very slow compile of a loop_minimum_fusion), the profiled train
 # step not in 190 s, the robot collection not in 90 s: their boxes are longer now, each its own
@@ -447,11 +447,14 @@ case "$part" in
         --scenes=default,new --out=/tmp/sweep_quick ${QUICK_FLAGS:-}
     quick_results /tmp/sweep_quick /tmp/quick_sim "$out/sweep_ablations.tar.gz"
     ;;
-  26)  # issue 3's loader target as a co-training meets it: both sources, side by side
-    run 200 collect_robot python3 -m experiments.collect --config=bowl.py --embodiment=robot \
-        --episodes=2 --config.collect.batch=2 --out=/tmp/bench_robot
+  26)  # issue 3's loader target as a co-training meets it: both sources, side by side; the two
+    # collections run at once (on one H200, 2026-12-24, two side by side took 203 s each)
+    run 240 collect_robot python3 -m experiments.collect --config=bowl.py --embodiment=robot \
+        --episodes=2 --config.collect.batch=2 --out=/tmp/bench_robot > /dev/null &
     run 240 collect_hand python3 -m experiments.collect --config=bowl.py --embodiment=hand \
-        --episodes=4 --config.collect.hand.batch=4 --out=/tmp/bench_hand
+        --episodes=4 --config.collect.hand.batch=4 --out=/tmp/bench_hand > /dev/null &
+    wait
+    tail -n 3 "$logs/collect_robot.log" "$logs/collect_hand.log"
     run 150 loader_paired python3 bench/bench_loader.py --robot /tmp/bench_robot \
         --hand /tmp/bench_hand --batch 64 --steps 30 --workers 0 --processes 4 8 \
         --overlay_on device --overlay_hw "" --out "$out/loader_paired.json"
