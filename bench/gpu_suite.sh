@@ -10,14 +10,15 @@
 # One H100 (2026-12-21): the physics row at 4096 compiled in 39 s and finished inside 150 s with
 # the MuJoCo C baseline; the same at 1024 was not done after 135 s, and every contact kept at 4096
 # was still compiling after 150 s, so those get the longer boxes below.
-# Wheels for the GPU machine (git-ignored, cp312, `../shared/device/fetch-wheels.sh`), in four
+# Wheels for the GPU machine (git-ignored, cp312, built by `bash bench/device_wheels.sh`), in four
 # folders so that each call carries under 64 MiB: .wheels (jax's companions, mujoco, mjx without
-# its test models, flax, optax, orbax, h5py, tqdm...: 27 MB; orbax runs without uvloop),
-# .wheels_orbax (tensorstore, 22 MB: checkpoints, co-training), .wheels_tfds (tensorflow-datasets,
+# its test models, flax, optax, orbax, h5py, tqdm...: 24 MB; orbax runs without uvloop),
+# .wheels_orbax (tensorstore as an xz-packed unzipped wheel, 16 MB: checkpoints, co-training;
+# unpacked with `tar xJf` into the --target folder), .wheels_tfds (tensorflow-datasets,
 # array-record and their small dependencies, 16 MB: parts 4, 15, 20, 21), .wheels_gl (PyOpenGL,
 # 3 MB: MuJoCo's renderer, the evaluation's one-at-a-time baseline in parts 1, 12, 14, 17, 19).
 # Every part carries .wheels and .gl (MuJoCo's GL loaders) and what it needs of the others; the
-# command installs every carried folder's wheels with pip --no-deps --target.
+# command installs every carried folder's wheels with pip --no-deps --target (and unpacks .wheels_orbax).
 # One H200 (2026-12-21, evening): the evaluation at E x P = 1024 as two programs per period
 # compiled in 37 s (cameras and networks) and 49 s (physics) and ran its second 10 s episode in
 # 9 s; part 9 took 6 minutes, part 5 6.3 minutes, part 4's collection of 16 episodes 213 s.
