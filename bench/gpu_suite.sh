@@ -18,7 +18,7 @@
 # array-record and their small dependencies, 16 MB: parts 4, 15, 20, 21), .wheels_gl (PyOpenGL,
 # 3 MB: MuJoCo's renderer, the evaluation's one-at-a-time baseline in parts 1, 12, 14, 17, 19).
 # Every part carries .wheels and .gl (MuJoCo's GL loaders) and what it needs of the others; the
-# command installs every carried folder's wheels with pip --no-deps --target (and unpacks .wheels_orbax).
+# command installs every carried folder's wheels with pip --no-deps --target, unpacks the rest.
 # One H200 (2026-12-21, evening): the evaluation at E x P = 1024 as two programs per period
 # compiled in 37 s (cameras and networks) and 49 s (physics) and ran its second 10 s episode in
 # 9 s; part 9 took 6 minutes, part 5 6.3 minutes, part 4's collection of 16 episodes 213 s.
