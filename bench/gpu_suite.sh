@@ -450,14 +450,26 @@ case "$part" in
     ;;
   26)  # issue 3's loader target as a co-training meets it: both sources, side by side; the two
     # collections run at once (on one H200, 2026-12-24, two side by side took 203 s each)
-    run 240 collect_robot python3 -m experiments.collect --config=bowl.py --embodiment=robot \
-        --episodes=2 --config.collect.batch=2 --out=/tmp/bench_robot > /dev/null &
-    run 240 collect_hand python3 -m experiments.collect --config=bowl.py --embodiment=hand \
-        --episodes=4 --config.collect.hand.batch=4 --out=/tmp/bench_hand > /dev/null &
+    # Two JAX processes on one card: each takes under half of its memory, or the second one's
+    # cuBLAS and cuSolver handles find none left (on one H100, 2026-12-24).
+    # COLLECT_S: each collection's box; HAND_FALLBACK: a folder of the same recordings, collected
+    # elsewhere, that the loader reads if this machine's collection left none.
+    box=${COLLECT_S:-300}
+    XLA_PYTHON_CLIENT_MEM_FRACTION=.45 run "$box" collect_robot python3 -m experiments.collect \
+        --config=bowl.py --embodiment=robot --episodes=2 --config.collect.batch=2 \
+        --out=/tmp/bench_robot > /dev/null &
+    XLA_PYTHON_CLIENT_MEM_FRACTION=.45 run "$box" collect_hand python3 -m experiments.collect \
+        --config=bowl.py --embodiment=hand --episodes=4 --config.collect.hand.batch=4 \
+        --out=/tmp/bench_hand > /dev/null &
     wait
     tail -n 3 "$logs/collect_robot.log" "$logs/collect_hand.log"
+    hand=/tmp/bench_hand
+    if ! ls -d "$hand"/mps_*_vrs > /dev/null 2>&1 && [ -n "${HAND_FALLBACK:-}" ]; then
+      hand=$HAND_FALLBACK
+      echo "no recordings collected here: the loader reads $hand" | tee -a "$out/gpu.txt"
+    fi
     run 150 loader_paired python3 bench/bench_loader.py --robot /tmp/bench_robot \
-        --hand /tmp/bench_hand --batch 64 --steps 30 --workers 0 --processes 4 8 \
+        --hand "$hand" --batch 64 --steps 30 --workers 0 --processes 4 8 \
         --overlay_on device --overlay_hw "" --out "$out/loader_paired.json"
     ;;
   *) echo "part $part: expected 0 to 26" >&2; exit 2 ;;

@@ -249,9 +249,10 @@ def main(argv):
   if F.out is None:
     raise app.UsageError("--out is required")
   out = pathlib.Path(F.out)
-  if F.embodiment == "hand":
-    return collect_hand(cfg, out, F.episodes)
-  collect_robot(cfg, out, F.episodes)
+  if F.embodiment == "hand":  # app.run exits with what main returns: nothing, status 0
+    collect_hand(cfg, out, F.episodes)
+  else:
+    collect_robot(cfg, out, F.episodes)
 
 
 def collect_robot(cfg, out: pathlib.Path, episodes: int, collector=None) -> list[int]:

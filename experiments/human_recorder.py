@@ -28,6 +28,7 @@ import shutil
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jax.sharding import PartitionSpec as P
 
 from data_pipelines.aria import rotations, synthetic
 from egomimic_jax.atomic_file import write_text_atomic
@@ -117,7 +118,14 @@ class HumanCollector:
     # simulating and rendering its own episodes.
     data = sharding.data_sharding(self.mesh)
     self._init = jax.jit(jax.vmap(self._init_one), in_shardings=data, out_shardings=data)
-    self._run = jax.jit(jax.vmap(self._chunk_one), donate_argnums=0, out_shardings=data)
+    self._sim = jax.jit(jax.vmap(self._chunk_one), donate_argnums=0, out_shardings=data)
+    # The frames in a program of their own, `render_chunk` at a time, per device (as the robot
+    # collector's cameras): in the simulation's program, vmapped over the batch, one H100 had
+    # not compiled them after 300 s (2026-12-24).
+    self.render_chunk = int(h.render_chunk)
+    spec = P(sharding.DATA_AXIS)
+    self._render = jax.jit(jax.shard_map(self._render_frames, mesh=self.mesh, in_specs=spec,
+                                         out_specs=spec))
     self.pool = write_pool.from_config(cfg)  # the videos' encoders, one episode per thread
 
   @property
@@ -138,16 +146,42 @@ class HumanCollector:
         x, a, T_up = expert.act(x, s)
         T_rgb = aria_camera.T_world_rgb_from_upright(T_up)
         if k == 0:
-          geoms = render.geoms_from_data(s.data, s.fields["geom_size"], s.fields["geom_rgba"])
-          rgb, _ = aria_camera.render_fisheye(self.rm, self.fisheye, geoms, T_rgb, s.light)
+          frame = dict(geom_xpos=s.data.geom_xpos, geom_xmat=s.data.geom_xmat, T_world_rgb=T_rgb)
           obs0 = env.observe(s)
         heads.append(T_rgb)
         s = env.step(s, a)
-      out = dict(rgb=rgb, T_world_rgb=jnp.stack(heads), landmarks=obs0["landmarks"],
+      out = dict(frame=frame, T_world_rgb=jnp.stack(heads), landmarks=obs0["landmarks"],
                  T_world_wrist=obs0["T_world_wrist"], t=s.t - FRAME_EVERY)
       return (s, x), out
 
     return jax.lax.scan(frame_block, carry, None, length=self.chunk // FRAME_EVERY)
+
+  def _render_frames(self, frame, fields, light):
+    """The fisheye RGB frames (B, F, H, W, 3) uint8 of a chunk: frame's leaves (B, F, ...) (the
+    geoms' world poses and T_world_rgb at each frame), fields {"geom_size", "geom_rgba"} and light
+    (B, ...) per episode; `render_chunk` frames at a time (lax.map), each gathering its episode's
+    fields and light."""
+    B, n = frame["T_world_rgb"].shape[:2]
+    items = (jax.tree.map(lambda v: v.reshape((B * n,) + v.shape[2:]), frame),
+             jnp.repeat(jnp.arange(B), n))
+
+    def one(item):
+      f, b = item
+      at = lambda v: v[b]
+      fl, li = jax.tree.map(at, fields), jax.tree.map(at, light)
+      geoms = render.Geoms(xpos=f["geom_xpos"], xmat=f["geom_xmat"], size=fl["geom_size"],
+                           rgba=fl["geom_rgba"])
+      return aria_camera.render_fisheye(self.rm, self.fisheye, geoms, f["T_world_rgb"], li)[0]
+
+    rgb = jax.lax.map(one, items, batch_size=self.render_chunk)
+    return rgb.reshape((B, n) + rgb.shape[1:])
+
+  def _run(self, carry, scene):
+    """One chunk of the batch: (carry, rec), rec's frames rendered (rec["rgb"]); scene: the
+    episodes' (fields, light), copied out of the carry that the simulation's program donates."""
+    carry, rec = self._sim(carry)
+    rec["rgb"] = self._render(rec.pop("frame"), *scene)
+    return carry, rec
 
   # ---- host side -------------------------------------------------------------------------------
   def collect(self, ids, out: pathlib.Path, seed: int, n_real: int | None = None, bar=None,
@@ -163,6 +197,8 @@ class HumanCollector:
     keys = jnp.stack([jax.random.fold_in(jax.random.key(seed + 7919), i) for i in ids])
     carry = self._init(keys)
     scene_info = jax.device_get(_scene_info(env, carry[0]))
+    scene = jax.tree.map(lambda v: v.copy(), ({k: carry[0].fields[k] for k in
+                                               ("geom_size", "geom_rgba")}, carry[0].light))
     names = [episode_name(i) for i in ids[:n_real]]
     layouts = [recording_layout(out, n) for n in names]
     writers = [RgbVideoWriter(l.video, fps=30.0) for l in layouts]
@@ -171,11 +207,11 @@ class HumanCollector:
     tracks = [dict(T_world_rgb=[], landmarks=[], T_world_wrist=[], frame_step=[]) for _ in names]
     n_chunks = env.cfg.episode_steps // self.chunk
     try:
-      pending = self._run(carry)
+      pending = self._run(carry, scene)
       for k in range(n_chunks):
         carry, rec = pending
         if k + 1 < n_chunks:  # dispatched before this chunk is written: the two overlap
-          pending = self._run(carry)
+          pending = self._run(carry, scene)
         rec = jax.device_get(rec)
         frame_ns = T0_NS + np.round(rec["t"] * 1e9 / env.cfg.control_hz).astype(np.int64)
         write_video_chunk(writers, rec["rgb"], frame_ns, self.pool)

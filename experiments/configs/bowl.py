@@ -61,7 +61,10 @@ def get_config(arg: str | None = None) -> ml_collections.ConfigDict:
   c.collect = ml_collections.ConfigDict()
   c.collect.batch = 32  # episodes simulated at once
   c.collect.chunk_steps = 250  # control steps per device->host transfer (5 s)
-  c.collect.render_chunk = 32  # camera frames' environments rendered at once
+  # Camera frames' environments rendered at once. 8: on an H100 the program with 32 frames of
+  # the 240x320 head camera per map step did not compile in 60 s, with 8 in 3.8 s; on an H200
+  # 8 renders a chunk in 201 ms where 32 takes 138 ms (docs/PERFORMANCE.md, 2026-12-24).
+  c.collect.render_chunk = 8
   c.collect.head_hw = (240, 320)  # cam_high, rendered at 30 fps
   c.collect.wrist_hw = (120, 160)  # wrist cameras, rendered at 50 Hz
   c.collect.compression = 4  # gzip level of the image datasets (0: none)
@@ -73,6 +76,7 @@ def get_config(arg: str | None = None) -> ml_collections.ConfigDict:
   c.collect.hand.episode_s = 20.0  # one continuous recording (about 4 cycles of the task)
   c.collect.hand.chunk_s = 5.0  # simulated time per device->host transfer
   c.collect.hand.rgb_size = 512  # raw fisheye RGB, square (a real Aria records 1408 x 1408)
+  c.collect.hand.render_chunk = 2  # fisheye frames rendered at once (lax.map), per device
   c.collect.hand.reset_overhead_s = 1.0  # a person resets the toy by hand in about a second
   c.collect.hand.scene_variant = "default"  # "new": table, background and light robots never see
   c.collect.hand.tracking_noise = 0.004  # m, hand-tracking error (slow offset + jitter)
