@@ -185,3 +185,25 @@ def test_bimanual_task_episodes_carry_their_scene(task, tmp_path):
   else:
     assert 0 <= scene["bag_position"] < 10
     assert np.array(scene["pack_poses"]).shape == (3, 7)
+
+
+@pytest.mark.parametrize("embodiment", ["robot", "hand"])
+def test_the_command_exits_zero_after_a_collection(embodiment, tmp_path):
+  """`python -m experiments.collect` exits with status 0 once its episodes are written (absl's
+  app.run exits with whatever main returns: the collectors' lists of ids must not reach it)."""
+  import subprocess
+  import sys
+  script = f"""
+import sys
+from absl import app
+from experiments import collect, config_loading
+collect.collect_robot = collect.collect_hand = lambda cfg, out, episodes: list(range(episodes))
+collect.define_flags()
+sys.argv = config_loading.resolve_argv(["collect", "--config=bowl.py:smoke",
+                                        "--embodiment={embodiment}", "--episodes=2",
+                                        "--out={tmp_path}"])
+app.run(collect.main)
+"""
+  run = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
+                       timeout=300, env={**__import__("os").environ, "JAX_PLATFORMS": "cpu"})
+  assert run.returncode == 0, run.stderr[-2000:]

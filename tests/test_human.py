@@ -321,3 +321,27 @@ def test_new_scene_for_human_data_only():
   np.testing.assert_allclose(table, SCENE_VARIANTS["new"][0], atol=0.081)
   np.testing.assert_allclose(wall, SCENE_VARIANTS["new"][1], atol=1e-6)
   assert np.abs(table - np.asarray(SCENE_VARIANTS["default"][0])).max() > 0.15
+
+
+def test_recorder_renders_each_frame_with_its_own_episodes_scene(recording):
+  """The recorder renders frames in a program of its own, `render_chunk` at a time, each frame
+  gathering its episode's geom sizes, colors and light: two episodes' frames match the fisheye
+  renderer called on each frame's recorded poses with that episode's scene."""
+  _, c, _, _ = recording
+  keys = jnp.stack([jax.random.fold_in(jax.random.key(3), i) for i in range(2)])
+  carry = c._init(keys)
+  s = carry[0]
+  fields = {k: s.fields[k].copy() for k in ("geom_size", "geom_rgba")}
+  light = jax.tree.map(lambda v: v.copy(), s.light)
+  assert not np.allclose(fields["geom_rgba"][0], fields["geom_rgba"][1])  # two scenes
+  _, rec = c._run(carry, (fields, light))
+  frame = c._sim(c._init(keys))[1]["frame"]
+  assert rec["rgb"].shape[:2] == frame["T_world_rgb"].shape[:2]
+  for b, f in ((0, 1), (1, 3)):
+    geoms = render.Geoms(xpos=frame["geom_xpos"][b, f], xmat=frame["geom_xmat"][b, f],
+                         size=fields["geom_size"][b], rgba=fields["geom_rgba"][b])
+    light_b = jax.tree.map(lambda v: v[b], light)
+    want, _ = aria_camera.render_fisheye(c.rm, c.fisheye, geoms, frame["T_world_rgb"][b, f],
+                                         light_b)
+    got = np.asarray(rec["rgb"][b, f], np.int32)
+    assert np.abs(got - np.asarray(want, np.int32)).max() <= 1
