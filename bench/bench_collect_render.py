@@ -10,7 +10,10 @@ a 250-step chunk of B episodes) was still compiling after 3 minutes, XLA reporti
 compile of a `loop_minimum_fusion`, where bench_render.py's chunked program of the same cameras
 compiles in 28 s. Each variant below changes one thing of the collection's program, so the one
 that compiles fast names the cause. (On one H200, 2026-12-24, every variant but `expanded` compiled
-in 0.2 to 3.4 s and the collection itself ran: docs/PERFORMANCE.md, "Collection".)
+in 0.2 to 3.4 s and the collection itself ran: docs/PERFORMANCE.md, "Collection". On one H100 the
+same day, with 32 items per map step, only `wrists_only` (1.5 s) and `chunk8` (3.8 s) compiled
+within 60 s: the head camera's 32 frames at once are what the H100 does not compile, and since
+then collect.render_chunk is 8. `--render_chunk 32` gives the earlier program.)
 
   collect       the collector's program as it runs (shard_map over the mesh, lax.map over
                 (episode, frame) items in batches of collect.render_chunk, each item gathering its
@@ -110,6 +113,8 @@ def child(a) -> dict:
 
   cfg = config_loading.load(a.config)
   cfg.collect.batch = a.batch
+  if a.render_chunk:
+    cfg.collect.render_chunk = a.render_chunk
   collector = collect.RobotCollector(cfg)
   B, T = a.batch, collector.chunk
   state, _ = collector._init(*cond_lib.collection_keys(0, list(range(B))))
@@ -147,6 +152,8 @@ def main(argv=None) -> int:
   p.add_argument("--variants", default="all", help=f"comma-separated of {', '.join(VARIANTS)}")
   p.add_argument("--timeout", type=float, default=150.0, help="seconds per variant")
   p.add_argument("--iters", type=int, default=3)
+  p.add_argument("--render_chunk", type=int, default=0,
+                 help="items per map step of every variant but chunk8 (0: the config's)")
   p.add_argument("--out", default="")
   p.add_argument("--dump", default="", help="comma-separated variants whose HLO is written out")
   p.add_argument("--dump_dir", default="xla_dump", help="HLO of --dump's variants: DIR/<variant>/")
@@ -172,7 +179,7 @@ def main(argv=None) -> int:
   rows = []
   for name in names:
     cmd = [sys.executable, __file__, f"--config={a.config}", f"--batch={a.batch}",
-           f"--iters={a.iters}", f"--variant={name}"]
+           f"--iters={a.iters}", f"--render_chunk={a.render_chunk}", f"--variant={name}"]
     env = dict(os.environ)
     if name in dump:
       flags = (f"--xla_dump_to={Path(a.dump_dir) / name} --xla_dump_hlo_as_text "

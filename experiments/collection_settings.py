@@ -9,8 +9,8 @@ writer threads, compression) is left out.
 
   robot  {"embodiment", "task", "seed", "env": config.env, "head_hw", "wrist_hw",
           "reset_overhead_s"}
-  hand   {"embodiment", "task", "seed", "hand": config.collect.hand less batch and chunk_s,
-          "shirt_colors" (laundry: the palette the person's shirts come from)}
+  hand   {"embodiment", "task", "seed", "hand": config.collect.hand less batch, chunk_s and
+          render_chunk, "shirt_colors" (laundry: the palette the person's shirts come from)}
 """
 
 from __future__ import annotations
@@ -21,7 +21,7 @@ import pathlib
 from egomimic_jax import atomic_file
 
 MANIFEST = "collection.json"
-_HOW_NOT_WHAT = ("batch", "chunk_s")  # collect.hand fields that change only how it is computed
+_HOW_NOT_WHAT = ("batch", "chunk_s", "render_chunk")  # collect.hand: how, not what, is made
 
 
 def _plain(value):

@@ -25,7 +25,7 @@ def test_a_new_folder_gets_the_settings_and_the_same_config_passes(tmp_path):
 def test_how_an_episode_is_computed_is_not_a_setting():
   a, b = bowl.get_config("smoke"), bowl.get_config("smoke")
   b.collect.update(batch=7, chunk_steps=50, render_chunk=3, write_threads=1, compression=0)
-  b.collect.hand.update(batch=5, chunk_s=1.0)
+  b.collect.hand.update(batch=5, chunk_s=1.0, render_chunk=4)
   for embodiment in ("robot", "hand"):
     assert cs.settings(a, embodiment) == cs.settings(b, embodiment)
 
