@@ -132,7 +132,9 @@
 #                                       hand source read side by side with the overlay drawn on
 #                                       the device, with threads and with 4 and 8 worker
 #                                       processes each (needs .wheels_tfds and OpenCV; the
-#                                       collections run at once: about 7 minutes, not yet run)
+#                                       collections run at once, COLLECT_S each, 300 s unless
+#                                       set; HAND_FALLBACK: recordings made elsewhere, read if
+#                                       none were made here; about 7 minutes, no figure yet)
 # The second H100 lease of 2026-12-21: the evaluation program at E x P = 1024 did not finish its
 # first episode in 450 s (XLA: a very slow compile of a loop_minimum_fusion), the profiled train
 # step not in 190 s, the robot collection not in 90 s: their boxes are longer now, each its own
