@@ -210,7 +210,7 @@ def main(argv=None):
   p.add_argument("--policies", type=int, default=2)
   p.add_argument("--episode_s", type=float, default=4.0)
   p.add_argument("--cpu_episodes", type=int, default=1)
-  p.add_argument("--render_chunk", type=int, default=32,
+  p.add_argument("--render_chunk", type=int, default=8,
                  help="environments rendered at once per device (0: all)")
   p.add_argument("--policy_batching", default="map", choices=policies.POLICY_BATCHING,
                  help="the networks of the P policies one after another (map) or at once (vmap)")

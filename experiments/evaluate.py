@@ -58,7 +58,7 @@ def define_flags() -> None:
   flags.DEFINE_float("execute_s", 1.0, "Seconds of each chunk executed.")
   flags.DEFINE_bool("ensemble", False, "Temporal ensembling of overlapping chunks.")
   flags.DEFINE_integer("batch_envs", 0, "Environments per policy per dispatch (0: all).")
-  flags.DEFINE_integer("render_chunk", 32, "Environments rendered at once per device (0: all).")
+  flags.DEFINE_integer("render_chunk", 8, "Environments rendered at once per device (0: all).")
   flags.DEFINE_enum("policy_batching", "map", ["map", "vmap"],
                     "The policies' networks one after another (map) or all at once (vmap).")
   flags.DEFINE_enum("programs", "split", ["split", "fused"],

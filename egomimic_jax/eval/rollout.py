@@ -73,7 +73,9 @@ class RolloutConfig:
   video_every: int = 5  # control steps per video frame (10 fps at 50 Hz)
   video_hw: tuple = (240, 320)
   # Environments whose cameras are rendered at once per device (eval/env_map.py; 0: all at once).
-  render_chunk: int = 32
+  # 8: the evaluation's H200 figures were taken so, and on an H100 the collection's program with
+  # 32 sim-default head frames per map step did not compile in 60 s, with 8 in 3.8 s.
+  render_chunk: int = 8
   # How the P policies' networks run in the program (policies.predict_stacked): "map" one after
   # another, "vmap" all at once (grouped convolutions).
   policy_batching: str = "map"
