@@ -108,9 +108,11 @@ def paired_rows(robot: str, hand: str, a, on: dict) -> dict:
       for src in sources:
         src.get(s)
 
-    out[key] = rate(both, 2 * a.batch, a.steps, a.warmup)
-    for src in sources:
-      src.close()
+    try:
+      out[key] = rate(both, 2 * a.batch, a.steps, a.warmup)
+    finally:
+      for src in sources:
+        src.close()
   return out
 
 

@@ -54,19 +54,10 @@ def head_indices(steps: int) -> np.ndarray:
 
 def render_items(render, poses, fields, light, chunk: int):
   """render(cameras.Snapshot) of every (episode, frame) item: poses' leaves (B, n, ...), fields and
-  light (B, ...) per episode, `chunk` items at a time (lax.map), each gathering its episode's
-  fields and light -> render's outputs with leading axes (B, n)."""
-  B, n = poses.geom_xpos.shape[:2]
-  items = (jax.tree.map(lambda v: v.reshape((B * n,) + v.shape[2:]), poses),
-           jnp.repeat(jnp.arange(B), n))
-
-  def one(item):
-    p, b = item
-    at = lambda v: v[b]
-    return render(cam_lib.Snapshot(p, jax.tree.map(at, fields), jax.tree.map(at, light)))
-
-  out = jax.lax.map(one, items, batch_size=chunk)
-  return jax.tree.map(lambda v: v.reshape((B, n) + v.shape[1:]), out)
+  light (B, ...) per episode, `chunk` items at a time (cameras.map_frames) -> render's outputs
+  with leading axes (B, n)."""
+  return cam_lib.map_frames(lambda p, ep: render(cam_lib.Snapshot(p, *ep)), poses, (fields, light),
+                            chunk)
 
 
 def rig_calibration(env: env_lib.BowlEnv, head_hw) -> dict:

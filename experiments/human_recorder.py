@@ -40,9 +40,9 @@ from data_pipelines.aria.rgb_video import RgbVideoWriter
 from data_pipelines.aria.trajectory import trajectory_from_poses, write_trajectory
 from data_pipelines.aria.wrist_and_palm import WristAndPalmPoses, write_wrist_and_palm_poses
 from egomimic_jax import geometry
-from egomimic_jax.sim import (aria_camera, garment, human_env, human_expert, human_groceries_env,
-                              human_groceries_expert, human_laundry_env, human_laundry_expert,
-                              objects, render)
+from egomimic_jax.sim import (aria_camera, cameras, garment, human_env, human_expert,
+                              human_groceries_env, human_groceries_expert, human_laundry_env,
+                              human_laundry_expert, objects, render)
 from egomimic_jax.train import sharding
 from experiments import write_pool
 
@@ -159,22 +159,16 @@ class HumanCollector:
   def _render_frames(self, frame, fields, light):
     """The fisheye RGB frames (B, F, H, W, 3) uint8 of a chunk: frame's leaves (B, F, ...) (the
     geoms' world poses and T_world_rgb at each frame), fields {"geom_size", "geom_rgba"} and light
-    (B, ...) per episode; `render_chunk` frames at a time (lax.map), each gathering its episode's
-    fields and light."""
-    B, n = frame["T_world_rgb"].shape[:2]
-    items = (jax.tree.map(lambda v: v.reshape((B * n,) + v.shape[2:]), frame),
-             jnp.repeat(jnp.arange(B), n))
+    (B, ...) per episode; `render_chunk` frames at a time (cameras.map_frames), each gathering its
+    episode's fields and light."""
 
-    def one(item):
-      f, b = item
-      at = lambda v: v[b]
-      fl, li = jax.tree.map(at, fields), jax.tree.map(at, light)
+    def one(f, episode):
+      fl, li = episode
       geoms = render.Geoms(xpos=f["geom_xpos"], xmat=f["geom_xmat"], size=fl["geom_size"],
                            rgba=fl["geom_rgba"])
       return aria_camera.render_fisheye(self.rm, self.fisheye, geoms, f["T_world_rgb"], li)[0]
 
-    rgb = jax.lax.map(one, items, batch_size=self.render_chunk)
-    return rgb.reshape((B, n) + rgb.shape[1:])
+    return cameras.map_frames(one, frame, (fields, light), self.render_chunk)
 
   def _run(self, carry, scene):
     """One chunk of the batch: (carry, rec), rec's frames rendered (rec["rgb"]); scene: the
@@ -197,8 +191,8 @@ class HumanCollector:
     keys = jnp.stack([jax.random.fold_in(jax.random.key(seed + 7919), i) for i in ids])
     carry = self._init(keys)
     scene_info = jax.device_get(_scene_info(env, carry[0]))
-    scene = jax.tree.map(lambda v: v.copy(), ({k: carry[0].fields[k] for k in
-                                               ("geom_size", "geom_rgba")}, carry[0].light))
+    snap = cameras.snapshot(carry[0])
+    scene = jax.tree.map(lambda v: v.copy(), (snap.fields, snap.light))  # _sim donates the carry
     names = [episode_name(i) for i in ids[:n_real]]
     layouts = [recording_layout(out, n) for n in names]
     writers = [RgbVideoWriter(l.video, fps=30.0) for l in layouts]

@@ -46,6 +46,23 @@ class Snapshot(NamedTuple):
   light: dict
 
 
+def map_frames(fn, frames, episodes, chunk: int):
+  """fn(frame, episode) of every (episode, frame) item, `chunk` items at a time (lax.map): frames'
+  leaves (B, n, ...), episodes' leaves (B, ...) (what stays fixed in an episode: geom fields,
+  light), each item gathering its own episode's by index -> fn's outputs with leading axes (B, n).
+  A collection renders its frames so, in a program apart from its physics."""
+  B, n = jax.tree.leaves(frames)[0].shape[:2]
+  items = (jax.tree.map(lambda v: v.reshape((B * n,) + v.shape[2:]), frames),
+           jnp.repeat(jnp.arange(B), n))
+
+  def one(item):
+    f, b = item
+    return fn(f, jax.tree.map(lambda v: v[b], episodes))
+
+  out = jax.lax.map(one, items, batch_size=chunk)
+  return jax.tree.map(lambda v: v.reshape((B, n) + v.shape[1:]), out)
+
+
 def snapshot(state) -> Snapshot:
   """The Snapshot of an env state (any task world's)."""
   return Snapshot(pose_of(state.data),
