@@ -43,9 +43,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
-import os
 import platform
-import subprocess
 import sys
 import time
 from pathlib import Path
@@ -53,6 +51,8 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+import boxed_variants  # noqa: E402  (bench/ is sys.path[0] when this script runs)
 
 VARIANTS = ("collect", "no_shard_map", "expanded", "all_outputs", "head_only", "wrists_only",
             "chunk8", "barrier")
@@ -163,45 +163,28 @@ def main(argv=None) -> int:
     print("RESULT " + json.dumps(child(a)), flush=True)
     return 0
   names = VARIANTS if a.variants == "all" else tuple(a.variants.split(","))
-  bad = [n for n in names if n not in VARIANTS]
-  if bad:
-    p.error(f"--variants: unknown {bad}; expected some of {', '.join(VARIANTS)}")
   dump = tuple(v for v in a.dump.split(",") if v)
-  bad = [n for n in dump if n not in names]
-  if bad:
-    p.error(f"--dump: {bad} not among --variants {', '.join(names)}")
+  boxed_variants.check_names(p, names, VARIANTS, dump)
   import jax  # noqa: PLC0415
 
   dev = jax.devices()[0]
   meta = dict(device=getattr(dev, "device_kind", str(dev)), backend=dev.platform,
               jax=jax.__version__, host=platform.node(), config=a.config,
               date=time.strftime("%Y-%m-%d"))
-  rows = []
-  for name in names:
-    cmd = [sys.executable, __file__, f"--config={a.config}", f"--batch={a.batch}",
-           f"--iters={a.iters}", f"--render_chunk={a.render_chunk}", f"--variant={name}"]
-    env = dict(os.environ)
-    if name in dump:
-      flags = (f"--xla_dump_to={Path(a.dump_dir) / name} --xla_dump_hlo_as_text "
-               "--xla_dump_hlo_module_re=.*(program|render).*")  # the camera program alone
-      env["XLA_FLAGS"] = f"{env.get('XLA_FLAGS', '')} {flags}".strip()
-    t0 = time.perf_counter()
-    try:
-      out = subprocess.run(cmd, capture_output=True, text=True, timeout=a.timeout, env=env)
-      found = [ln[7:] for ln in out.stdout.splitlines() if ln.startswith("RESULT ")]
-      row = (json.loads(found[-1]) if found else
-             dict(variant=name, error=f"exit {out.returncode}: {out.stderr[-600:]}"))
-    except subprocess.TimeoutExpired:
-      row = dict(variant=name, error=f"not done in its {a.timeout:.0f} s box")
-    row["process_s"] = time.perf_counter() - t0
-    rows.append(row)
+
+  def show(row):
     if "error" in row:
-      print(f"{name:13s} {row['error']}", flush=True)
+      print(f"{row['variant']:13s} {row['error']}", flush=True)
     else:
-      print(f"{name:13s} lower {row['lower_s']:6.1f} s  compile {row['compile_s']:7.1f} s  "
-            f"call {1e3 * row['call_s']:8.1f} ms  {row['frames_per_s']:10.0f} frames/s", flush=True)
-    if a.out:
-      Path(a.out).write_text(json.dumps(dict(meta=meta, rows=rows), indent=1))
+      print(f"{row['variant']:13s} lower {row['lower_s']:6.1f} s  compile {row['compile_s']:7.1f}"
+            f" s  call {1e3 * row['call_s']:8.1f} ms  {row['frames_per_s']:10.0f} frames/s",
+            flush=True)
+
+  child_args = [f"--config={a.config}", f"--batch={a.batch}", f"--iters={a.iters}",
+                f"--render_chunk={a.render_chunk}"]
+  boxed_variants.run(__file__, names, child_args, timeout=a.timeout, meta=meta, out=a.out,
+                     dump=dump, dump_dir=a.dump_dir, show=show,
+                     module_re=".*(program|render).*")  # the camera program alone
   return 0
 
 

@@ -134,7 +134,15 @@
 #                                       processes each (needs .wheels_tfds and OpenCV; the
 #                                       collections run at once, COLLECT_S each, 300 s unless
 #                                       set; HAND_FALLBACK: recordings made elsewhere, read if
-#                                       none were made here; about 7 minutes, no figure yet)
+#                                       none were made here; about 7 minutes; one H100,
+#                                       2026-12-24: 9,778 samples/s with 8 processes each)
+#   bash bench/gpu_suite.sh OUT_DIR 27  the human recorder on the GPU: its programs compiled each in
+#                                       its own process, 8 at once (bench_record_compile.py; the
+#                                       HLO of the frames' program at 2 frames per map step kept
+#                                       as record_compile_hlo.tar.gz), a sim-default human
+#                                       collection of 4 recordings (recordings/min), then the
+#                                       Groceries physics at 4096 (about 7 minutes on one H100,
+#                                       2026-12-24; run it with SUITE_S)
 # The second H100 lease of 2026-12-21: the evaluation program at E x P = 1024 did not finish its
 # first episode in 450 s (XLA: a very slow compile of a loop_minimum_fusion), the profiled train
 # step not in 190 s, the robot collection not in 90 s: their boxes are longer now, each its own
@@ -474,5 +482,17 @@ case "$part" in
         --hand "$hand" --batch 64 --steps 30 --workers 0 --processes 4 8 \
         --overlay_on device --overlay_hw "" --out "$out/loader_paired.json"
     ;;
-  *) echo "part $part: expected 0 to 26" >&2; exit 2 ;;
+  27)  # the human recorder on the GPU (one H100, 2026-12-24: its frames' program at 2 frames per
+    # map step had not compiled in 180 s, at 1 in 2.3 s), then issue 2's Groceries physics at 4096
+    run 200 record_compile python3 bench/bench_record_compile.py --config=bowl.py --batch 4 \
+        --timeout 180 --parallel 8 --dump render2 --dump_dir "$logs/xla_dump_record" \
+        --out "$out/record_compile.json"
+    (cd "$logs/xla_dump_record" 2>/dev/null && find . -name "*optimizations.txt" -size +20k |
+        head -4 | tar czf "$out/record_compile_hlo.tar.gz" -T -) && ls -la "$out"/*hlo.tar.gz
+    run 180 collect_hand python3 -m experiments.collect --config=bowl.py --embodiment=hand \
+        --episodes=4 --config.collect.hand.batch=4 --out=/tmp/bench_hand
+    run 250 physics_groceries python3 bench/bench_physics.py --scenes groceries --batches 4096 \
+        --steps 20 --out "$out/physics_groceries.json"
+    ;;
+  *) echo "part $part: expected 0 to 27" >&2; exit 2 ;;
 esac

@@ -136,22 +136,23 @@ class HumanCollector:
     return self.expert.start(key)
 
   def _chunk_one(self, carry):
+    """One episode's chunk: chunk // FRAME_EVERY frames, each frame's FRAME_EVERY control steps a
+    scan of their own (with them unrolled one H100 had not compiled the program in 300 s)."""
     env, expert = self.env, self.expert
+
+    def control_step(c, _):
+      s, x = c
+      x, a, T_up = expert.act(x, s)
+      return (env.step(s, a), x), aria_camera.T_world_rgb_from_upright(T_up)
 
     def frame_block(c, _):
       s, x = c
-      heads = []
-      obs0, rgb = None, None
-      for k in range(FRAME_EVERY):
-        x, a, T_up = expert.act(x, s)
-        T_rgb = aria_camera.T_world_rgb_from_upright(T_up)
-        if k == 0:
-          frame = dict(geom_xpos=s.data.geom_xpos, geom_xmat=s.data.geom_xmat, T_world_rgb=T_rgb)
-          obs0 = env.observe(s)
-        heads.append(T_rgb)
-        s = env.step(s, a)
-      out = dict(frame=frame, T_world_rgb=jnp.stack(heads), landmarks=obs0["landmarks"],
-                 T_world_wrist=obs0["T_world_wrist"], t=s.t - FRAME_EVERY)
+      obs0 = env.observe(s)
+      pose = dict(geom_xpos=s.data.geom_xpos, geom_xmat=s.data.geom_xmat)
+      (s, x), heads = jax.lax.scan(control_step, (s, x), None, length=FRAME_EVERY)
+      out = dict(frame=dict(pose, T_world_rgb=heads[0]), T_world_rgb=heads,
+                 landmarks=obs0["landmarks"], T_world_wrist=obs0["T_world_wrist"],
+                 t=s.t - FRAME_EVERY)
       return (s, x), out
 
     return jax.lax.scan(frame_block, carry, None, length=self.chunk // FRAME_EVERY)
@@ -265,7 +266,8 @@ class HumanCollector:
     for k in range(n):
       offset[k] = (a * offset[k - 1] if k else 0) + e[k]
     lm_noisy = lm + offset[:, :, None] + rng.normal(0, h.tracking_noise / 2, lm.shape)
-    lm_dev = np.einsum("fij,fhlj->fhli", T_device_world[:, :3, :3], lm_noisy) + T_device_world[:, None, None, :3, 3]
+    lm_dev = (np.einsum("fij,fhlj->fhli", T_device_world[:, :3, :3], lm_noisy)
+              + T_device_world[:, None, None, :3, 3])
     T_dev_wrist = T_device_world[:, None] @ tr["T_world_wrist"].astype(np.float64)
     T_dev_wrist[:, :, :3, 3] += np.einsum("fij,fhj->fhi", T_device_world[:, :3, :3], offset)
     # Visibility: the palm in front of the RGB camera and inside the image circle (with a margin).

@@ -40,8 +40,10 @@ sitting on one GPU: it collects and builds its own 64 + 64 episodes, then trains
 
 Expected: the teleoperator scores 5.04 points per 40 s episode on average (100 MJX episodes in
 the scene as it is, solver tolerance 1e-6; 95% bootstrap 4.79-5.28, median 6;
-docs/results/expert_quality_mjx_cpu_tol1e-6_seed*.json, docs/PERFORMANCE.md). GPU collection
-throughput: docs/PERFORMANCE.md, section "Collection".
+docs/results/expert_quality_mjx_cpu_tol1e-6_seed*.json, docs/PERFORMANCE.md). On one H100 the
+robot collection makes about 40 demonstrations of 40 s a minute and the human one about 50
+recordings of 20 s once compiled (first batch's compile about a minute; docs/PERFORMANCE.md,
+sections "Collection" and "Human recordings").
 """
 
 from __future__ import annotations
@@ -76,7 +78,9 @@ def get_config(arg: str | None = None) -> ml_collections.ConfigDict:
   c.collect.hand.episode_s = 20.0  # one continuous recording (about 4 cycles of the task)
   c.collect.hand.chunk_s = 5.0  # simulated time per device->host transfer
   c.collect.hand.rgb_size = 512  # raw fisheye RGB, square (a real Aria records 1408 x 1408)
-  c.collect.hand.render_chunk = 2  # fisheye frames rendered at once (lax.map), per device
+  # Fisheye frames rendered at once (lax.map), per device: at 512x512, 2 at once did not compile
+  # in 180 s on one H100 and 1 compiled in 2.3 s (2026-12-24; bench/bench_record_compile.py).
+  c.collect.hand.render_chunk = 1
   c.collect.hand.reset_overhead_s = 1.0  # a person resets the toy by hand in about a second
   c.collect.hand.scene_variant = "default"  # "new": table, background and light robots never see
   c.collect.hand.tracking_noise = 0.004  # m, hand-tracking error (slow offset + jitter)

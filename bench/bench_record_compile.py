@@ -1,0 +1,224 @@
+"""Compile and run time of the human recorder's programs, each in its own process and time box.
+
+  python bench/bench_record_compile.py --config=bowl.py --batch 4 --timeout 240 --parallel 8 \
+      --out record_compile.json
+  python bench/bench_record_compile.py --config=bowl.py:smoke --variants step,render
+
+On one H100 (2026-12-24) `experiments.collect --embodiment=hand` at the sim default (batch 4,
+512x512 fisheye frames) had not compiled after 300 s, XLA reporting a very slow compile of an
+`input_reduce_fusion`, both before and after its frames moved to a program of their own; on one
+H200 the same collection ran. Each variant below compiles one program of the recorder
+(experiments/human_recorder.py, `HumanCollector`) or a part of one, so the slow one is named. (On
+that H100 it was the frames' program at 2 frames per map step, then the config's: not done in
+180 s, where 1 frame compiled in 2.3 s; collect.hand.render_chunk has been 1 since.)
+
+  init            the batch's reset (`_init`: env reset and the person's first plan)
+  step            one control step of the batch: the person's act and one env step, vmapped
+  sim             the simulation's chunk program as it runs (`_sim`: chunk_s of control steps, a
+                  scan over frames, each frame's FRAME_EVERY control steps a scan of their own)
+  sim_unrolled    the same with each frame's control steps unrolled (the recorder until
+                  2026-12-24: its files byte for byte the same)
+  render          the frames' program as it runs (`_render`: shard_map, lax.map over (episode,
+                  frame) items, collect.hand.render_chunk at a time)
+  render1         the same, one frame per map step
+  render2         the same, two frames per map step
+  render_barrier  the same with the per-pixel nearest-hit key written out before shading
+                  (RenderModel.key_barrier)
+
+Inputs: the batch's reset states (the recorder's own reset), for the render variants their geom
+poses and one head pose (looking from the person's eye at the hands' rest) repeated over the
+chunk's frames. Reported: lower_s (tracing), compile_s (XLA), call_s (the median of `--iters`
+calls after one warm-up, blocked until ready), and per call control steps or frames.
+`--parallel N` runs N variants at once (they share the device and the host's cores; a compile's
+time can grow with the others'). `--dump=sim,render2 --dump_dir=DIR` writes their HLO as text
+(bench/boxed_variants.py).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import platform
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+import boxed_variants  # noqa: E402  (bench/ is sys.path[0] when this script runs)
+
+VARIANTS = ("init", "step", "sim", "sim_unrolled", "render", "render1", "render2",
+            "render_barrier")
+
+
+def _keys(B: int):
+  """(B,) the batch's episode keys (as the recorder folds them, from seed 0)."""
+  import jax  # noqa: PLC0415
+  import jax.numpy as jnp  # noqa: PLC0415
+
+  return jnp.stack([jax.random.fold_in(jax.random.key(7919), i) for i in range(B)])
+
+
+def _inputs(collector, B: int):
+  """(keys (B,), carry, frame {geom_xpos, geom_xmat, T_world_rgb} (B, F, ...), scene)."""
+  import jax  # noqa: PLC0415
+  import jax.numpy as jnp  # noqa: PLC0415
+
+  from egomimic_jax.sim import aria_camera, cameras  # noqa: PLC0415
+  from experiments import human_recorder as hr  # noqa: PLC0415
+
+  keys = _keys(B)
+  carry = collector._init(keys)
+  s = carry[0]
+  F = collector.chunk // hr.FRAME_EVERY
+  eye = np.asarray(getattr(getattr(collector.expert, "cfg", None), "eye", (0.0, 0.0, 0.45)))
+  target = np.asarray(collector.env.rest_pos, np.float32).mean(0) * np.array([1, 1, 0.5])
+  T_rgb = aria_camera.T_world_rgb_from_upright(aria_camera.look_at_upright(
+      jnp.asarray(eye, jnp.float32), jnp.asarray(target, jnp.float32)))
+  rep = lambda v: jnp.broadcast_to(v[:, None], (B, F) + v.shape[1:])
+  frame = dict(geom_xpos=rep(s.data.geom_xpos), geom_xmat=rep(s.data.geom_xmat),
+               T_world_rgb=jnp.broadcast_to(T_rgb, (B, F, 4, 4)))
+  snap = cameras.snapshot(s)
+  scene = jax.tree.map(lambda v: v.copy(), (snap.fields, snap.light))
+  return keys, carry, frame, scene
+
+
+def _chunk_unrolled(collector):
+  """The simulation's chunk of one episode with each frame's control steps unrolled."""
+  import jax  # noqa: PLC0415
+  import jax.numpy as jnp  # noqa: PLC0415
+
+  from egomimic_jax.sim import aria_camera  # noqa: PLC0415
+  from experiments import human_recorder as hr  # noqa: PLC0415
+
+  env, expert = collector.env, collector.expert
+
+  def frame_block(c, _):
+    s, x = c
+    heads, frame, obs0 = [], None, None
+    for k in range(hr.FRAME_EVERY):
+      x, a, T_up = expert.act(x, s)
+      T_rgb = aria_camera.T_world_rgb_from_upright(T_up)
+      if k == 0:
+        frame = dict(geom_xpos=s.data.geom_xpos, geom_xmat=s.data.geom_xmat, T_world_rgb=T_rgb)
+        obs0 = env.observe(s)
+      heads.append(T_rgb)
+      s = env.step(s, a)
+    out = dict(frame=frame, T_world_rgb=jnp.stack(heads), landmarks=obs0["landmarks"],
+               T_world_wrist=obs0["T_world_wrist"], t=s.t - hr.FRAME_EVERY)
+    return (s, x), out
+
+  return lambda carry: jax.lax.scan(frame_block, carry, None,
+                                    length=collector.chunk // hr.FRAME_EVERY)
+
+
+def child(a) -> dict:
+  """One variant in this process: lower, compile, time."""
+  import jax  # noqa: PLC0415
+
+  from experiments import config_loading  # noqa: PLC0415
+  from experiments import human_recorder as hr  # noqa: PLC0415
+
+  cfg = config_loading.load(a.config)
+  cfg.collect.hand.batch = a.batch
+  if a.variant in ("render1", "render2"):
+    cfg.collect.hand.render_chunk = int(a.variant[-1])
+  collector = hr.HumanCollector(cfg)
+  if a.variant == "render_barrier":  # read when `_render` is traced, below
+    collector.rm = dataclasses.replace(collector.rm, key_barrier=True)
+  B = a.batch
+  if a.variant == "init":  # before _inputs resets the batch with it
+    return _timed(a, cfg, collector, collector._init, (_keys(B),), dict(episodes=B))
+  keys, carry, frame, scene = _inputs(collector, B)
+  jax.block_until_ready((carry, frame, scene))
+  env, expert = collector.env, collector.expert
+
+  def one_step(c):
+    s, x = c
+    x, act, _ = expert.act(x, s)
+    return env.step(s, act), x
+
+  if a.variant == "step":
+    fn, args, work = jax.jit(jax.vmap(one_step)), (carry,), dict(control_steps=B)
+  elif a.variant == "sim":
+    fn, args, work = jax.jit(jax.vmap(collector._chunk_one)), (carry,), dict(
+        control_steps=B * collector.chunk)  # the recorder's, without donation (called again)
+  elif a.variant == "sim_unrolled":
+    fn, args, work = jax.jit(jax.vmap(_chunk_unrolled(collector))), (carry,), dict(
+        control_steps=B * collector.chunk)
+  else:
+    fn, args = collector._render, (frame, *scene)
+    work = dict(frames=B * (collector.chunk // hr.FRAME_EVERY))
+  return _timed(a, cfg, collector, fn, args, work)
+
+
+def _timed(a, cfg, collector, fn, args, work: dict) -> dict:
+  """The row of fn(*args): lower, compile, a warm-up call, then the median of a.iters calls."""
+  import jax  # noqa: PLC0415
+
+  t0 = time.perf_counter()
+  lowered = fn.lower(*args)
+  t1 = time.perf_counter()
+  compiled = lowered.compile()
+  t2 = time.perf_counter()
+  jax.block_until_ready(compiled(*args))  # warm-up
+  times = []
+  for _ in range(a.iters):
+    s = time.perf_counter()
+    jax.block_until_ready(compiled(*args))
+    times.append(time.perf_counter() - s)
+  call = float(np.median(times))
+  h = cfg.collect.hand
+  row = dict(variant=a.variant, batch=a.batch, chunk_steps=collector.chunk,
+             rgb_size=int(h.rgb_size), render_chunk=collector.render_chunk, lower_s=t1 - t0,
+             compile_s=t2 - t1,
+             call_s=call, **work)
+  row.update({f"{k}_per_s": v / call for k, v in work.items()})
+  return row
+
+
+def main(argv=None) -> int:
+  p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
+  p.add_argument("--config", default="bowl.py")
+  p.add_argument("--batch", type=int, default=4, help="recordings (collect.hand.batch)")
+  p.add_argument("--variants", default="all", help=f"comma-separated of {', '.join(VARIANTS)}")
+  p.add_argument("--timeout", type=float, default=240.0, help="seconds per variant")
+  p.add_argument("--parallel", type=int, default=1, help="variants run at once")
+  p.add_argument("--iters", type=int, default=3)
+  p.add_argument("--out", default="")
+  p.add_argument("--dump", default="", help="comma-separated variants whose HLO is written out")
+  p.add_argument("--dump_dir", default="xla_dump", help="HLO of --dump's variants: DIR/<variant>/")
+  p.add_argument("--variant", default="", help=argparse.SUPPRESS)  # the child's one variant
+  a = p.parse_args(argv)
+  if a.variant:
+    print("RESULT " + json.dumps(child(a)), flush=True)
+    return 0
+  names = VARIANTS if a.variants == "all" else tuple(a.variants.split(","))
+  dump = tuple(v for v in a.dump.split(",") if v)
+  boxed_variants.check_names(p, names, VARIANTS, dump)
+  import jax  # noqa: PLC0415
+
+  dev = jax.devices()[0]
+  meta = dict(device=getattr(dev, "device_kind", str(dev)), backend=dev.platform,
+              jax=jax.__version__, host=platform.node(), config=a.config, batch=a.batch,
+              date=time.strftime("%Y-%m-%d"))
+
+  def show(row):
+    if "error" in row:
+      print(f"{row['variant']:15s} {row['error']}", flush=True)
+      return
+    rate = next(f"{v:10.0f} {k[:-6]}/s" for k, v in row.items() if k.endswith("_per_s"))
+    print(f"{row['variant']:15s} lower {row['lower_s']:6.1f} s  compile {row['compile_s']:7.1f} s"
+          f"  call {1e3 * row['call_s']:9.1f} ms  {rate}", flush=True)
+
+  child_args = [f"--config={a.config}", f"--batch={a.batch}", f"--iters={a.iters}"]
+  boxed_variants.run(__file__, names, child_args, timeout=a.timeout, meta=meta, out=a.out,
+                     dump=dump, dump_dir=a.dump_dir, parallel=a.parallel, show=show)
+  return 0
+
+
+if __name__ == "__main__":
+  sys.exit(main())

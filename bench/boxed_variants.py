@@ -1,0 +1,82 @@
+"""Variants of a program, each compiled and timed in a process of its own with its own time box.
+
+A compile that takes minutes costs only its box, and XLA's HLO of chosen variants can be written
+out (`--xla_dump_to`; the optimized module is written before code generation, so a variant whose
+compile outlasts its box still leaves the fused program it was compiling). Used by
+bench_collect_render.py (the robot collection's cameras) and bench_record_compile.py (the human
+recorder's programs).
+
+A bench calls `run(script, names, child_args, ...)`: for each name it starts
+`python script *child_args --variant=name`, whose stdout's last `RESULT {json}` line is the row.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import time
+from concurrent.futures import ThreadPoolExecutor, as_completed
+from pathlib import Path
+
+
+def check_names(parser, names: tuple, known: tuple, dump: tuple) -> None:
+  """parser.error (exit 2) for a variant not in `known` or a dumped one not among `names`."""
+  bad = [n for n in names if n not in known]
+  if bad:
+    parser.error(f"--variants: unknown {bad}; expected some of {', '.join(known)}")
+  bad = [n for n in dump if n not in names]
+  if bad:
+    parser.error(f"--dump: {bad} not among --variants {', '.join(names)}")
+
+
+def _one(script, name, child_args, timeout, env) -> dict:
+  cmd = [sys.executable, str(script), *child_args, f"--variant={name}"]
+  t0 = time.perf_counter()
+  try:
+    out = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, env=env)
+    found = [ln[7:] for ln in out.stdout.splitlines() if ln.startswith("RESULT ")]
+    row = (json.loads(found[-1]) if found else
+           dict(variant=name, error=f"exit {out.returncode}: {out.stderr[-600:]}"))
+  except subprocess.TimeoutExpired:
+    row = dict(variant=name, error=f"not done in its {timeout:.0f} s box")
+  row["process_s"] = time.perf_counter() - t0
+  return row
+
+
+def run(script, names, child_args, *, timeout: float, meta: dict, out: str = "",
+        dump: tuple = (), dump_dir: str = "xla_dump", module_re: str = ".*",
+        parallel: int = 1, show=None) -> list[dict]:
+  """Rows (one per name, in order) of the variants run `parallel` at a time; the JSON
+  {meta, rows} rewritten at `out` as each ends; show(row) prints one.
+
+  With parallel > 1 the processes share the device: each may take 0.9 / parallel of its memory
+  (XLA_PYTHON_CLIENT_MEM_FRACTION), and a compile's time can grow with the host's other work.
+  """
+  rows: dict[str, dict] = {}
+  meta = dict(meta, parallel=parallel)
+
+  def env_for(name):
+    env = dict(os.environ)
+    if parallel > 1:
+      env["XLA_PYTHON_CLIENT_MEM_FRACTION"] = f"{0.9 / parallel:.2f}"
+    if name in dump:
+      flags = (f"--xla_dump_to={Path(dump_dir) / name} --xla_dump_hlo_as_text "
+               f"--xla_dump_hlo_module_re={module_re}")
+      env["XLA_FLAGS"] = f"{env.get('XLA_FLAGS', '')} {flags}".strip()
+    return env
+
+  def finish(row):
+    rows[row["variant"]] = row
+    if show is not None:
+      show(row)
+    if out:
+      done = [rows[n] for n in names if n in rows]
+      Path(out).write_text(json.dumps(dict(meta=meta, rows=done), indent=1))
+
+  with ThreadPoolExecutor(max(1, parallel)) as pool:
+    futures = [pool.submit(_one, script, n, child_args, timeout, env_for(n)) for n in names]
+    for f in as_completed(futures):  # each written as it ends: a box cut short keeps the rest
+      finish(f.result())
+  return [rows[n] for n in names]
