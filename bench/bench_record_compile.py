@@ -38,8 +38,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
-import platform
 import sys
 import time
 from pathlib import Path
@@ -184,27 +182,8 @@ def main(argv=None) -> int:
   p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
   p.add_argument("--config", default="bowl.py")
   p.add_argument("--batch", type=int, default=4, help="recordings (collect.hand.batch)")
-  p.add_argument("--variants", default="all", help=f"comma-separated of {', '.join(VARIANTS)}")
-  p.add_argument("--timeout", type=float, default=240.0, help="seconds per variant")
-  p.add_argument("--parallel", type=int, default=1, help="variants run at once")
-  p.add_argument("--iters", type=int, default=3)
-  p.add_argument("--out", default="")
-  p.add_argument("--dump", default="", help="comma-separated variants whose HLO is written out")
-  p.add_argument("--dump_dir", default="xla_dump", help="HLO of --dump's variants: DIR/<variant>/")
-  p.add_argument("--variant", default="", help=argparse.SUPPRESS)  # the child's one variant
+  boxed_variants.add_arguments(p, VARIANTS, timeout=240.0)
   a = p.parse_args(argv)
-  if a.variant:
-    print("RESULT " + json.dumps(child(a)), flush=True)
-    return 0
-  names = VARIANTS if a.variants == "all" else tuple(a.variants.split(","))
-  dump = tuple(v for v in a.dump.split(",") if v)
-  boxed_variants.check_names(p, names, VARIANTS, dump)
-  import jax  # noqa: PLC0415
-
-  dev = jax.devices()[0]
-  meta = dict(device=getattr(dev, "device_kind", str(dev)), backend=dev.platform,
-              jax=jax.__version__, host=platform.node(), config=a.config, batch=a.batch,
-              date=time.strftime("%Y-%m-%d"))
 
   def show(row):
     if "error" in row:
@@ -214,10 +193,9 @@ def main(argv=None) -> int:
     print(f"{row['variant']:15s} lower {row['lower_s']:6.1f} s  compile {row['compile_s']:7.1f} s"
           f"  call {1e3 * row['call_s']:9.1f} ms  {rate}", flush=True)
 
-  child_args = [f"--config={a.config}", f"--batch={a.batch}", f"--iters={a.iters}"]
-  boxed_variants.run(__file__, names, child_args, timeout=a.timeout, meta=meta, out=a.out,
-                     dump=dump, dump_dir=a.dump_dir, parallel=a.parallel, show=show)
-  return 0
+  return boxed_variants.main(p, a, __file__, child, VARIANTS,
+                             [f"--config={a.config}", f"--batch={a.batch}"], show=show,
+                             config=a.config, batch=a.batch)
 
 
 if __name__ == "__main__":

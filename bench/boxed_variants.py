@@ -6,19 +6,56 @@ compile outlasts its box still leaves the fused program it was compiling). Used 
 bench_collect_render.py (the robot collection's cameras) and bench_record_compile.py (the human
 recorder's programs).
 
-A bench calls `run(script, names, child_args, ...)`: for each name it starts
-`python script *child_args --variant=name`, whose stdout's last `RESULT {json}` line is the row.
+A bench adds the common flags (`add_arguments`) and hands its parsed flags to `main`, which in the
+child (`--variant=NAME`) prints `RESULT {json}` of the bench's child(a) and otherwise runs the
+variants: for each name `python script *child_args --variant=name` (`run`), whose stdout's last
+`RESULT` line is the row.
 """
 
 from __future__ import annotations
 
+import argparse
 import json
 import os
+import platform
 import subprocess
 import sys
 import time
 from concurrent.futures import ThreadPoolExecutor, as_completed
 from pathlib import Path
+
+
+def add_arguments(p: argparse.ArgumentParser, variants: tuple, timeout: float) -> None:
+  """The flags every boxed-variant bench takes (its own come beside them)."""
+  p.add_argument("--variants", default="all", help=f"comma-separated of {', '.join(variants)}")
+  p.add_argument("--timeout", type=float, default=timeout, help="seconds per variant")
+  p.add_argument("--parallel", type=int, default=1, help="variants run at once")
+  p.add_argument("--iters", type=int, default=3, help="timed calls after a warm-up")
+  p.add_argument("--out", default="", help="JSON {meta, rows}, rewritten as each variant ends")
+  p.add_argument("--dump", default="", help="comma-separated variants whose HLO is written out")
+  p.add_argument("--dump_dir", default="xla_dump", help="HLO of --dump's variants: DIR/<variant>/")
+  p.add_argument("--variant", default="", help=argparse.SUPPRESS)  # the child's one variant
+
+
+def main(p, a, script, child, variants: tuple, child_args: list, show=None, module_re=".*",
+         **meta) -> int:
+  """The bench's whole run from its parsed flags `a`: the child's one variant (child(a) -> row),
+  or every variant asked, meta (device, jax, host, date and the bench's own) beside the rows."""
+  if a.variant:
+    print("RESULT " + json.dumps(child(a)), flush=True)
+    return 0
+  names = variants if a.variants == "all" else tuple(a.variants.split(","))
+  dump = tuple(v for v in a.dump.split(",") if v)
+  check_names(p, names, variants, dump)
+  import jax  # noqa: PLC0415
+
+  dev = jax.devices()[0]
+  meta = dict(device=getattr(dev, "device_kind", str(dev)), backend=dev.platform,
+              jax=jax.__version__, host=platform.node(), date=time.strftime("%Y-%m-%d"), **meta)
+  run(script, names, [*child_args, f"--iters={a.iters}"], timeout=a.timeout, meta=meta,
+      out=a.out, dump=dump, dump_dir=a.dump_dir, module_re=module_re, parallel=a.parallel,
+      show=show)
+  return 0
 
 
 def check_names(parser, names: tuple, known: tuple, dump: tuple) -> None:
