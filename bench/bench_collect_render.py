@@ -43,10 +43,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import sys
-import time
 from pathlib import Path
-
-import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
@@ -122,25 +119,14 @@ def child(a) -> dict:
   args = (pose, t, snap.fields, snap.light)
   jax.block_until_ready(args)
   fn = _program(collector, a.variant)
-  t0 = time.perf_counter()
-  lowered = fn.lower(*args)
-  t1 = time.perf_counter()
-  compiled = lowered.compile()
-  t2 = time.perf_counter()
-  jax.block_until_ready(compiled(*args))  # warm-up
-  times = []
-  for _ in range(a.iters):
-    s = time.perf_counter()
-    jax.block_until_ready(compiled(*args))
-    times.append(time.perf_counter() - s)
+  timing = boxed_variants.time_program(fn, args, a.iters)
   head_frames = B * (T // 5) * len(collect.HEAD_OFFSETS)
   frames = {"wrists_only": 2 * B * T, "head_only": head_frames}.get(a.variant,
                                                                      2 * B * T + head_frames)
   return dict(variant=a.variant, batch=B, steps=T, head_hw=list(cfg.collect.head_hw),
               wrist_hw=list(cfg.collect.wrist_hw), render_chunk=8 if a.variant == "chunk8"
-              else collector.render_chunk, lower_s=t1 - t0, compile_s=t2 - t1,
-              call_s=float(np.median(times)), frames=frames,
-              frames_per_s=frames / float(np.median(times)))
+              else collector.render_chunk, **timing, frames=frames,
+              frames_per_s=frames / timing["call_s"])
 
 
 def main(argv=None) -> int:

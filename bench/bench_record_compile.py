@@ -39,7 +39,6 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -155,25 +154,11 @@ def child(a) -> dict:
 
 def _timed(a, cfg, collector, fn, args, work: dict) -> dict:
   """The row of fn(*args): lower, compile, a warm-up call, then the median of a.iters calls."""
-  import jax  # noqa: PLC0415
-
-  t0 = time.perf_counter()
-  lowered = fn.lower(*args)
-  t1 = time.perf_counter()
-  compiled = lowered.compile()
-  t2 = time.perf_counter()
-  jax.block_until_ready(compiled(*args))  # warm-up
-  times = []
-  for _ in range(a.iters):
-    s = time.perf_counter()
-    jax.block_until_ready(compiled(*args))
-    times.append(time.perf_counter() - s)
-  call = float(np.median(times))
+  timing = boxed_variants.time_program(fn, args, a.iters)
+  call = timing["call_s"]
   h = cfg.collect.hand
   row = dict(variant=a.variant, batch=a.batch, chunk_steps=collector.chunk,
-             rgb_size=int(h.rgb_size), render_chunk=collector.render_chunk, lower_s=t1 - t0,
-             compile_s=t2 - t1,
-             call_s=call, **work)
+             rgb_size=int(h.rgb_size), render_chunk=collector.render_chunk, **timing, **work)
   row.update({f"{k}_per_s": v / call for k, v in work.items()})
   return row
 

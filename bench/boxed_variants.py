@@ -18,6 +18,7 @@ import argparse
 import json
 import os
 import platform
+import statistics
 import subprocess
 import sys
 import time
@@ -56,6 +57,25 @@ def main(p, a, script, child, variants: tuple, child_args: list, show=None, modu
       out=a.out, dump=dump, dump_dir=a.dump_dir, module_re=module_re, parallel=a.parallel,
       show=show)
   return 0
+
+
+def time_program(fn, args, iters: int) -> dict:
+  """{lower_s, compile_s, call_s} of a jitted fn(*args): tracing, XLA's compile, then the median
+  of `iters` calls after one warm-up, each blocked until ready."""
+  import jax  # noqa: PLC0415
+
+  t0 = time.perf_counter()
+  lowered = fn.lower(*args)
+  t1 = time.perf_counter()
+  compiled = lowered.compile()
+  t2 = time.perf_counter()
+  jax.block_until_ready(compiled(*args))
+  times = []
+  for _ in range(iters):
+    s = time.perf_counter()
+    jax.block_until_ready(compiled(*args))
+    times.append(time.perf_counter() - s)
+  return dict(lower_s=t1 - t0, compile_s=t2 - t1, call_s=statistics.median(times))
 
 
 def check_names(parser, names: tuple, known: tuple, dump: tuple) -> None:
