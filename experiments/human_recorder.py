@@ -120,8 +120,8 @@ class HumanCollector:
     self._init = jax.jit(jax.vmap(self._init_one), in_shardings=data, out_shardings=data)
     self._sim = jax.jit(jax.vmap(self._chunk_one), donate_argnums=0, out_shardings=data)
     # The frames in a program of their own, `render_chunk` at a time, per device (as the robot
-    # collector's cameras): in the simulation's program, vmapped over the batch, one H100 had
-    # not compiled them after 300 s (2026-12-24).
+    # collector's cameras). One H100 compiles one 512x512 frame per map step in seconds and had
+    # not compiled two, nor the frames inside the simulation's program, in minutes (2026-12-24).
     self.render_chunk = int(h.render_chunk)
     spec = P(sharding.DATA_AXIS)
     self._render = jax.jit(jax.shard_map(self._render_frames, mesh=self.mesh, in_specs=spec,
@@ -137,7 +137,7 @@ class HumanCollector:
 
   def _chunk_one(self, carry):
     """One episode's chunk: chunk // FRAME_EVERY frames, each frame's FRAME_EVERY control steps a
-    scan of their own (with them unrolled one H100 had not compiled the program in 300 s)."""
+    scan of their own (unrolled, the program compiled in 36 s instead of 11.5 s on one H100)."""
     env, expert = self.env, self.expert
 
     def control_step(c, _):
