@@ -17,7 +17,7 @@ that H100 it was the frames' program at 2 frames per map step, then the config's
   sim             the simulation's chunk program as it runs (`_sim`: chunk_s of control steps, a
                   scan over frames, each frame's FRAME_EVERY control steps a scan of their own)
   sim_unrolled    the same with each frame's control steps unrolled (the recorder until
-                  2026-12-24: its files byte for byte the same)
+                  2026-12-24; the same physics up to float rounding)
   render          the frames' program as it runs (`_render`: shard_map, lax.map over (episode,
                   frame) items, collect.hand.render_chunk at a time)
   render1         the same, one frame per map step
