@@ -41,8 +41,6 @@ import dataclasses
 import sys
 from pathlib import Path
 
-import numpy as np
-
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import boxed_variants  # noqa: E402  (bench/ is sys.path[0] when this script runs)
@@ -52,35 +50,31 @@ VARIANTS = ("init", "step", "sim", "sim_unrolled", "render", "render1", "render2
 
 
 def _keys(B: int):
-  """(B,) the batch's episode keys (as the recorder folds them, from seed 0)."""
-  import jax  # noqa: PLC0415
-  import jax.numpy as jnp  # noqa: PLC0415
+  """(B,) the keys of the recorder's episodes 0..B-1 at seed 0."""
+  from experiments import human_recorder as hr  # noqa: PLC0415
 
-  return jnp.stack([jax.random.fold_in(jax.random.key(7919), i) for i in range(B)])
+  return hr.episode_keys(0, range(B))
 
 
 def _inputs(collector, B: int):
-  """(keys (B,), carry, frame {geom_xpos, geom_xmat, T_world_rgb} (B, F, ...), scene)."""
+  """(carry, frame {geom_xpos, geom_xmat, T_world_rgb} (B, F, ...), scene) of B reset episodes."""
   import jax  # noqa: PLC0415
   import jax.numpy as jnp  # noqa: PLC0415
 
   from egomimic_jax.sim import aria_camera, cameras  # noqa: PLC0415
   from experiments import human_recorder as hr  # noqa: PLC0415
 
-  keys = _keys(B)
-  carry = collector._init(keys)
+  carry = collector._init(_keys(B))
   s = carry[0]
   F = collector.chunk // hr.FRAME_EVERY
-  eye = np.asarray(getattr(getattr(collector.expert, "cfg", None), "eye", (0.0, 0.0, 0.45)))
-  target = np.asarray(collector.env.rest_pos, np.float32).mean(0) * np.array([1, 1, 0.5])
+  target = collector.env.rest_pos.mean(0) * jnp.array([1.0, 1.0, 0.5])
   T_rgb = aria_camera.T_world_rgb_from_upright(aria_camera.look_at_upright(
-      jnp.asarray(eye, jnp.float32), jnp.asarray(target, jnp.float32)))
+      jnp.asarray(collector.expert.cfg.eye, jnp.float32), target))
   rep = lambda v: jnp.broadcast_to(v[:, None], (B, F) + v.shape[1:])
   frame = dict(geom_xpos=rep(s.data.geom_xpos), geom_xmat=rep(s.data.geom_xmat),
                T_world_rgb=jnp.broadcast_to(T_rgb, (B, F, 4, 4)))
   snap = cameras.snapshot(s)
-  scene = jax.tree.map(lambda v: v.copy(), (snap.fields, snap.light))
-  return keys, carry, frame, scene
+  return carry, frame, (snap.fields, snap.light)
 
 
 def _chunk_unrolled(collector):
@@ -128,8 +122,8 @@ def child(a) -> dict:
     collector.rm = dataclasses.replace(collector.rm, key_barrier=True)
   B = a.batch
   if a.variant == "init":  # before _inputs resets the batch with it
-    return _timed(a, cfg, collector, collector._init, (_keys(B),), dict(episodes=B))
-  keys, carry, frame, scene = _inputs(collector, B)
+    return _timed(a, collector, collector._init, (_keys(B),), dict(episodes=B))
+  carry, frame, scene = _inputs(collector, B)
   jax.block_until_ready((carry, frame, scene))
   env, expert = collector.env, collector.expert
 
@@ -149,17 +143,16 @@ def child(a) -> dict:
   else:
     fn, args = collector._render, (frame, *scene)
     work = dict(frames=B * (collector.chunk // hr.FRAME_EVERY))
-  return _timed(a, cfg, collector, fn, args, work)
+  return _timed(a, collector, fn, args, work)
 
 
-def _timed(a, cfg, collector, fn, args, work: dict) -> dict:
+def _timed(a, collector, fn, args, work: dict) -> dict:
   """The row of fn(*args): lower, compile, a warm-up call, then the median of a.iters calls."""
   timing = boxed_variants.time_program(fn, args, a.iters)
-  call = timing["call_s"]
-  h = cfg.collect.hand
   row = dict(variant=a.variant, batch=a.batch, chunk_steps=collector.chunk,
-             rgb_size=int(h.rgb_size), render_chunk=collector.render_chunk, **timing, **work)
-  row.update({f"{k}_per_s": v / call for k, v in work.items()})
+             rgb_size=int(collector.cfg.collect.hand.rgb_size),
+             render_chunk=collector.render_chunk, **timing, **work)
+  row.update({f"{k}_per_s": v / timing["call_s"] for k, v in work.items()})
   return row
 
 

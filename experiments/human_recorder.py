@@ -54,6 +54,11 @@ def episode_name(i: int) -> str:
   return f"episode_{i:06d}"
 
 
+def episode_keys(seed: int, ids) -> jax.Array:
+  """(len(ids),) the keys the recorder starts episodes `ids` of collection seed `seed` from."""
+  return jnp.stack([jax.random.fold_in(jax.random.key(seed + 7919), i) for i in ids])
+
+
 def chunk_steps(chunk_s: float, episode_s: float, control_hz: float) -> int:
   """Control steps per device->host transfer: the longest block of whole RGB frames, at most
   chunk_s, that divides the episode (a 7.5 s Laundry recording with chunk_s 5 goes in 2.5 s
@@ -189,7 +194,7 @@ class HumanCollector:
     """
     n_real = len(ids) if n_real is None else n_real
     env = self.env
-    keys = jnp.stack([jax.random.fold_in(jax.random.key(seed + 7919), i) for i in ids])
+    keys = episode_keys(seed, ids)
     carry = self._init(keys)
     scene_info = jax.device_get(_scene_info(env, carry[0]))
     snap = cameras.snapshot(carry[0])
