@@ -9,7 +9,8 @@ episode: 0 points, no flag, no success, and counted in `blowups`.
 
   s = summarize(results)                        # one policy (or several pooled: seeds of a method)
   rows = method_table({"laundry (default)": results}, TABLE_I)
-  paths = write(out_dir, results, info)         # summary.json, episodes.csv, tables, report.md
+  paths = write(out_dir, results, info)         # summary.json, episodes.csv, tables, paired.csv,
+                                                # report.md
 
 Table I of the paper is methods x tasks (ACT, MimicPlay, EgoMimic w/o human, EgoMimic); Table II
 the ablations of EgoMimic. Here a table's columns are evaluations (a task in the default scene, in
@@ -29,7 +30,7 @@ import pathlib
 import numpy as np
 
 from egomimic_jax.atomic_file import write_json_atomic, write_text_atomic
-from egomimic_jax.eval import intervals, tasks
+from egomimic_jax.eval import intervals, paired, tasks
 
 SUCCESS_POINTS = tasks.BOWL_SUCCESS_POINTS
 TABLE_I = (("act", "ACT"), ("mimicplay", "MimicPlay"), ("egomimic_no_human", "EgoMimic w/o human"),
@@ -37,6 +38,12 @@ TABLE_I = (("act", "ACT"), ("mimicplay", "MimicPlay"), ("egomimic_no_human", "Eg
 TABLE_II = (("egomimic", "EgoMimic"), ("no_line", "w/o line"),
             ("no_line_no_mask", "w/o line, w/o mask"), ("no_action_norm", "w/o action norm"),
             ("no_hand_data", "w/o hand data"))
+
+
+PAIRED_NOTE = ("Each pair of policies on the episodes both ran: the mean of b - a per episode "
+               "with a 95% bootstrap interval over episodes, the episodes each scored higher in, "
+               "and the two-sided exact sign test of those counts (McNemar's for success), not "
+               "adjusted for the number of pairs.")
 
 
 def _task_of(results) -> str:
@@ -221,7 +228,8 @@ def write(out_dir, results, info: dict, column: str | None = None,
 
   summary.json (per-policy summaries with per-condition breakdowns, the run's info and task),
   episodes.csv, policies.{md,csv}, conditions.csv, table_i.{md,csv,json} and table_ii.* when their
-  methods are present, report.md (everything in one page). column: the tables' column label
+  methods are present, paired.csv (eval/paired.py: every two policies on the same episodes) when
+  there are two or more, report.md (everything in one page). column: the tables' column label
   (default the task's name)."""
   out = pathlib.Path(out_dir)
   out.mkdir(parents=True, exist_ok=True)
@@ -253,6 +261,12 @@ def write(out_dir, results, info: dict, column: str | None = None,
     write_json(out / f"{key}.json", records)
     paths[key] = out / f"{key}.md"
     page += [f"## {heading}", "", markdown(cells)]
+  pairs = paired.compare(results, [episode_metrics(r) for r in results])
+  if pairs:
+    write_csv(out / "paired.csv", pairs)
+    paths["paired"] = out / "paired.csv"
+    page += ["## Paired differences (same episodes)", "", PAIRED_NOTE, "",
+             markdown(paired.markdown_rows(pairs))]
   page += ["## Per condition", "", markdown(crows)]
   write_text_atomic(out / "report.md", "\n".join(page))
   paths["report"] = out / "report.md"
