@@ -97,7 +97,8 @@
 #                                       and 64 human episodes collected and built, ACT, MimicPlay,
 #                                       EgoMimic without and with human data trained at once, all
 #                                       four evaluated in both scenes, then on 45 of the scenes
-#                                       they were trained on; one 540 s box a call
+#                                       they were trained on and 45 new placements drawn like
+#                                       them (seed 1); one 540 s box a call
 #                                       (SWEEP_BOX=seconds for a last, shorter call), run again on
 #                                       the same warm machine to resume (needs every wheel folder
 #                                       but .wheels_gl); the reports, logs and videos come back as
@@ -425,6 +426,14 @@ case "$part" in
     # then the scene neither dataset saw, unless QUICK_SCENES=default
     [ -f $done_default ] && [ "${QUICK_SCENES:-default,new}" != default ] &&
       quick_sweep sweep_quick_scenes "${QUICK_SCENES:-default,new}"
+    # last, 45 new placements drawn like the collection's (seed 1): the policies within their
+    # data's distribution, beside the grid's fixed arrangement
+    { [ -f /tmp/sweep_quick/eval_new/summary.json ] || { [ -f $done_default ] &&
+      [ "${QUICK_SCENES:-default,new}" = default ]; }; } &&
+      [ ! -f /tmp/sweep_quick/eval_random/summary.json ] &&
+      run 200 eval_random python3 -m experiments.evaluate --config=$quick \
+          --layout=random --seed=1 --episodes=45 --checkpoints="$runs" \
+          --out=/tmp/sweep_quick/eval_random
     quick_results /tmp/sweep_quick /tmp/quick_sim "$out/sweep_quick.tar.gz"
     ;;
   22)  # part 20 in about 6 minutes
