@@ -128,8 +128,9 @@
 #                                       commands expected, not yet measured)
 #   bash bench/gpu_suite.sh OUT_DIR 25  Table II in one sitting (bowl.py:quick): EgoMimic, w/o line,
 #                                       w/o line and mask, w/o action normalization trained at
-#                                       once and evaluated in both scenes; as part 21 (about 1,300
-#                                       s of commands expected, not yet measured)
+#                                       once and evaluated in both scenes, on their training
+#                                       scenes and on new placements; as part 21 (about 1,500 s
+#                                       of commands expected, not yet measured)
 #   bash bench/gpu_suite.sh OUT_DIR 26  the loader as a co-training reads it: 2 sim-default robot
 #                                       episodes and 4 human recordings collected, a robot and a
 #                                       hand source read side by side with the overlay drawn on
@@ -219,6 +220,18 @@ quick_results() {  # quick_results SWEEP_DIR DATA_DIR TARBALL: the sweep's repor
       -size -4096k -print; find "${2#/}" -maxdepth 6 -type f \( -name "*.json" -o -name "*.log" \) \
       -size -1024k; } 2>/dev/null |
       tar czf "$3" -T -) && ls -la "$3"
+}
+off_grid() {  # off_grid collected|random CONFIG METHODS TAG: a quick sweep's runs of METHODS
+  # (comma list) on the 45 first scenes they were trained on (the collection's seed: do they fit
+  # their data) or on 45 new placements drawn like the collection's (seed 1), once the sweep's
+  # default-scene evaluation is done; reports in /tmp/sweep_quick/eval_<layout><TAG>
+  local layout=$1 seed=0 box=240 dir=/tmp/sweep_quick/eval_$1$4
+  [ "$layout" = random ] && seed=1 box=200
+  local runs; runs=$(echo "$3" | tr , '\n' | sed 's|^|/tmp/sweep_quick/runs/|; s|$|_config_s0|' |
+                     paste -sd, -)
+  [ -f /tmp/sweep_quick/eval_default/summary.json ] && [ ! -f $dir/summary.json ] &&
+    run $box "eval_$1$4" python3 -m experiments.evaluate --config="$2" --layout=$layout \
+        --seed=$seed --episodes=45 --checkpoints="$runs" --out=$dir
 }
 cmdbuf=--xla_gpu_enable_command_buffer=+WHILE,+CONDITIONAL  # the loops as CUDA graphs too
 case "$part" in
@@ -415,25 +428,15 @@ case "$part" in
           --parallel=${QUICK_PARALLEL:-4} --scenes="$2" --out=/tmp/sweep_quick ${QUICK_FLAGS:-}
     }
     quick_sweep sweep_quick default
-    # the same policies on the 45 first scenes they were trained on (the collection's seed): do
-    # they fit their data, whatever they do on the grid (the programs are the grid's: cache hits)
-    runs=$(ls -d /tmp/sweep_quick/runs/*_s0 2>/dev/null | paste -sd, -)
-    done_default=/tmp/sweep_quick/eval_default/summary.json
-    [ -f $done_default ] && [ ! -f /tmp/sweep_quick/eval_collected/summary.json ] &&
-      run 240 eval_collected python3 -m experiments.evaluate --config=$quick \
-          --layout=collected --seed=0 --episodes=45 --checkpoints="$runs" \
-          --out=/tmp/sweep_quick/eval_collected
-    # then the scene neither dataset saw, unless QUICK_SCENES=default
-    [ -f $done_default ] && [ "${QUICK_SCENES:-default,new}" != default ] &&
-      quick_sweep sweep_quick_scenes "${QUICK_SCENES:-default,new}"
-    # last, 45 new placements drawn like the collection's (seed 1): the policies within their
-    # data's distribution, beside the grid's fixed arrangement
-    { [ -f /tmp/sweep_quick/eval_new/summary.json ] || { [ -f $done_default ] &&
-      [ "${QUICK_SCENES:-default,new}" = default ]; }; } &&
-      [ ! -f /tmp/sweep_quick/eval_random/summary.json ] &&
-      run 200 eval_random python3 -m experiments.evaluate --config=$quick \
-          --layout=random --seed=1 --episodes=45 --checkpoints="$runs" \
-          --out=/tmp/sweep_quick/eval_random
+    # the same policies on the scenes they were trained on (the programs are the grid's: cache
+    # hits), then the scene neither dataset saw (unless QUICK_SCENES=default), then new
+    # placements drawn like the collection's: the policies within their data's distribution
+    off_grid collected $quick $methods ""
+    scenes=${QUICK_SCENES:-default,new}
+    [ -f /tmp/sweep_quick/eval_default/summary.json ] && [ "$scenes" != default ] &&
+      quick_sweep sweep_quick_scenes "$scenes"
+    { [ -f /tmp/sweep_quick/eval_new/summary.json ] || [ "$scenes" = default ]; } &&
+      off_grid random $quick $methods ""
     quick_results /tmp/sweep_quick /tmp/quick_sim "$out/sweep_quick.tar.gz"
     ;;
   22)  # part 20 in about 6 minutes
@@ -467,6 +470,10 @@ case "$part" in
         --config.data.sim.root=/tmp/quick_sim \
         --methods=egomimic,no_line,no_line_no_mask,no_action_norm --parallel=4 \
         --scenes=default,new --out=/tmp/sweep_quick ${QUICK_FLAGS:-}
+    # off the grid as part 21: the training scenes, then new placements like the collection's
+    [ -f /tmp/sweep_quick/eval_new/summary.json ] && for layout in collected random; do
+      off_grid $layout bowl.py:quick egomimic,no_line,no_line_no_mask,no_action_norm _ablations
+    done
     quick_results /tmp/sweep_quick /tmp/quick_sim "$out/sweep_ablations.tar.gz"
     ;;
   26)  # issue 3's loader target as a co-training meets it: both sources, side by side; the two
