@@ -21,7 +21,8 @@ stages, groceries' Open Bag and packs in the bag.
 
 Writes into --out: report.md (tables and per-condition breakdown), summary.json, episodes.csv,
 policies.{md,csv}, conditions.csv, table_i/table_ii.{md,csv,json} when their methods are present,
-points.png (with matplotlib), videos/<policy>_ep<i>.mp4 of the first --videos episodes.
+paired.csv (every two policies' difference on the same episodes, eval/paired.py), points.png (with
+matplotlib), videos/<policy>_ep<i>.mp4 of the first --videos episodes.
 """
 
 from __future__ import annotations
