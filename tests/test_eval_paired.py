@@ -5,19 +5,8 @@ import csv
 import numpy as np
 import pytest
 
-from egomimic_jax.eval import paired, policies, report, rollout
-
-
-def _bowl(name, method, points, blowup=None, labels=None):
-  n = len(points)
-  points = np.asarray(points)
-  metrics = dict(success=points >= 2, filled=points >= 1, emptied=points >= 2,
-                 n_filled=(points + 1) // 2, n_emptied=points // 2)
-  return rollout.PolicyResults(
-      name=name, meta=dict(method=method), spec=policies.PolicySpec(kind="replay"),
-      points=points, blowup=np.zeros(n, bool) if blowup is None else np.asarray(blowup),
-      qpos=np.zeros((n, 14)), labels=tuple(labels or ["a", "b", "c"] * (n // 3)), videos=[],
-      task="bowl", metrics=metrics)
+from bowl_results import bowl_results
+from egomimic_jax.eval import paired, report
 
 
 @pytest.mark.parametrize("wins,losses", [(0, 0), (1, 0), (11, 6), (0, 9), (20, 20), (3, 40)])
@@ -47,9 +36,9 @@ def test_difference_removes_what_the_episodes_share():
 
 
 def test_compare_pairs_in_order_with_blowups_as_failures():
-  act = _bowl("act", "act", [0, 2, 0, 0, 1, 0])
-  ego = _bowl("ego", "egomimic", [2, 2, 6, 0, 0, 4], blowup=[False] * 5 + [True])
-  other = _bowl("other", "act", [1, 1, 1], labels=["x", "y", "z"])  # other episodes: not paired
+  act = bowl_results("act", "act", [0, 2, 0, 0, 1, 0])
+  ego = bowl_results("ego", "egomimic", [2, 2, 6, 0, 0, 4], blowup=[False] * 5 + [True])
+  other = bowl_results("other", "act", [1, 1, 1], labels=["x", "y", "z"])  # other episodes: not paired
   rs = [act, ego, other]
   rows = paired.compare(rs, [report.episode_metrics(r) for r in rs])
   assert [(r["a"], r["b"], r["metric"]) for r in rows] == [("act", "ego", "points"),
@@ -69,8 +58,8 @@ def test_compare_pairs_in_order_with_blowups_as_failures():
 
 
 def test_report_writes_the_pairs(tmp_path):
-  results = [_bowl("act_s0", "act", [0, 1, 2, 0, 0, 3]),
-             _bowl("ego_s0", "egomimic", [4, 6, 5, 2, 6, 4])]
+  results = [bowl_results("act_s0", "act", [0, 1, 2, 0, 0, 3]),
+             bowl_results("ego_s0", "egomimic", [4, 6, 5, 2, 6, 4])]
   paths = report.write(tmp_path, results, dict(scene="default", episodes=6))
   with open(paths["paired"]) as f:
     rows = list(csv.DictReader(f))

@@ -9,6 +9,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
+from bowl_results import bowl_results
 from egomimic_jax.eval import conditions, plots, policies, report, rollout, video
 from egomimic_jax.sim import env as env_lib
 
@@ -88,21 +89,8 @@ def test_timing_checks_name_the_field():
 
 # ---- reports ------------------------------------------------------------------------------------
 
-def _results(name, method, points, blowup=None, labels=None):
-  """Bowl episodes: the toy was put in on every odd point, the bowl emptied on every even one."""
-  n = len(points)
-  points = np.asarray(points)
-  metrics = dict(success=points >= 2, filled=points >= 1, emptied=points >= 2,
-                 n_filled=(points + 1) // 2, n_emptied=points // 2)
-  return rollout.PolicyResults(
-      name=name, meta=dict(method=method), spec=policies.PolicySpec(kind="replay"),
-      points=points, blowup=np.zeros(n, bool) if blowup is None else np.asarray(blowup),
-      qpos=np.zeros((n, 14)), labels=tuple(labels or ["a", "b", "c"] * (n // 3)), videos=[],
-      task="bowl", metrics=metrics)
-
-
 def test_summary_counts_blowups_as_failures():
-  r = _results("p", "act", [6, 6, 0, 2, 1, 4], blowup=[False, True] + [False] * 4)
+  r = bowl_results("p", "act", [6, 6, 0, 2, 1, 4], blowup=[False, True] + [False] * 4)
   s = report.summarize(r)
   assert s["points_mean"] == pytest.approx((6 + 0 + 0 + 2 + 1 + 4) / 6)
   assert s["blowups"] == 1
@@ -113,9 +101,9 @@ def test_summary_counts_blowups_as_failures():
 
 
 def test_report_files_are_written_and_readable(tmp_path):
-  results = [_results("act_s0", "act", [0, 1, 2, 0, 0, 3]),
-             _results("ego_s0", "egomimic", [4, 6, 5, 2, 6, 4]),
-             _results("ego_noline", "no_line", [2, 4, 1, 0, 2, 3])]
+  results = [bowl_results("act_s0", "act", [0, 1, 2, 0, 0, 3]),
+             bowl_results("ego_s0", "egomimic", [4, 6, 5, 2, 6, 4]),
+             bowl_results("ego_noline", "no_line", [2, 4, 1, 0, 2, 3])]
   paths = report.write(tmp_path, results, dict(scene="default", episodes=6, wall_s=1.5))
   summary = json.loads(paths["summary"].read_text())
   assert [p["name"] for p in summary["policies"]] == ["act_s0", "ego_s0", "ego_noline"]
@@ -134,7 +122,7 @@ def test_report_files_are_written_and_readable(tmp_path):
 
 
 def test_method_table_pools_seeds():
-  a, b = _results("e0", "egomimic", [6, 6, 6]), _results("e1", "egomimic", [0, 0, 0])
+  a, b = bowl_results("e0", "egomimic", [6, 6, 6]), bowl_results("e1", "egomimic", [0, 0, 0])
   cells, records = report.method_table({"bowl": [a, b], "bowl (new)": [a]})
   assert len(cells) == 1 and records[0]["n"] == 6 and records[0]["points_mean"] == 3.0
   assert records[1]["column"] == "bowl (new)" and records[1]["points_mean"] == 6.0
@@ -158,7 +146,7 @@ def test_video_roundtrip_with_drawn_path(tmp_path):
 
 def test_plots_are_pngs(tmp_path):
   pytest.importorskip("matplotlib")
-  s = [report.summarize(_results(n, "egomimic", p)) for n, p in
+  s = [report.summarize(bowl_results(n, "egomimic", p)) for n, p in
        (("a", [1, 2, 3]), ("b", [4, 5, 6]))]
   bars = plots.points_bars(s, tmp_path / "points.png")
   curve = plots.scaling_curve([(0.0, s[0]), (1.0, s[1])], tmp_path / "scaling.png",
@@ -175,7 +163,7 @@ def test_scaling_table_and_curve(tmp_path):
           dict(name="ego_h0", method="egomimic_no_human", robot_h=2.0, human_h=0.0, points=[1, 1, 0]),
           dict(name="ego_h1_s0", method="egomimic", robot_h=2.0, human_h=1.0, points=[4, 3, 5]),
           dict(name="ego_h1_s1", method="egomimic", robot_h=2.0, human_h=1.0, points=[6, 3, 5])]
-  report.write(tmp_path / "eval", [_results(r["name"], r["method"], r["points"]) for r in runs], {})
+  report.write(tmp_path / "eval", [bowl_results(r["name"], r["method"], r["points"]) for r in runs], {})
   paths = scaling.write_outputs(tmp_path, runs, tmp_path / "eval")
   rows = json.loads((tmp_path / "scaling.json").read_text())
   assert [(r["method"], r["human_hours"], r["seeds"]) for r in rows] == [
