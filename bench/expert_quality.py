@@ -17,6 +17,7 @@ histogram. On a CPU keep N small (each 40 s episode is 2000 control steps of 5 p
 on a GPU, N=100 runs in one batch.
 
   python bench/expert_quality.py --n 100 --out expert_quality.json
+  python bench/expert_quality.py --layout grid --n 18 --batch 9 --out expert_grid.json
   python bench/expert_quality.py --task laundry --n 100 --batch 25 --out laundry_quality.json
   python bench/expert_quality.py --task groceries --n 100 --batch 25 --out groceries_quality.json
   python bench/expert_quality.py --task laundry --embodiment hand --n 64 --batch 16 \
@@ -34,7 +35,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from egomimic_jax.eval import intervals
+from egomimic_jax.eval import conditions, intervals
 from egomimic_jax.sim import (groceries_env, human_expert, human_laundry_expert, laundry_expert,
                               robot_expert)
 
@@ -43,15 +44,27 @@ import demonstrators
 
 
 def run(n: int, seed: int = 0, steps: int | None = None, batch: int | None = None,
-        embodiment: str = "robot", opts: dict | None = None) -> dict:
-  # opts: a physics speed probe (bench_physics.py --opt): does the demonstrator still work?
+        embodiment: str = "robot", opts: dict | None = None, layout: str = "random") -> dict:
+  """N seeded bowl episodes of the teleoperator or the simulated human. layout "random": placements
+  drawn as in collection; "grid" (teleoperator): episode i on the evaluation grid's cell i mod 9
+  (eval/conditions.BOWL_GRID), its key still drawing everything else, with points per cell.
+  opts: a physics speed probe (bench_physics.py --opt): does the demonstrator still work?"""
+  if layout not in ("random", "grid"):
+    raise ValueError(f"layout {layout!r}: expected 'random' or 'grid'")
+  if layout == "grid" and embodiment != "robot":
+    raise ValueError("layout 'grid' is the teleoperator's (the evaluation's placements): expected "
+                     "--embodiment robot")
   env, ex = demonstrators.make("bowl", embodiment, opts)
   episode = robot_expert.episode if embodiment == "robot" else human_expert.episode
   steps = steps or env.cfg.episode_steps
   batch = batch or n
+  cells = conditions.BOWL_GRID.cells
+  cell = np.arange(n) % len(cells)
+  layouts = (cells[cell] if layout == "grid" else np.full((n, 2, 2), np.nan, np.float32))
 
-  def rollout(rng):
-    s, x = episode(env, ex, rng, steps)
+  def rollout(rng, placed):
+    s, x = (episode(env, ex, rng, steps, placed) if embodiment == "robot"
+            else episode(env, ex, rng, steps))
     return dict(points=s.task.points, filled=s.task.n_filled, emptied=s.task.n_emptied,
                 blowup=s.blowup, ik_fail=getattr(x, "ik_fail", jnp.int32(0)), cycles=x.cycles,
                 toy=s.toy, bowl=s.bowl)
@@ -61,11 +74,16 @@ def run(n: int, seed: int = 0, steps: int | None = None, batch: int | None = Non
   t0 = time.time()
   outs = []
   for i in range(0, n, batch):
-    outs.append(jax.tree.map(np.asarray, f(keys[i:i + batch])))
+    outs.append(jax.tree.map(np.asarray, f(keys[i:i + batch], jnp.asarray(layouts[i:i + batch]))))
   wall = time.time() - t0
   res = {k: np.concatenate([o[k] for o in outs]).tolist() for k in outs[0]}
   pts = np.asarray(res["points"])
-  return dict(embodiment=embodiment, n=n, seed=seed, steps=steps, opt=opts or {},
+  extra = {}
+  if layout == "grid":
+    extra["points_by_cell"] = {conditions.BOWL_GRID.label(c): pts[cell == c].tolist()
+                               for c in range(len(cells)) if np.any(cell == c)}
+  return dict(embodiment=embodiment, n=n, seed=seed, steps=steps, opt=opts or {}, layout=layout,
+              **extra,
               episode_s=steps / env.cfg.control_hz, wall_s=wall,
               device=str(jax.devices()[0]), mean_points=float(pts.mean()),
               histogram={int(k): int(v) for k, v in sorted(collections.Counter(pts.tolist()).items())},
@@ -217,6 +235,9 @@ def main():
   ap.add_argument("--task", default="bowl", choices=["bowl", "laundry", "groceries"])
   ap.add_argument("--opt", default="", help="NAME:KEY=VALUE,... a physics variant as "
                   "bench_physics.py --opt")
+  ap.add_argument("--layout", default="random", choices=["random", "grid"],
+                  help="bowl placements: drawn as in collection, or the evaluation's 9-cell grid "
+                  "(episode i on cell i mod 9; teleoperator only)")
   ap.add_argument("--out", default="expert_quality.json")
   a = ap.parse_args()
   opts = bench_physics.parse_variant(a.opt)[1] if a.opt else None
@@ -239,7 +260,7 @@ def main():
     for k, v in r["histogram"].items():
       print(f"  {k} points: {'#' * v} {v}")
     return
-  r = run(a.n, a.seed, a.steps, a.batch, a.embodiment, opts)
+  r = run(a.n, a.seed, a.steps, a.batch, a.embodiment, opts, a.layout)
   with open(a.out, "w") as fh:
     json.dump(r, fh, indent=1)
   print(f"{r['embodiment']}: {r['n']} episodes of {r['episode_s']:.0f} s on {r['device']} ({r['wall_s']:.0f} s wall)")
@@ -247,6 +268,8 @@ def main():
         f"IK misses/episode {r['mean_ik_fail']:.1f}")
   for k, v in r["histogram"].items():
     print(f"  {k:2d} points: {'#' * v} {v}")
+  for k, v in r.get("points_by_cell", {}).items():
+    print(f"  {k}: {v}")
 
 
 if __name__ == "__main__":

@@ -113,3 +113,22 @@ def test_demonstrators_cover_every_task_and_embodiment_and_apply_the_variant(mon
     demonstrators.make("towels")
   env, ex = demonstrators.make("bowl", "robot", {"iterations": 3})
   assert int(env.model.opt.iterations) == 3 and ex.env is env
+
+
+def test_expert_quality_refuses_unknown_layouts_before_building(monkeypatch):
+  monkeypatch.syspath_prepend(str(_BENCH))
+  expert_quality = _load("expert_quality")
+  with pytest.raises(ValueError, match="layout 'rows': expected 'random' or 'grid'"):
+    expert_quality.run(1, layout="rows")
+  with pytest.raises(ValueError, match="expected --embodiment robot"):
+    expert_quality.run(1, embodiment="hand", layout="grid")
+
+
+@pytest.mark.slow
+def test_expert_quality_on_the_grid_reports_each_cell(monkeypatch):
+  monkeypatch.syspath_prepend(str(_BENCH))
+  expert_quality = _load("expert_quality")
+  r = expert_quality.run(3, steps=4, layout="grid")
+  assert r["layout"] == "grid" and list(r["points_by_cell"]) == ["bowl0-toy0", "bowl0-toy1",
+                                                                 "bowl0-toy2"]
+  assert all(len(v) == 1 for v in r["points_by_cell"].values())
