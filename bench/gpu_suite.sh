@@ -233,6 +233,16 @@ off_grid() {  # off_grid collected|random CONFIG METHODS TAG: a quick sweep's ru
     run $box "eval_$1$4" python3 -m experiments.evaluate --config="$2" --layout=$layout \
         --seed=$seed --episodes=45 --checkpoints="$runs" --out=$dir
 }
+all_columns() {  # all_columns TASK TAG OUT: Table I/II over the grid in both scenes, the
+  # training scenes and the new placements, from whichever of the evaluations exist
+  local cols=() d=/tmp/sweep_quick
+  [ -f $d/eval_default/summary.json ] && cols+=("--columns=$1 (default):$d/eval_default")
+  [ -f $d/eval_new/summary.json ] && cols+=("--columns=$1 (new):$d/eval_new")
+  [ -f $d/eval_collected$2/summary.json ] &&
+    cols+=("--columns=$1 (training scenes):$d/eval_collected$2")
+  [ -f $d/eval_random$2/summary.json ] && cols+=("--columns=$1 (new placements):$d/eval_random$2")
+  [ ${#cols[@]} -gt 0 ] && run 60 tables$2 python3 -m experiments.tables "${cols[@]}" --out="$3"
+}
 cmdbuf=--xla_gpu_enable_command_buffer=+WHILE,+CONDITIONAL  # the loops as CUDA graphs too
 case "$part" in
   0)  # issue 2's headline figures: physics at 4096, the renderer in chunks, the profile, then 1024
@@ -437,6 +447,7 @@ case "$part" in
       quick_sweep sweep_quick_scenes "$scenes"
     { [ -f /tmp/sweep_quick/eval_new/summary.json ] || [ "$scenes" = default ]; } &&
       off_grid random $quick $methods ""
+    all_columns "${quick%%.py*}" "" /tmp/sweep_quick/tables_all
     quick_results /tmp/sweep_quick /tmp/quick_sim "$out/sweep_quick.tar.gz"
     ;;
   22)  # part 20 in about 6 minutes
@@ -474,6 +485,7 @@ case "$part" in
     [ -f /tmp/sweep_quick/eval_new/summary.json ] && for layout in collected random; do
       off_grid $layout bowl.py:quick egomimic,no_line,no_line_no_mask,no_action_norm _ablations
     done
+    all_columns bowl _ablations /tmp/sweep_quick/tables_ablations
     quick_results /tmp/sweep_quick /tmp/quick_sim "$out/sweep_ablations.tar.gz"
     ;;
   26)  # issue 3's loader target as a co-training meets it: both sources, side by side; the two
