@@ -68,5 +68,5 @@ def test_report_writes_the_pairs(tmp_path):
   assert float(rows[0]["mean"]) == pytest.approx(21 / 6) and rows[0]["b_better"] == "6"
   page = paths["report"].read_text()
   assert "## Paired differences (same episodes)" in page and "| ego_s0 - act_s0 |" in page
-  one = report.write(tmp_path / "one", results[:1], dict(scene="default", episodes=6))
-  assert "paired" not in one and not (tmp_path / "one" / "paired.csv").exists()
+  one = report.write(tmp_path, results[:1], dict(scene="default", episodes=6))  # same folder
+  assert "paired" not in one and not (tmp_path / "paired.csv").exists()

@@ -267,6 +267,8 @@ def write(out_dir, results, info: dict, column: str | None = None,
     paths["paired"] = out / "paired.csv"
     page += ["## Paired differences (same episodes)", "", PAIRED_NOTE, "",
              markdown(paired.markdown_rows(pairs))]
+  elif (out / "paired.csv").exists():  # an earlier evaluation's, of other policies
+    (out / "paired.csv").unlink()
   page += ["## Per condition", "", markdown(crows)]
   write_text_atomic(out / "report.md", "\n".join(page))
   paths["report"] = out / "report.md"
