@@ -1,5 +1,7 @@
 """batch_switch.when: the values of a per-element select, with fn skipped when no element needs it."""
 
+import re
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -70,26 +72,45 @@ def test_nested_vmap_and_unbatched_operands():
   assert not calls
 
 
-def test_the_skipped_work_is_not_hoisted_out():
-  """A heavy fn that does not depend on the predicate: with no element needing it, the call
-  costs far less than with one."""
-  import time
+def _unconditional_computations(hlo: str) -> dict:
+  """Optimized HLO text -> {computation name: its text} of every computation the entry reaches
+  without entering a conditional's branch: what runs on every call, whatever the predicates."""
+  comps = {}
+  for block in re.split(r"\n(?=\S)", hlo):
+    m = re.match(r"(?:ENTRY )?(%[\w.\-]+)", block)
+    if m:
+      comps[m.group(1)] = block
+  entry = next(name for name, block in comps.items() if block.startswith("ENTRY"))
+  seen, todo = set(), [entry]
+  while todo:
+    name = todo.pop()
+    if name in seen:
+      continue
+    seen.add(name)
+    for line in comps[name].split("\n")[1:]:
+      if " conditional(" in line:
+        continue  # its branches run only when taken
+      todo += [c for c in re.findall(r"%[\w.\-]+", line.split("=", 1)[-1]) if c in comps]
+  return {name: comps[name] for name in seen}
 
+
+def test_the_skipped_work_is_not_hoisted_out():
+  """A heavy fn that does not depend on the predicate: after XLA's optimizations its loop and its
+  matmul are still only inside a conditional's branch, none of them on the path every call runs
+  (XLA hoists predicate-independent work out of loops; the packing keeps it in the branch)."""
   def heavy(m):
     return jax.lax.fori_loop(0, 200, lambda i, a: jnp.tanh(a @ m), m)
 
   m = jnp.broadcast_to(jnp.eye(64) * 0.5, (4, 64, 64))
   f = jax.jit(jax.vmap(lambda p, m: batch_switch.when(p, heavy, m, m)))
-
-  def wall(pred):
-    jax.block_until_ready(f(pred, m))
-    t = time.perf_counter()
-    for _ in range(5):
-      jax.block_until_ready(f(pred, m))
-    return time.perf_counter() - t
-
-  some = jnp.array([False, True, False, False])
-  assert wall(jnp.zeros(4, bool)) < 0.2 * wall(some)
+  hlo = f.lower(jnp.zeros(4, bool), m).compile().as_text()
+  assert " dot(" in hlo and " tanh(" in hlo  # the work is in the program...
+  always = _unconditional_computations(hlo)
+  assert not [n for n, block in always.items() if " dot(" in block or " tanh(" in block]
+  # ...and a plain vmapped cond (a select of both branches) runs it on every call: the check bites
+  g = jax.jit(jax.vmap(lambda p, m: jax.lax.cond(p, heavy, lambda m: m, m)))
+  plain = _unconditional_computations(g.lower(jnp.zeros(4, bool), m).compile().as_text())
+  assert [n for n, block in plain.items() if " dot(" in block]
 
 
 def test_elements_needing_fn_are_packed_in_passes_of_a_fraction_of_the_batch():
