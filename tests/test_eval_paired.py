@@ -38,7 +38,8 @@ def test_difference_removes_what_the_episodes_share():
 def test_compare_pairs_in_order_with_blowups_as_failures():
   act = bowl_results("act", "act", [0, 2, 0, 0, 1, 0])
   ego = bowl_results("ego", "egomimic", [2, 2, 6, 0, 0, 4], blowup=[False] * 5 + [True])
-  other = bowl_results("other", "act", [1, 1, 1], labels=["x", "y", "z"])  # other episodes: not paired
+  # other episodes: not paired with either
+  other = bowl_results("other", "act", [1, 1, 1], labels=["x", "y", "z"])
   rs = [act, ego, other]
   rows = paired.compare(rs, [report.episode_metrics(r) for r in rs])
   assert [(r["a"], r["b"], r["metric"]) for r in rows] == [("act", "ego", "points"),
@@ -54,7 +55,8 @@ def test_compare_pairs_in_order_with_blowups_as_failures():
   cells = paired.markdown_rows(rows, {"act": "ACT", "ego": "EgoMimic"})
   assert cells[0]["b - a"] == "EgoMimic - ACT"
   assert cells[0]["difference (95% CI)"].startswith("+1.17 [")
-  assert cells[1]["metric"] == "success (pp)" and cells[1]["difference (95% CI)"].startswith("+33 [")
+  assert cells[1]["metric"] == "success (pp)"
+  assert cells[1]["difference (95% CI)"].startswith("+33 [")
 
 
 def test_report_writes_the_pairs(tmp_path):
