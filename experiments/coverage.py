@@ -61,20 +61,25 @@ def placements(keys, layouts=None):
   return np.asarray(jax.jit(jax.vmap(one))(keys, jax.numpy.asarray(layouts)), np.float64)
 
 
-def nearest(points, reference):
-  """points (N, 2, 2), reference (M, 2, 2) -> (index (N,), distance (N,) m): each point's nearest
-  reference by the larger of its two objects' distances."""
+def distances(points, reference):
+  """points (N, 2, 2), reference (M, 2, 2) -> (N, M) m: per pair the larger of the two objects'
+  distances in the table plane."""
   import numpy as np  # noqa: PLC0415
 
-  d = np.linalg.norm(points[:, None] - reference[None], axis=-1).max(-1)  # (N, M)
+  return np.linalg.norm(points[:, None] - reference[None], axis=-1).max(-1)
+
+
+def nearest(points, reference, d=None):
+  """-> (index (N,), distance (N,) m): each point's nearest reference (d: their `distances`,
+  when already computed)."""
+  d = distances(points, reference) if d is None else d
   return d.argmin(1), d.min(1)
 
 
-def within(points, reference, radius: float):
-  """(N,) how many references lie within `radius` (both objects) of each point."""
-  import numpy as np  # noqa: PLC0415
-
-  d = np.linalg.norm(points[:, None] - reference[None], axis=-1).max(-1)
+def within(points, reference, radius: float, d=None):
+  """(N,) how many references lie within `radius` (both objects) of each point (d: as in
+  `nearest`)."""
+  d = distances(points, reference) if d is None else d
   return (d < radius).sum(1)
 
 
@@ -109,20 +114,24 @@ def report(collected: int, collection_seed: int, layout: str, seed: int, episode
   demos = placements(conditions.collection_keys(collection_seed, np.arange(collected))[0])
   cond = conditions.make(episodes, seed=seed, layout=layout)
   evals = placements(cond.keys, cond.layouts)
-  idx, dist = nearest(evals, demos)
+  d = distances(evals, demos)
+  idx, dist = nearest(evals, demos, d)
   out = dict(collected=collected, collection_seed=collection_seed, layout=layout, seed=seed,
              episodes=episodes, nearest_m=dict(median=float(np.median(dist)),
                                                min=float(dist.min()), max=float(dist.max())))
-  out["within"] = {f"{100 * r:.0f}cm": dict(
-      mean_demos=float(within(evals, demos, r).mean()),
-      episodes_with_none=int((within(evals, demos, r) == 0).sum())) for r in RADII_M}
+  counts = {r: within(evals, demos, r, d) for r in RADII_M}
+  out["within"] = {f"{100 * r:.0f}cm": dict(mean_demos=float(n.mean()),
+                                            episodes_with_none=int((n == 0).sum()))
+                   for r, n in counts.items()}
   if layout == "grid":
     cells = conditions.BOWL_GRID.cells.astype(np.float64)
-    ci, cd = nearest(cells, demos)
+    dc = distances(cells, demos)
+    ci, cd = nearest(cells, demos, dc)
+    near = {f"{100 * r:.0f}cm": within(cells, demos, r, dc) for r in RADII_M}
     out["cells"] = [dict(label=conditions.BOWL_GRID.label(c), nearest_demo=int(ci[c]),
-                         nearest_m=float(cd[c]), demos_within={
-                             f"{100 * r:.0f}cm": int(within(cells[c:c + 1], demos, r)[0])
-                             for r in RADII_M}) for c in range(len(cells))]
+                         nearest_m=float(cd[c]),
+                         demos_within={k: int(n[c]) for k, n in near.items()})
+                    for c in range(len(cells))]
   out["per_episode"] = [dict(episode=i, label=cond.labels[i], bowl=evals[i, 0].tolist(),
                              toy=evals[i, 1].tolist(), nearest_demo=int(idx[i]),
                              nearest_m=float(dist[i])) for i in range(episodes)]
