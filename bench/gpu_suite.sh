@@ -111,7 +111,8 @@
 #                                       compiles ahead at normal priority (about 1,300 s in 3
 #                                       calls before them); ACT and EgoMimic to 10000 steps
 #                                       (QUICK_METHODS=act,egomimic QUICK_PARALLEL=2, one H200,
-#                                       2026-12-25): 1,532 s in 3 calls, SUITE_S on each
+#                                       2026-12-25): 1,532 s in 3 calls, SUITE_S on each;
+#                                       MimicPlay and EgoMimic w/o human the same way, 1,624 s
 #   bash bench/gpu_suite.sh OUT_DIR 22  part 20 for a nearly spent device budget: 16 episodes, the
 #                                       loader with threads and with 4 and 8 worker processes,
 #                                       again with the overlay drawn on the device, the build of

@@ -75,7 +75,9 @@ def define_flags() -> None:
   flags.DEFINE_integer("videos", 1, "Episodes per policy recorded as MP4.")
   flags.DEFINE_integer("parallel", 1, "Runs trained at once, each in its own process sharing the "
                        "devices (experiments/train_processes.py); 1: one after the other here.")
-  flags.DEFINE_multi_string("columns", [], "LABEL:EVAL_DIR (repeatable): more table columns.")
+  flags.DEFINE_multi_string("columns", [], "LABEL:EVAL_DIR (repeatable): more table columns; "
+                            "a label of the sweep's own (bowl (default), ...) pools that folder "
+                            "into its column.")
   flags.DEFINE_bool("compile_ahead", True, "With the persistent compilation cache on "
                     "(JAX_COMPILATION_CACHE_DIR): compile the runs' train steps while simulated "
                     "data are collected (--parallel at a time), and the evaluation's programs "
@@ -97,15 +99,17 @@ def parse_data(entries) -> dict:
 
 
 def parse_columns(entries) -> dict:
-  """['LABEL:EVAL_DIR'] -> {label: eval folder}; the label is everything before the last ':'."""
-  out = {}
+  """['LABEL:EVAL_DIR'] -> {label: [eval folder, ...]}; the label is everything before the last
+  ':'. A label given twice pools its folders into one column (eval/pooling.py: evaluations of
+  the same episodes, e.g. methods evaluated in two sittings)."""
+  out: dict = {}
   for e in entries:
     label, sep, folder = e.rpartition(":")
     if not sep or not label or not folder:
       raise ValueError(f"--columns={e!r}: expected LABEL:EVAL_DIR")
     if not (pathlib.Path(folder) / "summary.json").is_file():
       raise ValueError(f"--columns={e!r}: {folder} has no summary.json (an evaluation folder)")
-    out[label] = pathlib.Path(folder)
+    out.setdefault(label, []).append(pathlib.Path(folder))
   return out
 
 
@@ -304,10 +308,14 @@ def evaluations(settings: dict, scenes, shirt_colors=()) -> list[tuple[str, str,
 
 
 def write_tables(out, eval_dirs: dict) -> dict:
-  """Table I and II over every evaluation ({column label: eval folder}) into `out`."""
-  from egomimic_jax.eval import report  # noqa: PLC0415
+  """Table I and II over every evaluation ({column label: eval folder or [folders of the same
+  episodes]}) into `out`, and paired.{md,csv,json}: in each column, every two policies of the
+  tables' methods on the same episodes (eval/paired.py; later rows minus earlier ones, e.g.
+  EgoMimic - ACT)."""
+  from egomimic_jax.eval import pooling, report  # noqa: PLC0415
 
-  columns = {label: report.load_results(d) for label, d in eval_dirs.items()}
+  columns = {label: pooling.load_column([d] if isinstance(d, (str, pathlib.Path)) else d)
+             for label, d in eval_dirs.items()}
   out = pathlib.Path(out)
   paths = {}
   for key, rows in (("table_i", report.TABLE_I), ("table_ii", report.TABLE_II)):
@@ -319,6 +327,16 @@ def write_tables(out, eval_dirs: dict) -> dict:
     report.write_json(out / f"{key}.json", records)
     paths[key] = out / f"{key}.md"
     print(f"{key}:\n{report.markdown(cells)}")
+  records, lines = report.paired_by_column(columns)
+  if records:
+    write_text_atomic(out / "paired.md", "\n".join(lines))
+    report.write_csv(out / "paired.csv", records)
+    report.write_json(out / "paired.json", records)
+    paths["paired"] = out / "paired.md"
+    print("paired:\n" + "\n".join(lines))
+  else:  # an earlier call's, of other folders
+    for ext in ("md", "csv", "json"):
+      (out / f"paired.{ext}").unlink(missing_ok=True)
   return paths
 
 
@@ -366,7 +384,10 @@ def main(argv):
   for label, folder, scene, options in columns:
     evals[label] = evaluate_all(list(runs), out / folder, scene, **dict(settings, options=options),
                                 episodes=F.episodes, rollout_config=rcfg, command=command)
-  write_tables(out, {**evals, **more})
+  tables = {label: [folder] for label, folder in evals.items()}
+  for label, folders in more.items():  # a label of the sweep's own pools with its column
+    tables.setdefault(label, []).extend(folders)
+  write_tables(out, tables)
 
 
 if __name__ == "__main__":

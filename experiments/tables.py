@@ -9,9 +9,18 @@
 Each --columns=LABEL:EVAL_DIR names one experiments.evaluate (or sweep) output folder; the tables'
 rows are methods (every seed of a method pooled), each column has its task's cells (bowl: points
 and success; laundry: points, SR; groceries: points, SR, Open Bag), so folders of several tasks
-make the paper's methods x tasks table. Nothing is simulated: the folders' episodes.csv and
-summary.json are read back (report.load_results). Writes table_i.{md,csv,json} and
-table_ii.{md,csv,json} (when its methods are present) into --out and prints them.
+make the paper's methods x tasks table. A LABEL given twice pools its folders into one column:
+methods trained and evaluated in different sittings on the same episodes (the same task, scene,
+layout, seed, episode count and length: eval/pooling.py checks, and refuses folders that differ):
+
+  python -m experiments.tables --out=tables \
+    --columns="bowl (default):sitting_a/eval_default" \
+    --columns="bowl (default):sitting_b/eval_default"
+
+Nothing is simulated: the folders' episodes.csv and summary.json are read back
+(report.load_results). Writes table_i.{md,csv,json}, table_ii.{md,csv,json} (when its methods are
+present) and paired.{md,csv,json} (in each column every two policies of the tables' methods on the
+same episodes, a later row minus an earlier one: eval/paired.py) into --out and prints them.
 """
 
 from __future__ import annotations
@@ -38,7 +47,8 @@ def main(argv) -> None:
   out.mkdir(parents=True, exist_ok=True)
   paths = sweep.write_tables(out, columns)
   if not paths:
-    raise SystemExit(f"no method of Table I or II in {', '.join(map(str, columns.values()))}")
+    folders = [str(f) for fs in columns.values() for f in fs]
+    raise SystemExit(f"no method of Table I or II in {', '.join(folders)}")
 
 
 if __name__ == "__main__":

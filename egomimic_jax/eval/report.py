@@ -172,6 +172,28 @@ def method_table(columns: dict, rows=TABLE_I) -> tuple[list[dict], list[dict]]:
   return cells, records
 
 
+def paired_by_column(columns: dict) -> tuple[list[dict], list[str]]:
+  """columns: {column label: [PolicyResults]} -> (paired.compare's rows with a 'column' field,
+  Markdown lines): in each column the policies of Table I and II's methods, in the tables' row
+  order (so b - a is a later row minus an earlier one: EgoMimic - ACT), every two on the same
+  episodes."""
+  names = dict(TABLE_I + TABLE_II)
+  order = list(names)
+  records, lines = [], ["Paired differences per column. " + PAIRED_NOTE, ""]
+  for label, results in columns.items():
+    mine = sorted((r for r in results if r.meta.get("method") in names),
+                  key=lambda r: order.index(r.meta["method"]))
+    rows = paired.compare(mine, [episode_metrics(r) for r in mine])
+    if not rows:
+      continue
+    count = {m: sum(r.meta["method"] == m for r in mine) for m in names}
+    shown = {r.name: names[r.meta["method"]] + (f" ({r.name})" if count[r.meta["method"]] > 1
+                                                 else "") for r in mine}
+    records += [{"column": label, **r} for r in rows]
+    lines += [f"## {label}", "", markdown(paired.markdown_rows(rows, shown))]
+  return records, lines
+
+
 def markdown(rows: list[dict]) -> str:
   if not rows:
     return "(no rows)\n"
@@ -182,7 +204,8 @@ def markdown(rows: list[dict]) -> str:
 
 
 def write_csv(path, rows: list[dict]) -> None:
-  """Rows (dicts; lists and dicts as JSON) as CSV with the union of their keys, written atomically."""
+  """Rows (dicts; lists and dicts as JSON) as CSV with the union of their keys, written
+  atomically."""
   keys = list(dict.fromkeys(k for r in rows for k in r))
   f = io.StringIO(newline="")
   w = csv.DictWriter(f, fieldnames=keys, lineterminator="\n")

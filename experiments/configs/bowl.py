@@ -39,9 +39,10 @@ sitting on one GPU: it collects and builds its own 64 + 64 episodes, then trains
     --out=sweeps/quick
 At its 3000 steps every method scored 0 on the paper's grid (one H200, 2026-12-24). With
 --config.train.steps=10000 (two methods at once, about 1,550 s of commands on one H200,
-2026-12-25) ACT and EgoMimic score 0.27 and 0.44 points per episode on their training scenes
-(--layout=collected) and 0.22 and 0.13 on new placements drawn like the collection's
-(--layout=random), still about 0 on the grid (README, "Results").
+2026-12-25) ACT, MimicPlay, EgoMimic w/o human and EgoMimic score 0.27, 0.18, 0.33 and 0.44
+points per episode on their training scenes (--layout=collected) and 0.22, 0.00, 0.13 and 0.13
+on new placements drawn like the collection's (--layout=random), at most 0.09 on the grid
+(README, "Results").
 
 Expected: the teleoperator scores 5.04 points per 40 s episode on average (100 MJX episodes in
 the scene as it is, solver tolerance 1e-6; 95% bootstrap 4.79-5.28, median 6;
