@@ -131,7 +131,9 @@
 #                                       w/o line and mask, w/o action normalization trained at
 #                                       once and evaluated in both scenes, on their training
 #                                       scenes and on new placements; as part 21 (about 1,500 s
-#                                       of commands expected, not yet measured)
+#                                       of commands expected, not yet measured; QUICK_PARALLEL,
+#                                       QUICK_FLAGS and QUICK_SCENES as there: QUICK_SCENES=default
+#                                       leaves the new scene out, about 100 s of a sitting)
 #   bash bench/gpu_suite.sh OUT_DIR 26  the loader as a co-training reads it: 2 sim-default robot
 #                                       episodes and 4 human recordings collected, a robot and a
 #                                       hand source read side by side with the overlay drawn on
@@ -148,6 +150,12 @@
 #                                       collection of 4 recordings (recordings/min), then the
 #                                       Groceries physics at 4096 (about 7 minutes on one H100,
 #                                       2026-12-24; run it with SUITE_S)
+#   bash bench/gpu_suite.sh OUT_DIR 28  does a GPU collection repeat: 8 bowl.py:quick robot
+#                                       episodes collected twice in fresh processes with empty
+#                                       compile caches, as is, with XLA's deterministic ops, and
+#                                       with those and no autotuning; 6 at once, each run
+#                                       compared file by file (bench/collect_repeat.py; about 6
+#                                       minutes expected, not yet measured)
 # The second H100 lease of 2026-12-21: the evaluation program at E x P = 1024 did not finish its
 # first episode in 450 s (XLA: a very slow compile of a loop_minimum_fusion), the profiled train
 # step not in 190 s, the robot collection not in 90 s: their boxes are longer now, each its own
@@ -480,12 +488,14 @@ case "$part" in
     # as part 21 does, and after part 21 on the same machine reuses its data and EgoMimic run
     run "${SWEEP_BOX:-540}" sweep_ablations python3 -m experiments.sweep --config=bowl.py:quick \
         --config.data.sim.root=/tmp/quick_sim \
-        --methods=egomimic,no_line,no_line_no_mask,no_action_norm --parallel=4 \
-        --scenes=default,new --out=/tmp/sweep_quick ${QUICK_FLAGS:-}
+        --methods=egomimic,no_line,no_line_no_mask,no_action_norm \
+        --parallel=${QUICK_PARALLEL:-4} --scenes=${QUICK_SCENES:-default,new} --out=/tmp/sweep_quick ${QUICK_FLAGS:-}
     # off the grid as part 21: the training scenes, then new placements like the collection's
-    [ -f /tmp/sweep_quick/eval_new/summary.json ] && for layout in collected random; do
-      off_grid $layout bowl.py:quick egomimic,no_line,no_line_no_mask,no_action_norm _ablations
-    done
+    # (with QUICK_SCENES=default, without the new scene's grid)
+    { [ -f /tmp/sweep_quick/eval_new/summary.json ] || [ "${QUICK_SCENES:-}" = default ]; } &&
+      for layout in collected random; do
+        off_grid $layout bowl.py:quick egomimic,no_line,no_line_no_mask,no_action_norm _ablations
+      done
     all_columns bowl _ablations /tmp/sweep_quick/tables_ablations
     quick_results /tmp/sweep_quick /tmp/quick_sim "$out/sweep_ablations.tar.gz"
     ;;
@@ -525,5 +535,11 @@ case "$part" in
     run 250 physics_groceries python3 bench/bench_physics.py --scenes groceries --batches 4096 \
         --steps 20 --out "$out/physics_groceries.json"
     ;;
-  *) echo "part $part: expected 0 to 27" >&2; exit 2 ;;
+  28)  # two H200 sittings collected the same seed's demonstrations with 5.12 and 5.28 points
+    # (2026-12-25): does a collection repeat on one machine, and with which XLA flags
+    run 480 collect_repeat python3 bench/collect_repeat.py --config=bowl.py:quick --episodes 8 \
+        --repeats 2 --variants default,deterministic,deterministic_noautotune --parallel 6 \
+        --timeout 420 --work /tmp/collect_repeat --out "$out/collect_repeat.json"
+    ;;
+  *) echo "part $part: expected 0 to 28" >&2; exit 2 ;;
 esac

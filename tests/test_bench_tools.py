@@ -1,4 +1,5 @@
-"""bench/trace_summary.py on a synthetic GPU trace, and bench/bench_physics.py's solver variants."""
+"""The bench/ tools' own logic: trace_summary on a synthetic GPU trace, bench_physics's solver
+variants, the demonstrators and expert_quality's layouts, collect_repeat's comparison."""
 
 import gzip
 import importlib.util
@@ -132,3 +133,56 @@ def test_expert_quality_on_the_grid_reports_each_cell(monkeypatch):
   assert r["layout"] == "grid" and list(r["points_by_cell"]) == ["bowl0-toy0", "bowl0-toy1",
                                                                  "bowl0-toy2"]
   assert all(len(v) == 1 for v in r["points_by_cell"].values())
+
+
+def _episode(path, qpos, points=2, pixel=0):
+  import h5py
+  import numpy as np
+
+  with h5py.File(path, "w") as f:
+    f["observations/qpos"] = np.asarray(qpos, np.float32)
+    f["observations/qvel"] = np.zeros_like(qpos, np.float32)
+    f["action"] = np.zeros_like(qpos, np.float32)
+    img = np.zeros((len(qpos), 2, 3, 3), np.uint8)
+    img[-1, 0, 0, 0] = pixel
+    f["observations/images/cam_high"] = img
+    f.attrs["points"] = points
+
+
+def test_collect_repeat_names_where_two_collections_part(tmp_path):
+  import numpy as np
+
+  repeat = _load("collect_repeat")
+  qpos = np.zeros((5, 14))
+  later = qpos.copy()
+  later[3:, 2] = 1e-6  # the runs part at step 3
+  for run, q, pts, px in (("a", qpos, 2, 0), ("b", qpos, 2, 0), ("c", later, 4, 9)):
+    (tmp_path / run).mkdir()
+    _episode(tmp_path / run / "episode_000000.hdf5", qpos, 2)
+    _episode(tmp_path / run / "episode_000001.hdf5", q, pts, px)
+  same = repeat.compare_collections(tmp_path / "a", tmp_path / "b")
+  assert same["identical"] and same["first_qpos_step_differing"] is None
+  diff = repeat.compare_collections(tmp_path / "a", tmp_path / "c")
+  assert not diff["identical"] and diff["first_qpos_step_differing"] == 3
+  assert abs(diff["max_abs"]["observations/qpos"] - 1e-6) < 1e-9
+  assert diff["image_pixels_differing"] == 1 and diff["points_b"] == [2, 4]
+  (tmp_path / "c" / "episode_000001.hdf5").unlink()
+  with pytest.raises(ValueError, match="expected the same files"):
+    repeat.compare_collections(tmp_path / "a", tmp_path / "c")
+
+
+@pytest.mark.slow
+def test_collect_repeat_finds_a_cpu_collection_repeats(tmp_path):
+  import subprocess
+  import sys
+
+  out = tmp_path / "repeat.json"
+  r = subprocess.run([sys.executable, str(_BENCH / "collect_repeat.py"), "--config=bowl.py:smoke",
+                      "--episodes=1", "--repeats=2", "--variants=default", "--parallel=2",
+                      f"--work={tmp_path / 'runs'}", f"--out={out}"],
+                     capture_output=True, text=True, timeout=900)
+  assert r.returncode == 0, r.stderr[-2000:]
+  rows = json.loads(out.read_text())
+  assert [r["rc"] for r in rows["runs"]] == [0, 0]
+  (cmp,) = rows["comparisons"]
+  assert cmp["identical"] and cmp["episodes"] == 1

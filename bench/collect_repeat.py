@@ -1,0 +1,179 @@
+"""Does a robot collection repeat? The same collection run in fresh processes, compared file by file.
+
+  python bench/collect_repeat.py --config=bowl.py:quick --episodes 8 --repeats 2 \
+      --variants default,deterministic,deterministic_noautotune --parallel 6 \
+      --out collect_repeat.json
+
+Two sittings of `bowl.py:quick` on one kind of GPU (NVIDIA H200, same driver and jax,
+2026-12-25) collected the same seed's 64 demonstrations with 5.12 and 5.28 teleoperator points per
+episode: the same scenes, different trajectories. On the CPU a collection repeats exactly
+(tests/test_collect.py). This bench runs `experiments.collect --embodiment=robot` `--repeats`
+times per variant, each run in its own process with its own empty compilation cache (so each
+compiles and autotunes as a new machine would), then compares every run with its variant's first
+and every variant's first run with the first variant's:
+
+  default                    no extra XLA flags
+  deterministic              --xla_gpu_deterministic_ops=true (XLA's GPU ops without atomics:
+                             scatter-adds and reductions in a fixed order)
+  deterministic_noautotune   the same and --xla_gpu_autotune_level=0 (no timing-based choice
+                             between kernels that round differently)
+
+Per comparison: whether every episode file is equal, the largest absolute difference of qpos,
+qvel and action, the number of differing image pixels, the first control step at which any
+episode's qpos differs, and both runs' points per episode; per run: its wall time and exit
+status (the price of a variant). The flags are XLA:GPU's; on the CPU they change nothing. Runs
+that share the device take `--parallel` slices of its memory (XLA_PYTHON_CLIENT_MEM_FRACTION).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import subprocess
+import sys
+import tempfile
+import time
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+VARIANTS = {
+    "default": "",
+    "deterministic": "--xla_gpu_deterministic_ops=true",
+    "deterministic_noautotune": "--xla_gpu_deterministic_ops=true --xla_gpu_autotune_level=0",
+}
+VECTORS = ("observations/qpos", "observations/qvel", "action")
+IMAGES = ("observations/images/cam_high", "observations/images/cam_left_wrist",
+          "observations/images/cam_right_wrist")
+
+
+def read_episode(path) -> dict:
+  """One ALOHA HDF5 episode -> {dataset: array} of VECTORS and IMAGES, and its points attr."""
+  import h5py  # noqa: PLC0415
+
+  with h5py.File(path, "r") as f:
+    out = {k: f[k][()] for k in VECTORS + IMAGES if k in f}
+    out["points"] = int(f.attrs.get("points", -1))
+  return out
+
+
+def compare_collections(a, b) -> dict:
+  """Two collection folders of the same episodes -> how they differ (see the module doc).
+  ValueError when their episode files differ in name."""
+  a, b = Path(a), Path(b)
+  names = sorted(p.name for p in a.glob("*.hdf5"))
+  other = sorted(p.name for p in b.glob("*.hdf5"))
+  if names != other or not names:
+    raise ValueError(f"{a} holds episodes {names}, {b} holds {other}: expected the same files")
+  max_abs = {k: 0.0 for k in VECTORS}
+  pixels, first_step, points_a, points_b = 0, None, [], []
+  for n in names:
+    ea, eb = read_episode(a / n), read_episode(b / n)
+    points_a.append(ea["points"])
+    points_b.append(eb["points"])
+    for k in VECTORS:
+      if ea[k].shape != eb[k].shape:
+        raise ValueError(f"{a / n} and {b / n}: {k} of shapes {ea[k].shape} and {eb[k].shape}")
+      d = np.abs(ea[k].astype(np.float64) - eb[k].astype(np.float64))
+      max_abs[k] = max(max_abs[k], float(d.max(initial=0.0)))
+      if k == "observations/qpos":
+        rows = np.flatnonzero(d.max(axis=1) > 0)
+        if rows.size:
+          first_step = int(rows[0]) if first_step is None else min(first_step, int(rows[0]))
+    for k in IMAGES:
+      if k in ea and k in eb:
+        pixels += int(np.any(ea[k] != eb[k], axis=-1).sum())
+  identical = pixels == 0 and all(v == 0.0 for v in max_abs.values()) and points_a == points_b
+  return dict(episodes=len(names), identical=identical, max_abs=max_abs,
+              image_pixels_differing=pixels, first_qpos_step_differing=first_step,
+              points_a=points_a, points_b=points_b,
+              points_mean_a=float(np.mean(points_a)), points_mean_b=float(np.mean(points_b)))
+
+
+def collect(config: str, episodes: int, out: Path, flags: str, parallel: int, timeout: float,
+            extra: list) -> dict:
+  """One robot collection in a fresh process with its own empty compilation cache -> its row."""
+  env = dict(os.environ)
+  env["XLA_FLAGS"] = " ".join(x for x in (env.get("XLA_FLAGS", ""), flags) if x)
+  env["JAX_COMPILATION_CACHE_DIR"] = str(out.parent / f"{out.name}_cache")
+  env["PYTHONPATH"] = os.pathsep.join(x for x in (str(ROOT), env.get("PYTHONPATH", "")) if x)
+  if parallel > 1:
+    env["XLA_PYTHON_CLIENT_MEM_FRACTION"] = f"{min(0.75, 0.9 / parallel):.3f}"
+  cmd = [sys.executable, "-m", "experiments.collect", f"--config={config}",
+         "--embodiment=robot", f"--episodes={episodes}", f"--config.collect.batch={episodes}",
+         f"--out={out}", *extra]
+  t0 = time.perf_counter()
+  try:
+    r = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True, timeout=timeout)
+    rc, tail = r.returncode, (r.stdout + r.stderr)[-1500:]
+  except subprocess.TimeoutExpired as e:
+    rc, tail = "timeout", str(e.stderr or "")[-1500:]
+  return dict(dir=str(out), flags=flags, rc=rc, wall_s=round(time.perf_counter() - t0, 1),
+              tail=tail if rc != 0 else "")
+
+
+def main() -> int:
+  p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+  p.add_argument("--config", default="bowl.py:quick")
+  p.add_argument("--episodes", type=int, default=8, help="episodes per run (one batch)")
+  p.add_argument("--repeats", type=int, default=2, help="runs per variant")
+  p.add_argument("--variants", default="default,deterministic",
+                 help=f"comma-separated of {', '.join(VARIANTS)}")
+  p.add_argument("--parallel", type=int, default=1, help="runs at once")
+  p.add_argument("--timeout", type=float, default=600.0, help="seconds per run")
+  p.add_argument("--work", default="", help="folder for the runs (default: a temporary one)")
+  p.add_argument("--out", default="", help="JSON {meta, runs, comparisons}")
+  p.add_argument("extra", nargs="*", help="more experiments.collect flags (after --)")
+  a = p.parse_args()
+  names = a.variants.split(",")
+  bad = [n for n in names if n not in VARIANTS]
+  if bad or a.repeats < 1 or a.episodes < 1:
+    p.error(f"--variants: unknown {bad} (known: {', '.join(VARIANTS)}); --repeats and "
+            "--episodes: at least 1")
+  work = Path(a.work or tempfile.mkdtemp(prefix="collect_repeat_"))
+  work.mkdir(parents=True, exist_ok=True)
+  jobs = [(v, i, work / f"{v}_{i}") for v in names for i in range(a.repeats)]
+  print(f"{len(jobs)} collections of {a.episodes} episodes ({a.config}), {a.parallel} at once, "
+        f"in {work}", flush=True)
+  with ThreadPoolExecutor(max(1, a.parallel)) as pool:
+    futs = {(v, i): pool.submit(collect, a.config, a.episodes, d, VARIANTS[v], a.parallel,
+                                a.timeout, a.extra) for v, i, d in jobs}
+    runs = {}
+    for key, fut in futs.items():
+      runs[key] = dict(variant=key[0], repeat=key[1], **fut.result())
+      print(f"{key[0]} #{key[1]}: rc {runs[key]['rc']}, {runs[key]['wall_s']} s", flush=True)
+  ok = {k for k, r in runs.items() if r["rc"] == 0}
+  pairs = [((v, 0), (v, i)) for v in names for i in range(1, a.repeats)]
+  pairs += [((names[0], 0), (v, 0)) for v in names[1:]]
+  comparisons = []
+  for x, y in pairs:
+    row = dict(a=f"{x[0]} #{x[1]}", b=f"{y[0]} #{y[1]}")
+    if x in ok and y in ok:
+      row.update(compare_collections(runs[x]["dir"], runs[y]["dir"]))
+      print(f"{row['a']} vs {row['b']}: identical {row['identical']}, qpos max "
+            f"{row['max_abs']['observations/qpos']:.3g}, first differing step "
+            f"{row['first_qpos_step_differing']}, points {row['points_mean_a']:.2f} / "
+            f"{row['points_mean_b']:.2f}", flush=True)
+    else:
+      row["skipped"] = "a run failed"
+    comparisons.append(row)
+  import jax  # noqa: PLC0415 (after the children: this process takes no device memory before)
+
+  dev = jax.devices()[0]
+  meta = dict(device=getattr(dev, "device_kind", str(dev)), backend=dev.platform,
+              jax=jax.__version__, host=platform.node(), date=time.strftime("%Y-%m-%d"),
+              config=a.config, episodes=a.episodes, repeats=a.repeats)
+  if a.out:
+    tmp = Path(a.out + ".tmp")
+    tmp.write_text(json.dumps(dict(meta=meta, runs=list(runs.values()),
+                                   comparisons=comparisons), indent=1))
+    os.replace(tmp, a.out)
+  return 0 if len(ok) == len(runs) else 1
+
+
+if __name__ == "__main__":
+  sys.exit(main())
