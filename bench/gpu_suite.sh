@@ -156,6 +156,17 @@
 #                                       with those and no autotuning; 6 at once, each run
 #                                       compared file by file (bench/collect_repeat.py; about 6
 #                                       minutes expected, not yet measured)
+#   bash bench/gpu_suite.sh OUT_DIR 29  the scaling comparison at quick scale in one sitting: 64
+#                                       robot and 64 human bowl.py:quick episodes collected side
+#                                       by side, then experiments.scaling: ACT on 0.85 h of robot
+#                                       data against EgoMimic on 0.57 h robot + 0 and 0.28 h human
+#                                       (the paper's 3 h against 2 + 1 h, scaled to what a sitting
+#                                       collects; SCALING_ROBOT_H, SCALING_EXTRA_H, SCALING_HUMAN_H
+#                                       replace them), the three trained at once, evaluated on the
+#                                       grid and on 45 placements drawn like the collection's;
+#                                       QUICK_FLAGS as part 21 (--config.train.steps=10000); runs
+#                                       again to resume; results as scaling.tar.gz (about 1,400 s
+#                                       of commands at 10000 steps expected, not yet measured)
 # The second H100 lease of 2026-12-21: the evaluation program at E x P = 1024 did not finish its
 # first episode in 450 s (XLA: a very slow compile of a loop_minimum_fusion), the profiled train
 # step not in 190 s, the robot collection not in 90 s: their boxes are longer now, each its own
@@ -541,5 +552,25 @@ case "$part" in
         --repeats 2 --variants default,deterministic,deterministic_noautotune --parallel 6 \
         --timeout 420 --work /tmp/collect_repeat --out "$out/collect_repeat.json"
     ;;
-  *) echo "part $part: expected 0 to 28" >&2; exit 2 ;;
+  29)  # issue 5's scaling comparison: the two collections at once (each resumes where it stopped),
+    # then the experiment's builds (3 at once), trainings (3 at once) and evaluations
+    raw=/tmp/scaling_raw
+    XLA_PYTHON_CLIENT_MEM_FRACTION=.45 run "${COLLECT_S:-330}" scaling_robot python3 -m \
+        experiments.collect --config=bowl.py:quick --embodiment=robot --episodes=64 \
+        --out=$raw/robot > /dev/null &
+    XLA_PYTHON_CLIENT_MEM_FRACTION=.45 run "${COLLECT_S:-330}" scaling_hand python3 -m \
+        experiments.collect --config=bowl.py:quick --embodiment=hand --episodes=64 \
+        --out=$raw/aria > /dev/null &
+    wait
+    tail -n 2 "$logs/scaling_robot.log" "$logs/scaling_hand.log"
+    [ "$(ls $raw/robot 2>/dev/null | grep -c 'hdf5$')" -ge 64 ] &&
+      [ "$(ls -d $raw/aria/mps_*_vrs 2>/dev/null | wc -l)" -ge 64 ] &&
+      run "${SWEEP_BOX:-540}" scaling python3 -m experiments.scaling --config=bowl.py:quick \
+          --robot_raw=$raw/robot --hand_raw=$raw/aria --robot_hours=${SCALING_ROBOT_H:-0.57} \
+          --extra_hours=${SCALING_EXTRA_H:-0.28} --human_hours=${SCALING_HUMAN_H:-0,0.28} \
+          --layouts=grid,random:1 --episodes=45 --parallel=3 --build_parallel=3 \
+          --out=/tmp/scaling ${QUICK_FLAGS:-}
+    quick_results /tmp/scaling $raw/robot "$out/scaling.tar.gz"
+    ;;
+  *) echo "part $part: expected 0 to 29" >&2; exit 2 ;;
 esac

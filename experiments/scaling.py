@@ -15,16 +15,26 @@ runs give points as a function of human hours at fixed robot hours. The config's
 laundry, groceries) names the datasets built and the evaluation run (its env settings, the paper's
 5 episodes per placement unless --episodes, the config's episode length unless --episode_s).
 
+--layouts names the evaluations, each one batched program over every run: grid (the task's
+placements, the paper's protocol), random (placements drawn like the collection's) and collected
+(the collection's own scenes), each LAYOUT or LAYOUT:SEED (seed 0 unless given). On data this
+small a policy can sit at the floor on the grid and score on placements like its data's (README,
+"Results"), so `--layouts=grid,random:1` gives the comparison a second measure. --parallel trains
+that many runs at once in child processes, --build_parallel builds that many datasets at once.
+
 Layout under --out, each step skipped on a rerun when its output is complete:
   raw/robot_<h>h, raw/human_<h>h   symlinked subsets of the raw folders
   data/robot_<h>h, data/human_<h>h TFDS datasets (data_pipelines.build)
   runs/<run>/                      cotrain workdirs (experiments/sweep.py decides what is finished)
-  eval_default/                    one batched evaluation of every run (experiments.evaluate)
-  scaling.{md,csv,json}, scaling.png  the table and the curve
+  eval_default/                    the grid's evaluation of every run (experiments.evaluate);
+  eval_default_<layout>_s<seed>/   another layout's (eval_new... with --scene=new)
+  scaling.{md,csv,json}            the table, a row per configuration and layout
+  scaling.png, scaling_<layout>_s<seed>.png  the curve on the first layout, on each other one
 """
 
 from __future__ import annotations
 
+import os
 import pathlib
 import shlex
 import sys
@@ -51,6 +61,10 @@ def define_flags() -> None:
   flags.DEFINE_integer("episodes", None, "Evaluation episodes per policy (default: 5 per "
                        "placement of the task).")
   flags.DEFINE_float("episode_s", None, "Evaluation episode length (s; default: the config's).")
+  flags.DEFINE_list("layouts", ["grid"], "Evaluations, each LAYOUT[:SEED] of grid, random, "
+                    "collected (seed 0 unless given).")
+  flags.DEFINE_integer("parallel", 1, "Runs trained at once in child processes.")
+  flags.DEFINE_integer("build_parallel", 1, "Datasets built at once in child processes.")
   flags.DEFINE_integer("videos", 1, "Episodes per policy recorded as MP4.")
   flags.DEFINE_string("out", None, "Experiment folder.")
 
@@ -59,8 +73,49 @@ def hours_label(h: float) -> str:
   return f"{h:g}h".replace(".", "p")
 
 
-def dataset(raw, kind: str, h: float, out: pathlib.Path, config) -> tuple[str, float]:
-  """The TFDS dataset of the first `h` hours of a raw folder -> (its folder, hours it holds)."""
+LAYOUTS = ("grid", "random", "collected")
+
+
+def parse_layouts(entries) -> list[tuple[str, int]]:
+  """['grid', 'random:1'] -> [('grid', 0), ('random', 1)]; ValueError names a bad entry."""
+  out = []
+  for e in entries:
+    layout, _, seed = str(e).partition(":")
+    if layout not in LAYOUTS or (seed and not seed.lstrip("-").isdigit()):
+      raise ValueError(f"--layouts entry {e!r}: expected LAYOUT[:SEED], LAYOUT one of "
+                       f"{', '.join(LAYOUTS)}")
+    out.append((layout, int(seed or 0)))
+  if not out or len(set(out)) != len(out):
+    raise ValueError(f"--layouts={','.join(map(str, entries))}: expected one or more distinct "
+                     "entries")
+  return out
+
+
+def layout_label(layout: str, seed: int) -> str:
+  """The grid at seed 0 is the paper's protocol ('grid'); others carry their seed."""
+  return "grid" if (layout, seed) == ("grid", 0) else f"{layout}_s{seed}"
+
+
+def eval_dir_name(scene: str, options: dict, layout: str, seed: int) -> str:
+  from experiments import sweep  # noqa: PLC0415
+
+  base = sweep.eval_dir_name(scene, options)
+  label = layout_label(layout, seed)
+  return base if label == "grid" else f"{base}_{label}"
+
+
+def _build(subset: str, data_dir: str, task: str, embodiment: str, options: dict) -> None:
+  """One dataset's build (a child's target: module level, plain arguments)."""
+  from data_pipelines import build  # noqa: PLC0415
+
+  build.build(subset, data_dir, task, embodiment=embodiment, **options)
+
+
+def dataset(raw, kind: str, h: float, out: pathlib.Path, config,
+            jobs: list | None = None) -> tuple[str, float]:
+  """The TFDS dataset of the first `h` hours of a raw folder -> (its folder, hours it holds).
+  Built here unless `jobs` is a list: then its build is appended to it as a
+  train_processes.Background job (label, log, target, args), unless already listed."""
   from data_pipelines import build, collection_time  # noqa: PLC0415
 
   eps = (collection_time.robot_episodes(raw) if kind == "robot"
@@ -73,18 +128,31 @@ def dataset(raw, kind: str, h: float, out: pathlib.Path, config) -> tuple[str, f
     subset = collection_time.link_subset(take, out / "raw" / label, raw,
                                          collection_time.ROBOT_SHARED if kind == "robot" else ())
     options = {} if kind == "robot" else {"image_hw": tuple(config.data.head_hw)}
-    build.build(subset, out / "data" / label, config.task, embodiment=embodiment, **options)
+    args = (str(subset), str(out / "data" / label), config.task, embodiment, options)
+    if jobs is None:
+      _build(*args)
+    elif all(j[0] != label for j in jobs):
+      jobs.append((label, out / "data" / f"{label}_build.log", _build, args))
   return str(final), collection_time.hours(take)
 
 
 def plan(config, out: pathlib.Path, robot_raw, hand_raw, robot_h: float, extra_h: float,
-         human_hs, seeds) -> list[dict]:
+         human_hs, seeds, build_parallel: int = 1) -> list[dict]:
   """The runs of the experiment: [{name, method, robot_h, human_h, config, workdir}], building the
-  datasets they read."""
-  from experiments import sweep  # noqa: PLC0415
+  datasets they read (`build_parallel` at once in child processes when more than 1)."""
+  from experiments import sweep, train_processes  # noqa: PLC0415
 
-  robot, robot_have = dataset(robot_raw, "robot", robot_h, out, config)
-  more, more_have = dataset(robot_raw, "robot", robot_h + extra_h, out, config)
+  jobs = [] if build_parallel > 1 else None
+  robot, robot_have = dataset(robot_raw, "robot", robot_h, out, config, jobs)
+  more, more_have = dataset(robot_raw, "robot", robot_h + extra_h, out, config, jobs)
+  hands = {h: dataset(hand_raw, "human", h, out, config, jobs) for h in human_hs if h > 0}
+  if jobs:
+    builds = train_processes.Background(jobs, processes=build_parallel, verb="building",
+                                        required=True)
+    try:
+      builds.wait()
+    finally:
+      builds.stop()
   runs = []
   for seed in seeds:
     name = f"act_robot{hours_label(robot_h + extra_h)}_s{seed}"
@@ -92,8 +160,8 @@ def plan(config, out: pathlib.Path, robot_raw, hand_raw, robot_h: float, extra_h
                      config=sweep.run_config(config, "act", seed, (more, ""))))
     for h in human_hs:
       if h > 0:
-        hand, hand_have = dataset(hand_raw, "human", h, out, config)
-        method, data = "egomimic", (robot, hand)
+        (hand, hand_have), method = hands[h], "egomimic"
+        data = (robot, hand)
       else:
         hand_have, method, data = 0.0, "egomimic_no_human", (robot, "")
       name = f"{method}_robot{hours_label(robot_h)}_human{hours_label(h)}_s{seed}"
@@ -104,38 +172,48 @@ def plan(config, out: pathlib.Path, robot_raw, hand_raw, robot_h: float, extra_h
   return runs
 
 
-def write_outputs(out: pathlib.Path, runs: list[dict], eval_dir) -> dict:
-  """scaling.{md,csv,json} (one row per configuration, seeds pooled) and scaling.png."""
+def write_outputs(out: pathlib.Path, runs: list[dict], eval_dirs) -> dict:
+  """scaling.{md,csv,json} (one row per configuration and layout, seeds pooled) and the curves.
+  eval_dirs: {layout label: evaluation folder} (one folder: the grid's)."""
   from egomimic_jax.eval import plots, report, tasks  # noqa: PLC0415
 
-  results = {r.name: r for r in report.load_results(eval_dir)}
-  groups: dict = {}
-  for r in runs:
-    key = (r["method"], round(r["robot_h"], 3), round(r["human_h"], 3))
-    groups.setdefault(key, []).append(results[r["name"]])
-  rows, cells = [], []
-  for (method, rh, hh), rs in groups.items():
-    s = report.summarize(rs, name=method)
-    stats = {k: v for k, v in s.items() if k not in ("per_condition", "name", "method")}
-    rows.append(dict(method=method, robot_hours=rh, human_hours=hh, total_hours=rh + hh,
-                     seeds=len(rs), **stats))
-    cell = {"method": method, "robot h": f"{rh:.2f}", "human h": f"{hh:.2f}",
-            "points (95% CI)": report.points_cell(s), "success (95% CI)": report.rate_cell(s)}
-    # The task's other Table I cells (Groceries' Open Bag).
-    cell.update({f"{label} (95% CI)": report.rate_cell(s, key)
-                 for key, label in tasks.get(s["task"]).table if key not in ("points", "success")})
-    cells.append({**cell, "episodes": s["n"]})
+  if isinstance(eval_dirs, (str, pathlib.Path)):
+    eval_dirs = {"grid": eval_dirs}
+  rows, cells, pngs = [], [], {}
+  for i, (layout, eval_dir) in enumerate(eval_dirs.items()):
+    results = {r.name: r for r in report.load_results(eval_dir)}
+    groups: dict = {}
+    for r in runs:
+      key = (r["method"], round(r["robot_h"], 3), round(r["human_h"], 3))
+      groups.setdefault(key, []).append(results[r["name"]])
+    mine = []
+    for (method, rh, hh), rs in groups.items():
+      s = report.summarize(rs, name=method)
+      stats = {k: v for k, v in s.items() if k not in ("per_condition", "name", "method")}
+      mine.append(dict(method=method, robot_hours=rh, human_hours=hh, total_hours=rh + hh,
+                       seeds=len(rs), layout=layout, **stats))
+      cell = {"method": method, "robot h": f"{rh:.2f}", "human h": f"{hh:.2f}",
+              "points (95% CI)": report.points_cell(s), "success (95% CI)": report.rate_cell(s)}
+      # The task's other Table I cells (Groceries' Open Bag).
+      cell.update({f"{label} (95% CI)": report.rate_cell(s, key)
+                   for key, label in tasks.get(s["task"]).table
+                   if key not in ("points", "success")})
+      cells.append({**cell, "episodes": s["n"], "layout": layout})
+    rows += mine
+    curve = [(r["human_hours"], r) for r in mine
+             if r["method"] in ("egomimic", "egomimic_no_human")]
+    ref = next(((f"ACT, {r['robot_hours']:.2f} h robot", r) for r in mine
+                if r["method"] == "act"), None)
+    name = "scaling.png" if i == 0 else f"scaling_{layout}.png"
+    pngs[layout] = plots.scaling_curve(
+        curve, out / name, reference=ref,
+        title=f"Points vs human data at fixed robot data ({layout})",
+        label=f"EgoMimic, {curve[0][1]['robot_hours']:.2f} h robot" if curve else None)
   write_text_atomic(out / "scaling.md", report.markdown(cells))
   report.write_csv(out / "scaling.csv", rows)
   report.write_json(out / "scaling.json", rows)
-  curve = [(r["human_hours"], r) for r in rows if r["method"] in ("egomimic", "egomimic_no_human")]
-  ref = next(((f"ACT, {r['robot_hours']:.2f} h robot", r) for r in rows if r["method"] == "act"),
-             None)
-  png = plots.scaling_curve(curve, out / "scaling.png", reference=ref,
-                            label=f"EgoMimic, {curve[0][1]['robot_hours']:.2f} h robot" if curve
-                            else None)
   print(report.markdown(cells))
-  return dict(table=out / "scaling.md", png=png)
+  return dict(table=out / "scaling.md", png=next(iter(pngs.values())), pngs=pngs)
 
 
 def main(argv):
@@ -145,18 +223,26 @@ def main(argv):
 
   F = flags.FLAGS
   out = pathlib.Path(F.out)
+  layouts = parse_layouts(F.layouts)
+  if F.parallel > 1:  # before this process's first device use
+    from experiments import train_processes  # noqa: PLC0415
+
+    os.environ.update(train_processes.child_environment(F.parallel))
   human_hs = sorted(float(h) for h in F.human_hours)
   runs = plan(F.config, out, F.robot_raw, F.hand_raw, F.robot_hours, F.extra_hours, human_hs,
-              [int(s) for s in F.seeds])
-  sweep.train_all({r["workdir"]: r["config"] for r in runs})
+              [int(s) for s in F.seeds], build_parallel=F.build_parallel)
+  sweep.train_all({r["workdir"]: r["config"] for r in runs}, F.parallel)
   settings = evaluate.task_settings(F.config, episode_s=F.episode_s)
   del settings["scene"]  # --scene
-  eval_dir = sweep.evaluate_all([r["workdir"] for r in runs],
-                                out / sweep.eval_dir_name(F.scene, settings["options"]), F.scene,
-                                **settings, episodes=F.episodes,
-                                rollout_config=rollout.RolloutConfig(video_episodes=F.videos),
-                                command="python -m experiments.scaling " + shlex.join(sys.argv[1:]))
-  write_outputs(out, runs, eval_dir)
+  command = "python -m experiments.scaling " + shlex.join(sys.argv[1:])
+  eval_dirs = {}
+  for layout, seed in layouts:
+    folder = out / eval_dir_name(F.scene, settings["options"], layout, seed)
+    eval_dirs[layout_label(layout, seed)] = sweep.evaluate_all(
+        [r["workdir"] for r in runs], folder, F.scene, **settings, episodes=F.episodes,
+        layout=layout, seed=seed, rollout_config=rollout.RolloutConfig(video_episodes=F.videos),
+        command=command)
+  write_outputs(out, runs, eval_dirs)
 
 
 if __name__ == "__main__":

@@ -241,11 +241,13 @@ def train_all(runs: dict, parallel: int = 1) -> None:
     loop.train(config, workdir)
 
 
-def evaluated(out_dir, names, task: str, workdirs=None) -> bool:
+def evaluated(out_dir, names, task: str, workdirs=None, settings: dict | None = None) -> bool:
   """Whether out_dir's summary (of `task`) lists exactly these run names and, given the runs'
   `workdirs` (in the order of `names`), evaluated each at the newest checkpoint it has now: a run
   trained further since (more steps, a resumed stage) is evaluated again, not reported from its
-  older checkpoint."""
+  older checkpoint. settings: {summary info field: value} the evaluation is asked with (scene,
+  layout, seed, episodes, ...; a None value is not checked): a summary of other episodes is
+  stale too."""
   from egomimic_jax.eval import policies  # noqa: PLC0415
 
   summary = pathlib.Path(out_dir) / "summary.json"
@@ -255,6 +257,12 @@ def evaluated(out_dir, names, task: str, workdirs=None) -> bool:
   if (sorted(p["name"] for p in prev["policies"]) != sorted(names)
           or prev.get("task", "bowl") != task):
     return False
+  info = prev.get("info", {})
+  for key, want in (settings or {}).items():
+    if want is not None and info.get(key) != want:
+      print(f"{summary}: info.{key} is {info.get(key)!r}, asked {want!r}: evaluating again",
+            flush=True)
+      return False
   if workdirs is None:
     return True
   steps = {n: c.get("step") for n, c in prev.get("info", {}).get("checkpoints", {}).items()}
@@ -268,7 +276,14 @@ def evaluate_all(workdirs, out_dir, scene: str, task: str = "bowl", **kwargs) ->
 
   out_dir = pathlib.Path(out_dir)
   names = [pathlib.Path(w).name for w in workdirs]
-  if evaluated(out_dir, names, task, workdirs):
+  asked = dict(scene=scene, layout=kwargs.get("layout", "grid"), seed=kwargs.get("seed", 0),
+               episodes=kwargs.get("episodes"), episode_s=kwargs.get("episode_s"),
+               **{k: v for k, v in (kwargs.get("options") or {}).items()})
+  rcfg = kwargs.get("rollout_config")
+  if rcfg is not None:
+    asked.update(infer_every_s=rcfg.infer_every_s, execute_s=rcfg.execute_s,
+                 ensemble=rcfg.ensemble)
+  if evaluated(out_dir, names, task, workdirs, settings=asked):
     print(f"{out_dir}: evaluated at every run's newest checkpoint, skipped", flush=True)
     return out_dir
   evaluate.run([str(w) for w in workdirs], out_dir, task=task, names=names, scene=scene, **kwargs)

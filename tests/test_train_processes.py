@@ -157,6 +157,12 @@ def test_an_evaluation_is_skipped_only_at_every_runs_newest_checkpoint(tmp_path)
   (runs[1] / "checkpoints" / "policy" / "4").mkdir()  # act_s1 trained to 4 steps since
   assert not sweep.evaluated(out, names, "bowl", runs)
   assert sweep.evaluated(out, names, "bowl")  # by names alone
+  # other episodes than asked for: stale (a None setting is not checked)
+  summary["info"].update(layout="grid", seed=0, episodes=45)
+  (out / "summary.json").write_text(json.dumps(summary))
+  assert sweep.evaluated(out, names, "bowl", settings=dict(layout="grid", seed=0, episode_s=None))
+  assert not sweep.evaluated(out, names, "bowl", settings=dict(layout="random", seed=0))
+  assert not sweep.evaluated(out, names, "bowl", settings=dict(episodes=90))
   del summary["info"]
   (out / "summary.json").write_text(json.dumps(summary))
   assert not sweep.evaluated(out, names[:1], "bowl", runs[:1])

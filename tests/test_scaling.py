@@ -1,0 +1,149 @@
+"""experiments/scaling.py: its layouts, its table over several evaluations, its parallel builds."""
+
+import json
+import pathlib
+
+import h5py
+import pytest
+
+from bowl_results import bowl_results
+from egomimic_jax.eval import report
+from experiments import scaling
+
+
+def test_layouts_parse_and_name_their_folders():
+  assert scaling.parse_layouts(["grid", "random:1", "collected"]) == [
+      ("grid", 0), ("random", 1), ("collected", 0)]
+  assert scaling.eval_dir_name("default", {}, "grid", 0) == "eval_default"  # the paper's protocol
+  assert scaling.eval_dir_name("new", {}, "random", 1) == "eval_new_random_s1"
+  assert scaling.eval_dir_name("default", {}, "grid", 3) == "eval_default_grid_s3"
+  for bad in (["spiral"], ["random:x"], ["grid", "grid:0"], []):
+    with pytest.raises(ValueError, match="--layouts"):
+      scaling.parse_layouts(bad)
+
+
+RUNS = [dict(name="act_s0", method="act", robot_h=0.85, human_h=0.0),
+        dict(name="nohuman_s0", method="egomimic_no_human", robot_h=0.57, human_h=0.0),
+        dict(name="ego_s0", method="egomimic", robot_h=0.57, human_h=0.28)]
+
+
+def test_a_row_per_configuration_and_layout(tmp_path):
+  grid = [bowl_results("act_s0", "act", [0, 0, 0]),
+          bowl_results("nohuman_s0", "egomimic_no_human", [0, 1, 0]),
+          bowl_results("ego_s0", "egomimic", [0, 0, 0])]
+  rand = [bowl_results("act_s0", "act", [2, 0, 0]),
+          bowl_results("nohuman_s0", "egomimic_no_human", [2, 2, 0]),
+          bowl_results("ego_s0", "egomimic", [4, 2, 6])]
+  report.write(tmp_path / "eval_default", grid, {})
+  report.write(tmp_path / "eval_default_random_s1", rand, {})
+  paths = scaling.write_outputs(tmp_path, RUNS, {"grid": tmp_path / "eval_default",
+                                                 "random_s1": tmp_path / "eval_default_random_s1"})
+  rows = json.loads((tmp_path / "scaling.json").read_text())
+  got = {(r["layout"], r["method"]): r["points_mean"] for r in rows}
+  assert got == {("grid", "act"): 0.0, ("grid", "egomimic_no_human"): 1 / 3,
+                 ("grid", "egomimic"): 0.0, ("random_s1", "act"): 2 / 3,
+                 ("random_s1", "egomimic_no_human"): 4 / 3, ("random_s1", "egomimic"): 4.0}
+  table = paths["table"].read_text()
+  assert "| egomimic | 0.57 | 0.28 | 4.00" in table and table.count("random_s1") == 3
+  if paths["png"] is not None:  # with matplotlib (the `plots` extra): one curve per layout
+    assert set(paths["pngs"]) == {"grid", "random_s1"}
+    assert paths["pngs"]["random_s1"] == tmp_path / "scaling_random_s1.png"
+    assert all(p.read_bytes()[:4] == b"\x89PNG" for p in paths["pngs"].values())
+
+
+def _raw(tmp_path, robot_s, human_s):
+  robot = tmp_path / "robot"
+  robot.mkdir()
+  for i, s in enumerate(robot_s):
+    with h5py.File(robot / f"episode_{i:06d}.hdf5", "w") as f:
+      f.attrs["collection_time_s"] = s
+  (robot / "calibration.json").write_text("{}")
+  aria = tmp_path / "aria"
+  aria.mkdir()
+  for i, s in enumerate(human_s):
+    name = f"episode_{i:06d}"
+    (aria / f"mps_{name}_vrs" / "slam").mkdir(parents=True)
+    (aria / f"{name}.mp4").write_bytes(b"")
+    (aria / f"{name}_episode.json").write_text(json.dumps({"collection_time_s": s}))
+  return robot, aria
+
+
+def test_plan_builds_every_dataset_once_in_child_processes(tmp_path, monkeypatch):
+  """--build_parallel: the three datasets (robot 2 h, robot 3 h, human 1 h) go to
+  train_processes.Background at once, each once although two runs read it."""
+  from data_pipelines import build
+  from experiments import train_processes
+  from train_setup import config
+
+  robot, aria = _raw(tmp_path, [1800.0] * 6, [1800.0] * 2)
+  built, seen = [], {}
+
+  def fake_build(subset, data_dir, task, embodiment, options):  # what the child would do
+    pattern = "*.hdf5" if embodiment == "robot" else "*_episode.json"
+    built.append((pathlib.Path(data_dir).name, len(list(pathlib.Path(subset).glob(pattern)))))
+    build.dataset_dir(data_dir, task, embodiment).mkdir(parents=True)
+
+  class FakeBackground:
+    def __init__(self, jobs, processes=1, verb="", required=False, niceness=0):
+      seen.update(processes=processes, verb=verb, required=required, labels=[j[0] for j in jobs])
+      self.jobs = jobs
+
+    def wait(self):
+      for _, _, target, args in self.jobs:
+        target(*args)
+
+    def stop(self):
+      seen["stopped"] = True
+
+  monkeypatch.setattr(scaling, "_build", fake_build)
+  monkeypatch.setattr(train_processes, "Background", FakeBackground)
+  runs = scaling.plan(config("egomimic", steps=2), tmp_path / "out", robot, aria, 2.0, 1.0,
+                      [0.0, 0.5, 1.0], [0], build_parallel=3)
+  assert seen["labels"] == ["robot_2h", "robot_3h", "human_0p5h", "human_1h"]
+  assert seen["processes"] == 3 and seen["required"] and seen["stopped"]
+  assert sorted(built) == [("human_0p5h", 1), ("human_1h", 2), ("robot_2h", 4), ("robot_3h", 6)]
+  assert [(r["method"], r["robot_h"], r["human_h"]) for r in runs] == [
+      ("act", 3.0, 0.0), ("egomimic_no_human", 2.0, 0.0), ("egomimic", 2.0, 0.5),
+      ("egomimic", 2.0, 1.0)]
+  assert runs[3]["config"].data.hand_dataset.endswith("human_1h/hand_dataset/bowl/1.0.0")
+  # built now: a second plan builds nothing
+  seen.clear()
+  scaling.plan(config("egomimic", steps=2), tmp_path / "out", robot, aria, 2.0, 1.0,
+               [0.0, 1.0], [0], build_parallel=3)
+  assert "labels" not in seen
+
+
+@pytest.mark.slow
+def test_the_command_on_a_smoke_collection(tmp_path):
+  """experiments.scaling end to end on 2-core CPU sizes: 2 robot episodes and 1 human recording
+  collected, three datasets built two at a time in child processes, ACT, EgoMimic w/o human and
+  EgoMimic trained 4 steps, each evaluated on the grid and on random placements."""
+  import os
+  import subprocess
+  import sys
+
+  root = pathlib.Path(__file__).resolve().parents[1]
+  env = dict(os.environ, JAX_PLATFORMS="cpu")
+  for embodiment, n in (("robot", 2), ("hand", 1)):
+    r = subprocess.run([sys.executable, "-m", "experiments.collect", "--config=bowl.py:smoke",
+                        f"--embodiment={embodiment}", f"--episodes={n}",
+                        f"--out={tmp_path / embodiment}"], cwd=root, env=env,
+                       capture_output=True, text=True, timeout=900)
+    assert r.returncode == 0, r.stderr[-2000:]
+  # smoke episodes count 16 s (robot) and 5 s (human) of collection time
+  r = subprocess.run([sys.executable, "-m", "experiments.scaling", "--config=bowl.py:smoke",
+                      "--config.train.steps=4", f"--robot_raw={tmp_path / 'robot'}",
+                      f"--hand_raw={tmp_path / 'hand'}", "--robot_hours=0.0045",
+                      "--extra_hours=0.0045", "--human_hours=0,0.0015",
+                      "--layouts=grid,random:1", "--episodes=1", "--episode_s=1",
+                      "--build_parallel=2", "--videos=0", f"--out={tmp_path / 'out'}"],
+                     cwd=root, env=env, capture_output=True, text=True, timeout=1500)
+  assert r.returncode == 0, r.stderr[-3000:]
+  rows = json.loads((tmp_path / "out" / "scaling.json").read_text())
+  got = sorted((x["layout"], x["method"], x["robot_hours"], x["human_hours"]) for x in rows)
+  assert got == sorted((layout, m, rh, hh) for layout in ("grid", "random_s1")
+                       for m, rh, hh in (("act", 0.009, 0.0), ("egomimic_no_human", 0.004, 0.0),
+                                         ("egomimic", 0.004, 0.001)))
+  random_eval = json.loads((tmp_path / "out" / "eval_default_random_s1" / "summary.json")
+                           .read_text())
+  assert random_eval["info"]["layout"] == "random" and random_eval["info"]["seed"] == 1
