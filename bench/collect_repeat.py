@@ -1,4 +1,4 @@
-"""Does a robot collection repeat? The same collection run in fresh processes, compared file by file.
+"""Does a robot collection repeat? The same collection in fresh processes, compared file by file.
 
   python bench/collect_repeat.py --config=bowl.py:quick --episodes 8 --repeats 2 \
       --variants default,deterministic,deterministic_noautotune --parallel 6 \

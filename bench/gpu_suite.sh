@@ -500,7 +500,8 @@ case "$part" in
     run "${SWEEP_BOX:-540}" sweep_ablations python3 -m experiments.sweep --config=bowl.py:quick \
         --config.data.sim.root=/tmp/quick_sim \
         --methods=egomimic,no_line,no_line_no_mask,no_action_norm \
-        --parallel=${QUICK_PARALLEL:-4} --scenes=${QUICK_SCENES:-default,new} --out=/tmp/sweep_quick ${QUICK_FLAGS:-}
+        --parallel=${QUICK_PARALLEL:-4} --scenes=${QUICK_SCENES:-default,new} \
+        --out=/tmp/sweep_quick ${QUICK_FLAGS:-}
     # off the grid as part 21: the training scenes, then new placements like the collection's
     # (with QUICK_SCENES=default, without the new scene's grid)
     { [ -f /tmp/sweep_quick/eval_new/summary.json ] || [ "${QUICK_SCENES:-}" = default ]; } &&
