@@ -106,7 +106,9 @@
 #                                       (any sweep flags) trains longer, or resumes finished runs
 #                                       to N; QUICK_METHODS, QUICK_PARALLEL and QUICK_SCENES
 #                                       (default,new) replace the sweep's, QUICK_CONFIG
-#                                       (laundry.py:quick...) its config. On an H200
+#                                       (laundry.py:quick...) its config (laundry: evaluated
+#                                       with the training and the held-out shirt colors,
+#                                       QUICK_SHIRT_COLORS=train,heldout unless set). On an H200
 #                                       (2026-12-24) 1,562 s of commands in 3 calls with the
 #                                       compiles ahead at normal priority (about 1,300 s in 3
 #                                       calls before them); ACT and EgoMimic to 10000 steps
@@ -258,6 +260,8 @@ all_columns() {  # all_columns TASK TAG OUT: Table I/II over the grid in both sc
   local cols=() d=/tmp/sweep_quick
   [ -f $d/eval_default/summary.json ] && cols+=("--columns=$1 (default):$d/eval_default")
   [ -f $d/eval_new/summary.json ] && cols+=("--columns=$1 (new):$d/eval_new")
+  [ -f $d/eval_default_heldout_colors/summary.json ] &&  # laundry's unseen shirt colors
+    cols+=("--columns=$1 (unseen shirt colors):$d/eval_default_heldout_colors")
   [ -f $d/eval_collected$2/summary.json ] &&
     cols+=("--columns=$1 (training scenes):$d/eval_collected$2")
   [ -f $d/eval_random$2/summary.json ] && cols+=("--columns=$1 (new placements):$d/eval_random$2")
@@ -452,10 +456,15 @@ case "$part" in
     python3 -c "import cv2" 2>/dev/null || { methods=act,egomimic_no_human;
       echo "no OpenCV here: no human recordings, methods $methods only" | tee -a "$out/gpu.txt"; }
     quick=${QUICK_CONFIG:-bowl.py:quick}  # laundry.py:quick, groceries.py:quick: their columns
+    colors=()  # laundry: the unseen-shirt-color test beside every evaluation of the grid
+    case "$quick" in
+      laundry*) colors=("--shirt_colors=${QUICK_SHIRT_COLORS:-train,heldout}") ;;
+    esac
     quick_sweep() {  # quick_sweep LOG SCENES: the sweep's box is SWEEP_BOX, 540 s unless set
       run "${SWEEP_BOX:-540}" "$1" python3 -m experiments.sweep --config=$quick \
           --config.data.sim.root=/tmp/quick_sim --methods=$methods \
-          --parallel=${QUICK_PARALLEL:-4} --scenes="$2" --out=/tmp/sweep_quick ${QUICK_FLAGS:-}
+          --parallel=${QUICK_PARALLEL:-4} --scenes="$2" ${colors[@]+"${colors[@]}"} --out=/tmp/sweep_quick \
+          ${QUICK_FLAGS:-}
     }
     quick_sweep sweep_quick default
     # the same policies on the scenes they were trained on (the programs are the grid's: cache
