@@ -32,6 +32,7 @@ from multiprocessing import connection
 from tqdm import tqdm
 
 LOG_NAME = "train.log"
+STOP_GRACE_S = 25.0  # a stopped child's time to save its step (its own timer: stop_signal.GRACE_S)
 _TAIL_LINES = 15
 _PR_SET_PDEATHSIG = 1
 
@@ -155,9 +156,13 @@ def train_in_processes(runs: dict, processes: int, poll_s: float = 1.0) -> dict:
           bar.write(f"{workdir}: FAILED (exit code {p.exitcode}) after {walls[workdir]:.0f} s")
         bar.update(1)
   finally:
-    for _, p, _ in running.values():  # interrupted: the runs resume from their checkpoints
+    for _, p, _ in running.values():  # interrupted: each child saves its step (stop_signal)
       p.terminate()
-      p.join()
+    for _, p, _ in running.values():
+      p.join(STOP_GRACE_S)
+      if p.is_alive():  # its grace timer ends it too; the run resumes from its last checkpoint
+        p.kill()
+        p.join()
     bar.close()
     if on_term is not None:
       signal.signal(signal.SIGTERM, on_term)

@@ -1,5 +1,9 @@
-"""Checkpoints: a killed run resumes to the same result, NaN stops with the last good checkpoint
-intact, a mismatched checkpoint names its leaf, and a checkpoint alone rebuilds the policy."""
+"""Checkpoints: a killed run resumes to the same result, SIGTERM saves the step just taken, NaN
+stops with the last good checkpoint intact, a mismatched checkpoint names its leaf, and a
+checkpoint alone rebuilds the policy."""
+
+import os
+import signal
 
 import jax
 import numpy as np
@@ -18,15 +22,18 @@ class _Killed(Exception):
 
 
 class _Wrapped:
-  """A robot source that dies at `kill_at` (a killed job) or returns NaN proprio from `nan_at`."""
+  """A robot source that dies at `kill_at` (a killed job), sends this process SIGTERM at
+  `term_at` (a stopped one) or returns NaN proprio from `nan_at`."""
   embodiment = ROBOT
 
-  def __init__(self, real, kill_at=None, nan_at=None):
-    self.real, self.kill_at, self.nan_at = real, kill_at, nan_at
+  def __init__(self, real, kill_at=None, nan_at=None, term_at=None):
+    self.real, self.kill_at, self.nan_at, self.term_at = real, kill_at, nan_at, term_at
 
   def get(self, step):
     if step == self.kill_at:
       raise _Killed(step)
+    if step == self.term_at:
+      os.kill(os.getpid(), signal.SIGTERM)
     b = self.real.get(step)
     if self.nan_at is not None and step >= self.nan_at:
       b["proprio"] = np.full_like(b["proprio"], np.nan)
@@ -70,6 +77,24 @@ def test_resume_2_plus_2_equals_4(straight, tmp_path):
   again = loop.train(c, tmp_path, sources=_sources(c))["stages"][0]
   assert again["resumed_from"] == 4 and again["final"]["loss"] == pytest.approx(loss[-1])
   assert f"| {loss[-1]:.4f} |" in (tmp_path / "summary.md").read_text()
+
+
+def test_sigterm_saves_the_step_just_taken_and_the_run_resumes_from_it(straight, tmp_path):
+  """Stopped while fetching step 0's batch: step 0 runs, its state (step 1, between the
+  checkpoints every 2 steps) is saved, the process would exit with 128 + SIGTERM; 1 + 3 steps
+  equal 4, and the handlers are this process's own again."""
+  _, four = straight
+  c = train_setup.config(METHOD, steps=4)
+  before = signal.getsignal(signal.SIGTERM)
+  with pytest.raises(SystemExit) as stopped:
+    loop.train(c, tmp_path, sources=_sources(c, term_at=0))
+  assert stopped.value.code == 128 + signal.SIGTERM
+  assert signal.getsignal(signal.SIGTERM) is before
+  assert checkpoint.Checkpointer(tmp_path / "checkpoints" / "policy").all_steps() == [1]
+  out = loop.train(c, tmp_path, sources=_sources(c))["stages"][0]
+  assert out["resumed_from"] == 1 and int(out["state"].step) == 4
+  jax.tree.map(lambda a, b: np.testing.assert_allclose(a, b, rtol=1e-6, atol=1e-7),
+               jax.device_get(out["state"].params), jax.device_get(four.params))
 
 
 def test_sources_train_makes_are_closed_also_when_it_dies(tmp_path, monkeypatch):

@@ -180,3 +180,30 @@ def test_background_jobs_run_at_the_niceness_they_are_given(tmp_path):
   kept.wait()
   assert int((tmp_path / "lowered.txt").read_text()) == min(19, base + 10)
   assert int((tmp_path / "kept.txt").read_text()) == base
+
+
+def test_a_stopped_sweep_leaves_each_child_saved_at_its_last_step(tmp_path):
+  """SIGTERM to the parent (a sweep at its time limit): its children are stopped and each saves
+  the step it had reached (train/stop_signal.py), not only its last periodic checkpoint."""
+  import signal
+  import threading
+  import time
+
+  from egomimic_jax.train import checkpoint
+
+  workdir = tmp_path / "long"
+  c = config("act", steps=100_000, checkpoint_every=100_000, log_every=1)
+
+  def stop_once_training():  # once its first step is logged
+    metrics = workdir / "metrics.jsonl"
+    while not (metrics.is_file() and metrics.read_text().strip()):
+      time.sleep(0.2)
+    os.kill(os.getpid(), signal.SIGTERM)
+
+  threading.Thread(target=stop_once_training, daemon=True).start()
+  with pytest.raises(SystemExit) as stopped:
+    train_processes.train_in_processes({workdir: c}, processes=2)
+  assert stopped.value.code == 128 + signal.SIGTERM
+  steps = checkpoint.Checkpointer(workdir / "checkpoints" / "policy").all_steps()
+  assert len(steps) == 1 and 0 < steps[0] < 100_000, steps
+  assert "stopped by SIGTERM" in (workdir / train_processes.LOG_NAME).read_text()

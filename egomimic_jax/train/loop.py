@@ -11,6 +11,8 @@ writes
 
 Resume: a stage with a checkpoint continues from its latest step; a finished stage is skipped. The
 batch of step i is source.get(i) and the step key fold_in(key(seed), i), so 2 + 2 steps equal 4.
+SIGTERM or SIGINT saves the step just taken before the process stops (train/stop_signal.py), so a
+stopped run loses no steps.
 Metrics of each step stay on device until the next log (or checkpoint) step, then are fetched in one
 transfer; a non-finite loss or gradient norm raises NonFiniteLossError naming the first bad step,
 before anything from that interval is saved.
@@ -34,7 +36,7 @@ from egomimic_jax.atomic_file import write_json_atomic, write_text_atomic
 from egomimic_jax.data import batch_overlay, batch_source, device_overlay, loader
 from egomimic_jax.data.schema import HAND, ROBOT
 from egomimic_jax.train import checkpoint as ckpt_lib
-from egomimic_jax.train import methods, sharding
+from egomimic_jax.train import methods, sharding, stop_signal
 
 log = logging.getLogger(__name__)
 
@@ -229,8 +231,10 @@ def abstract_state(init_fn, args: tuple, mesh):
 
 
 def run_stage(config, stage: methods.Stage, stage_index: int, workdir: pathlib.Path, mesh,
-              sources: dict, writer: _Writer, planner_variables=None) -> dict:
-  """Trains one stage to stage.steps (resuming if it has checkpoints) -> its summary dict."""
+              sources: dict, writer: _Writer, planner_variables=None, stop=None) -> dict:
+  """Trains one stage to stage.steps (resuming if it has checkpoints) -> its summary dict.
+  stop: an Event (stop_signal.requests); once set, the step just taken is logged and saved and
+  stop_signal.Stopped raised."""
   _, init_fn, args, step_fn = stage_program(
       config, stage, stage_index, {e: s.spec() for e, s in sources.items()}, mesh,
       planner_variables)
@@ -267,7 +271,8 @@ def run_stage(config, stage: methods.Stage, stage_index: int, workdir: pathlib.P
         state, metrics = step_fn(state, rb, hb, rng)
       pending.append((s, metrics))
       done = s + 1
-      save = done % ckpt_every == 0 or done == stage.steps
+      halt = stop is not None and stop.is_set()
+      save = done % ckpt_every == 0 or done == stage.steps or halt
       if done % log_every == 0 or save:
         last = _check_and_reduce(stage.name, pending)
         now = time.perf_counter()
@@ -280,6 +285,8 @@ def run_stage(config, stage: methods.Stage, stage_index: int, workdir: pathlib.P
       if save:
         ckpt.save(done, state, _meta(config, stage, sources, done))
       bar.update(1)
+      if halt:
+        raise stop_signal.stopped(stop, f"{stage.name} step {done}")
   finally:
     bar.close()
     ckpt.close()
@@ -314,17 +321,19 @@ def train(config, workdir, sources: dict | None = None) -> dict:
                jax.device_count(), jax.default_backend(), dict(mesh.shape), config.model.dtype)
   writer = _Writer(workdir, config.train.tensorboard)
   results, planner_variables, t_start = [], None, time.perf_counter()
-  try:
-    for i, stage in enumerate(methods.stages(config)):
-      r = run_stage(config, stage, i, workdir, mesh, sources, writer, planner_variables)
-      if stage.name == "planner":
-        planner_variables = r["state"].variables()
-      results.append(r)
-  finally:
-    writer.close()
-    for src in sources.values() if owned else ():
-      if hasattr(src, "close"):
-        src.close()
+  # SIGTERM/SIGINT: save the step just taken, then stop (one process only: stop_signal)
+  with stop_signal.requests(enabled=jax.process_count() == 1) as stop:
+    try:
+      for i, stage in enumerate(methods.stages(config)):
+        r = run_stage(config, stage, i, workdir, mesh, sources, writer, planner_variables, stop)
+        if stage.name == "planner":
+          planner_variables = r["state"].variables()
+        results.append(r)
+    finally:
+      writer.close()
+      for src in sources.values() if owned else ():
+        if hasattr(src, "close"):
+          src.close()
   wall = time.perf_counter() - t_start
   if jax.process_index() == 0:
     write_text_atomic(workdir / "summary.md", _summary_md(config, results, wall))
