@@ -1,35 +1,15 @@
 """Collection-time accounting of raw episodes, subsets by hours (experiments/scaling.py's data)."""
 
-import json
-
 import h5py
 import pytest
 
 from data_pipelines import collection_time
 from data_pipelines.errors import RecordingError
-
-
-def _robot_folder(root, seconds):
-  root.mkdir()
-  for i, s in enumerate(seconds):
-    with h5py.File(root / f"episode_{i:06d}.hdf5", "w") as f:
-      f.attrs["collection_time_s"] = s
-  (root / "calibration.json").write_text("{}")
-  return root
-
-
-def _human_folder(root, seconds):
-  root.mkdir()
-  for i, s in enumerate(seconds):
-    name = f"episode_{i:06d}"
-    (root / f"mps_{name}_vrs" / "slam").mkdir(parents=True)
-    (root / f"{name}.mp4").write_bytes(b"")
-    (root / f"{name}_episode.json").write_text(json.dumps({"collection_time_s": s}))
-  return root
+from raw_folders import human_folder, robot_folder
 
 
 def test_robot_hours_and_subset(tmp_path):
-  root = _robot_folder(tmp_path / "robot", [1800.0, 1800.0, 1800.0, 900.0])
+  root = robot_folder(tmp_path / "robot", [1800.0, 1800.0, 1800.0, 900.0])
   eps = collection_time.robot_episodes(root)
   assert collection_time.hours(eps) == pytest.approx(1.75)
   take = collection_time.take_hours(eps, 1.0)
@@ -43,7 +23,7 @@ def test_robot_hours_and_subset(tmp_path):
 
 
 def test_human_hours_take_every_file_of_a_recording(tmp_path):
-  root = _human_folder(tmp_path / "aria", [21.0, 21.0, 21.0])
+  root = human_folder(tmp_path / "aria", [21.0, 21.0, 21.0])
   eps = collection_time.hand_episodes(root)
   assert [e.seconds for e in eps] == [21.0] * 3
   take = collection_time.take_hours(eps, 45 / 3600)
@@ -55,7 +35,7 @@ def test_human_hours_take_every_file_of_a_recording(tmp_path):
 
 
 def test_missing_time_names_the_file(tmp_path):
-  root = _robot_folder(tmp_path / "robot", [10.0])
+  root = robot_folder(tmp_path / "robot", [10.0])
   with h5py.File(root / "episode_000001.hdf5", "w"):
     pass
   with pytest.raises(RecordingError, match=r"episode_000001.hdf5: attrs/collection_time_s"):
@@ -63,12 +43,12 @@ def test_missing_time_names_the_file(tmp_path):
 
 
 def test_unreadable_files_name_the_file(tmp_path):
-  root = _robot_folder(tmp_path / "robot", [10.0, 12.0])
+  root = robot_folder(tmp_path / "robot", [10.0, 12.0])
   data = (root / "episode_000001.hdf5").read_bytes()
   (root / "episode_000001.hdf5").write_bytes(data[:len(data) // 2])
   with pytest.raises(RecordingError, match=r"episode_000001.hdf5: file: expected a complete HDF5"):
     collection_time.robot_episodes(root)
-  root = _human_folder(tmp_path / "human", [5.0])
+  root = human_folder(tmp_path / "human", [5.0])
   (root / "episode_000000_episode.json").write_text('{"collection_time_s": 5')
   with pytest.raises(RecordingError, match=r"episode_000000_episode.json: file: expected a JSON "
                      "object"):

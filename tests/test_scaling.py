@@ -3,10 +3,10 @@
 import json
 import pathlib
 
-import h5py
 import pytest
 
 from bowl_results import bowl_results
+from raw_folders import human_folder, robot_folder
 from egomimic_jax.eval import report
 from experiments import scaling
 
@@ -52,20 +52,7 @@ def test_a_row_per_configuration_and_layout(tmp_path):
 
 
 def _raw(tmp_path, robot_s, human_s):
-  robot = tmp_path / "robot"
-  robot.mkdir()
-  for i, s in enumerate(robot_s):
-    with h5py.File(robot / f"episode_{i:06d}.hdf5", "w") as f:
-      f.attrs["collection_time_s"] = s
-  (robot / "calibration.json").write_text("{}")
-  aria = tmp_path / "aria"
-  aria.mkdir()
-  for i, s in enumerate(human_s):
-    name = f"episode_{i:06d}"
-    (aria / f"mps_{name}_vrs" / "slam").mkdir(parents=True)
-    (aria / f"{name}.mp4").write_bytes(b"")
-    (aria / f"{name}_episode.json").write_text(json.dumps({"collection_time_s": s}))
-  return robot, aria
+  return (robot_folder(tmp_path / "robot", robot_s), human_folder(tmp_path / "aria", human_s))
 
 
 def test_plan_builds_every_dataset_once_in_child_processes(tmp_path, monkeypatch):
