@@ -243,6 +243,18 @@ quick_results() {  # quick_results SWEEP_DIR DATA_DIR TARBALL: the sweep's repor
       -size -1024k; } 2>/dev/null |
       tar czf "$3" -T -) && ls -la "$3"
 }
+collect_both() {  # collect_both BOX NAME CONFIG ROBOT_OUT HAND_OUT "ROBOT FLAGS" "HAND FLAGS":
+  # the robot and the human collection at once, each in BOX s and under half of the card's memory
+  # (two JAX processes on one card: the second one's cuBLAS and cuSolver handles find none left
+  # otherwise, one H100, 2026-12-24);
+  # logs NAME_robot.log and NAME_hand.log
+  XLA_PYTHON_CLIENT_MEM_FRACTION=.45 run "$1" "$2_robot" python3 -m experiments.collect \
+      --config="$3" --embodiment=robot $6 --out="$4" > /dev/null &
+  XLA_PYTHON_CLIENT_MEM_FRACTION=.45 run "$1" "$2_hand" python3 -m experiments.collect \
+      --config="$3" --embodiment=hand $7 --out="$5" > /dev/null &
+  wait
+  tail -n 3 "$logs/$2_robot.log" "$logs/$2_hand.log"
+}
 off_grid() {  # off_grid collected|random CONFIG METHODS TAG: a quick sweep's runs of METHODS
   # (comma list) on the 45 first scenes they were trained on (the collection's seed: do they fit
   # their data) or on 45 new placements drawn like the collection's (seed 1), once the sweep's
@@ -522,19 +534,10 @@ case "$part" in
     ;;
   26)  # issue 3's loader target as a co-training meets it: both sources, side by side; the two
     # collections run at once (on one H200, 2026-12-24, two side by side took 203 s each)
-    # Two JAX processes on one card: each takes under half of its memory, or the second one's
-    # cuBLAS and cuSolver handles find none left (on one H100, 2026-12-24).
     # COLLECT_S: each collection's box; HAND_FALLBACK: a folder of the same recordings, collected
     # elsewhere, that the loader reads if this machine's collection left none.
-    box=${COLLECT_S:-300}
-    XLA_PYTHON_CLIENT_MEM_FRACTION=.45 run "$box" collect_robot python3 -m experiments.collect \
-        --config=bowl.py --embodiment=robot --episodes=2 --config.collect.batch=2 \
-        --out=/tmp/bench_robot > /dev/null &
-    XLA_PYTHON_CLIENT_MEM_FRACTION=.45 run "$box" collect_hand python3 -m experiments.collect \
-        --config=bowl.py --embodiment=hand --episodes=4 --config.collect.hand.batch=4 \
-        --out=/tmp/bench_hand > /dev/null &
-    wait
-    tail -n 3 "$logs/collect_robot.log" "$logs/collect_hand.log"
+    collect_both "${COLLECT_S:-300}" collect bowl.py /tmp/bench_robot /tmp/bench_hand \
+        "--episodes=2 --config.collect.batch=2" "--episodes=4 --config.collect.hand.batch=4"
     hand=/tmp/bench_hand
     if ! ls -d "$hand"/mps_*_vrs > /dev/null 2>&1 && [ -n "${HAND_FALLBACK:-}" ]; then
       hand=$HAND_FALLBACK
@@ -565,14 +568,8 @@ case "$part" in
   29)  # issue 5's scaling comparison: the two collections at once (each resumes where it stopped),
     # then the experiment's builds (3 at once), trainings (3 at once) and evaluations
     raw=/tmp/scaling_raw
-    XLA_PYTHON_CLIENT_MEM_FRACTION=.45 run "${COLLECT_S:-330}" scaling_robot python3 -m \
-        experiments.collect --config=bowl.py:quick --embodiment=robot --episodes=64 \
-        --out=$raw/robot > /dev/null &
-    XLA_PYTHON_CLIENT_MEM_FRACTION=.45 run "${COLLECT_S:-330}" scaling_hand python3 -m \
-        experiments.collect --config=bowl.py:quick --embodiment=hand --episodes=64 \
-        --out=$raw/aria > /dev/null &
-    wait
-    tail -n 2 "$logs/scaling_robot.log" "$logs/scaling_hand.log"
+    collect_both "${COLLECT_S:-330}" scaling bowl.py:quick $raw/robot $raw/aria \
+        --episodes=64 --episodes=64
     [ "$(ls $raw/robot 2>/dev/null | grep -c 'hdf5$')" -ge 64 ] &&
       [ "$(ls -d $raw/aria/mps_*_vrs 2>/dev/null | wc -l)" -ge 64 ] &&
       run "${SWEEP_BOX:-540}" scaling python3 -m experiments.scaling --config=bowl.py:quick \

@@ -31,8 +31,11 @@ from multiprocessing import connection
 
 from tqdm import tqdm
 
+from egomimic_jax.train import stop_signal
+
 LOG_NAME = "train.log"
-STOP_GRACE_S = 25.0  # a stopped child's time to save its step (its own timer: stop_signal.GRACE_S)
+# a stopped child's time to save its step: its own grace timer's, and a little to exit
+STOP_GRACE_S = stop_signal.GRACE_S + 5.0
 _TAIL_LINES = 15
 _PR_SET_PDEATHSIG = 1
 
