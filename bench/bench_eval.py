@@ -216,6 +216,9 @@ def main(argv=None):
                  help="the networks of the P policies one after another (map) or at once (vmap)")
   p.add_argument("--programs", default="split", choices=rollout.PROGRAMS,
                  help="each inference period as two programs (split) or a segment as one (fused)")
+  p.add_argument("--deterministic", default="on", choices=("on", "off"),
+                 help="XLA's deterministic ops in the batched programs (RolloutConfig; on since "
+                 "2026-12-25, the GPU figures before were taken without)")
   p.add_argument("--baseline_render", default="infer,step",
                   help="one-at-a-time baselines to run, comma-separated: infer (cameras when the "
                   "policy is called), step (cameras at every control step, gym-style)")
@@ -230,7 +233,8 @@ def main(argv=None):
     config.method = a.method
   env = env_lib.make(env_lib.EnvConfig(episode_s=a.episode_s))
   rcfg = rollout.RolloutConfig(segment_s=a.episode_s, render_chunk=a.render_chunk,
-                               policy_batching=a.policy_batching, programs=a.programs)
+                               policy_batching=a.policy_batching, programs=a.programs,
+                               deterministic=a.deterministic == "on")
   pols = [policies.from_config(config, jax.random.key(i), name=f"init{i}")
           for i in range(a.policies)]
   conds = conditions.make(a.envs, seed=0)
@@ -239,7 +243,7 @@ def main(argv=None):
               host=platform.node(), jax=jax.__version__, mujoco=mujoco.__version__,
               date=time.strftime("%Y-%m-%d"), config=a.config, method=config.method,
               head_hw=list(pols[0].spec.head_hw), wrist_hw=list(pols[0].spec.wrist_hw or []),
-              visual_mode=pols[0].spec.visual_mode)
+              visual_mode=pols[0].spec.visual_mode, deterministic=rcfg.deterministic)
   rows = []
 
   def add(row):

@@ -1,8 +1,7 @@
 """Does a robot collection repeat? The same collection in fresh processes, compared file by file.
 
   python bench/collect_repeat.py --config=bowl.py:quick --episodes 8 --repeats 2 \
-      --variants default,deterministic,deterministic_noautotune --parallel 6 \
-      --out collect_repeat.json
+      --variants nondeterministic,default,deterministic --parallel 6 --out collect_repeat.json
 
 Two sittings of `bowl.py:quick` on one kind of GPU (NVIDIA H200, same driver and jax,
 2026-12-25) collected the same seed's 64 demonstrations with 5.12 and 5.28 teleoperator points per
@@ -10,11 +9,15 @@ episode: the same scenes, different trajectories. On the CPU a collection repeat
 (tests/test_collect.py). This bench runs `experiments.collect --embodiment=robot` `--repeats`
 times per variant, each run in its own process with its own empty compilation cache (so each
 compiles and autotunes as a new machine would), then compares every run with its variant's first
-and every variant's first run with the first variant's:
+and the variants' first runs with each other:
 
-  default                    no extra XLA flags
-  deterministic              --xla_gpu_deterministic_ops=true (XLA's GPU ops without atomics:
-                             scatter-adds and reductions in a fixed order)
+  default                    the config as it is (collect.deterministic: the collection's programs
+                             compiled with XLA's deterministic ops, egomimic_jax/repeatable.py)
+  nondeterministic           --config.collect.deterministic=False: XLA's default kernels (every
+                             collection before 2026-12-25)
+  deterministic              that, with --xla_gpu_deterministic_ops=true for the whole process
+                             (XLA_FLAGS: XLA's GPU ops without atomics, scatter-adds and
+                             reductions in a fixed order)
   deterministic_noautotune   the same and --xla_gpu_autotune_level=0 (no timing-based choice
                              between kernels that round differently)
 
@@ -23,6 +26,9 @@ qvel and action, the number of differing image pixels, the first control step at
 episode's qpos differs, and both runs' points per episode; per run: its wall time and exit
 status (the price of a variant). The flags are XLA:GPU's; on the CPU they change nothing. Runs
 that share the device take `--parallel` slices of its memory (XLA_PYTHON_CLIENT_MEM_FRACTION).
+On one H200 (2026-12-25, suite part 28, before collect.deterministic existed: its "default" was
+today's nondeterministic) two plain runs differed from control step 58 on and two runs of each
+flag variant wrote the same files, 4% slower (docs/PERFORMANCE.md, "Does a collection repeat").
 """
 
 from __future__ import annotations
@@ -41,10 +47,13 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
-VARIANTS = {
-    "default": "",
-    "deterministic": "--xla_gpu_deterministic_ops=true",
-    "deterministic_noautotune": "--xla_gpu_deterministic_ops=true --xla_gpu_autotune_level=0",
+_PLAIN = ["--config.collect.deterministic=False"]  # XLA's default kernels in the programs
+VARIANTS = {  # name: (XLA_FLAGS added, experiments.collect flags added)
+    "default": ("", []),
+    "nondeterministic": ("", _PLAIN),
+    "deterministic": ("--xla_gpu_deterministic_ops=true", _PLAIN),
+    "deterministic_noautotune": ("--xla_gpu_deterministic_ops=true --xla_gpu_autotune_level=0",
+                                 _PLAIN),
 }
 VECTORS = ("observations/qpos", "observations/qvel", "action")
 IMAGES = ("observations/images/cam_high", "observations/images/cam_left_wrist",
@@ -94,9 +103,11 @@ def compare_collections(a, b) -> dict:
               points_mean_a=float(np.mean(points_a)), points_mean_b=float(np.mean(points_b)))
 
 
-def collect(config: str, episodes: int, out: Path, flags: str, parallel: int, timeout: float,
-            extra: list) -> dict:
-  """One robot collection in a fresh process with its own empty compilation cache -> its row."""
+def collect(config: str, episodes: int, out: Path, variant: tuple, parallel: int,
+            timeout: float, extra: list) -> dict:
+  """One robot collection in a fresh process with its own empty compilation cache -> its row.
+  variant: (XLA_FLAGS added, experiments.collect flags added), as VARIANTS' values."""
+  flags, collect_flags = variant
   env = dict(os.environ)
   env["XLA_FLAGS"] = " ".join(x for x in (env.get("XLA_FLAGS", ""), flags) if x)
   env["JAX_COMPILATION_CACHE_DIR"] = str(out.parent / f"{out.name}_cache")
@@ -105,14 +116,14 @@ def collect(config: str, episodes: int, out: Path, flags: str, parallel: int, ti
     env["XLA_PYTHON_CLIENT_MEM_FRACTION"] = f"{min(0.75, 0.9 / parallel):.3f}"
   cmd = [sys.executable, "-m", "experiments.collect", f"--config={config}",
          "--embodiment=robot", f"--episodes={episodes}", f"--config.collect.batch={episodes}",
-         f"--out={out}", *extra]
+         f"--out={out}", *collect_flags, *extra]
   t0 = time.perf_counter()
   try:
     r = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True, timeout=timeout)
     rc, tail = r.returncode, (r.stdout + r.stderr)[-1500:]
   except subprocess.TimeoutExpired as e:
     rc, tail = "timeout", str(e.stderr or "")[-1500:]
-  return dict(dir=str(out), flags=flags, rc=rc, wall_s=round(time.perf_counter() - t0, 1),
+  return dict(dir=str(out), flags=flags, collect_flags=list(collect_flags), rc=rc, wall_s=round(time.perf_counter() - t0, 1),
               tail=tail if rc != 0 else "")
 
 
@@ -121,7 +132,7 @@ def main() -> int:
   p.add_argument("--config", default="bowl.py:quick")
   p.add_argument("--episodes", type=int, default=8, help="episodes per run (one batch)")
   p.add_argument("--repeats", type=int, default=2, help="runs per variant")
-  p.add_argument("--variants", default="default,deterministic",
+  p.add_argument("--variants", default="nondeterministic,default",
                  help=f"comma-separated of {', '.join(VARIANTS)}")
   p.add_argument("--parallel", type=int, default=1, help="runs at once")
   p.add_argument("--timeout", type=float, default=600.0, help="seconds per run")
@@ -148,7 +159,7 @@ def main() -> int:
       print(f"{key[0]} #{key[1]}: rc {runs[key]['rc']}, {runs[key]['wall_s']} s", flush=True)
   ok = {k for k, r in runs.items() if r["rc"] == 0}
   pairs = [((v, 0), (v, i)) for v in names for i in range(1, a.repeats)]
-  pairs += [((names[0], 0), (v, 0)) for v in names[1:]]
+  pairs += [((v, 0), (w, 0)) for i, v in enumerate(names) for w in names[i + 1:]]
   comparisons = []
   for x, y in pairs:
     row = dict(a=f"{x[0]} #{x[1]}", b=f"{y[0]} #{y[1]}")

@@ -154,10 +154,13 @@
 #                                       2026-12-24; run it with SUITE_S)
 #   bash bench/gpu_suite.sh OUT_DIR 28  does a GPU collection repeat: 8 bowl.py:quick robot
 #                                       episodes collected twice in fresh processes with empty
-#                                       compile caches, as is, with XLA's deterministic ops, and
-#                                       with those and no autotuning; 6 at once, each run
-#                                       compared file by file (bench/collect_repeat.py; about 6
-#                                       minutes expected, not yet measured)
+#                                       compile caches, as configured (collect.deterministic: the
+#                                       programs compiled with XLA's deterministic ops), without
+#                                       them, and with them for the whole process (XLA_FLAGS); 6
+#                                       at once, each run compared file by file
+#                                       (bench/collect_repeat.py). One H200, 2026-12-25, before
+#                                       collect.deterministic: 309 s; the plain runs differed,
+#                                       the flag's repeated at 4% more time
 #   bash bench/gpu_suite.sh OUT_DIR 29  the scaling comparison at quick scale in one sitting: 64
 #                                       robot and 64 human bowl.py:quick episodes collected side
 #                                       by side, then experiments.scaling: ACT on 0.85 h of robot
@@ -167,8 +170,14 @@
 #                                       replace them), the three trained at once, evaluated on the
 #                                       grid and on 45 placements drawn like the collection's;
 #                                       QUICK_FLAGS as part 21 (--config.train.steps=10000); runs
-#                                       again to resume; results as scaling.tar.gz (about 1,400 s
-#                                       of commands at 10000 steps expected, not yet measured)
+#                                       again to resume; results as scaling.tar.gz. One H200,
+#                                       2026-12-25, at 2000 steps, two calls: collections 169 s
+#                                       (robot) beside 133 s (human), the three builds at once
+#                                       204 s, trainings at once 174-277 s (21.4, 21.4 and 19.0
+#                                       steps/s), the grid's evaluation (135 episodes at once)
+#                                       at 10 of its 40 s 92 s after its start, compile included,
+#                                       when the budget ended. At 10000 steps about 1,150 s of
+#                                       commands expected (trainings about 530 s)
 # The second H100 lease of 2026-12-21: the evaluation program at E x P = 1024 did not finish its
 # first episode in 450 s (XLA: a very slow compile of a loop_minimum_fusion), the profiled train
 # step not in 190 s, the robot collection not in 90 s: their boxes are longer now, each its own
@@ -186,6 +195,9 @@ export PYTHONUNBUFFERED=1 MUJOCO_GL="${MUJOCO_GL:-egl}"
 export JAX_COMPILATION_CACHE_DIR="${JAX_COMPILATION_CACHE_DIR:-/tmp/egomimic_jax_cache}"
 mkdir -p "$JAX_COMPILATION_CACHE_DIR"
 run() {  # run SECONDS NAME CMD...; SUITE_S=N: no box ends later than N s after the suite's start
+  # (the suite's, not the call's: on a fresh machine the wheels' install before it took about 50 s
+  # and a call of 600 s with SUITE_S=560 ran out before its tarball, one H200, 2026-12-25; a
+  # first call takes SUITE_S=520, a later one on the warm machine 560)
   local secs="$1" name="$2"
   shift 2
   if [ -n "${SUITE_S:-}" ]; then  # 20 s kept for the reports' tarball
@@ -560,9 +572,10 @@ case "$part" in
         --steps 20 --out "$out/physics_groceries.json"
     ;;
   28)  # two H200 sittings collected the same seed's demonstrations with 5.12 and 5.28 points
-    # (2026-12-25): does a collection repeat on one machine, and with which XLA flags
+    # (2026-12-25): does a collection repeat on one machine; do the programs' compile options
+    # (the config's default since) repeat as the process-wide flag did, and give the same files
     run 480 collect_repeat python3 bench/collect_repeat.py --config=bowl.py:quick --episodes 8 \
-        --repeats 2 --variants default,deterministic,deterministic_noautotune --parallel 6 \
+        --repeats 2 --variants default,nondeterministic,deterministic --parallel 6 \
         --timeout 420 --work /tmp/collect_repeat --out "$out/collect_repeat.json"
     ;;
   29)  # issue 5's scaling comparison: the two collections at once (each resumes where it stopped),

@@ -24,7 +24,7 @@ from ml_collections import config_flags
 from tqdm import tqdm
 
 from data_pipelines.aloha import hdf5_writer
-from egomimic_jax import cpu_runtime
+from egomimic_jax import cpu_runtime, repeatable
 from egomimic_jax.eval import conditions as cond_lib
 from egomimic_jax.sim import cameras as cam_lib
 from egomimic_jax.sim import env as env_lib
@@ -90,12 +90,15 @@ class RobotCollector:
     self.render_chunk = int(cfg.collect.render_chunk)
     self.pool = write_pool.from_config(cfg)  # frames' deflate
     data = sharding.data_sharding(self.mesh)  # every leaf's leading axis is the batch
-    self._init = jax.jit(jax.vmap(self._init_one), in_shardings=(data, data), out_shardings=data)
-    self._sim = jax.jit(jax.vmap(self._sim_one), donate_argnums=0, out_shardings=data)
+    det = collection_settings.deterministic(cfg)  # the same files from run to run
+    self._init = repeatable.jit(jax.vmap(self._init_one), det, in_shardings=(data, data),
+                                out_shardings=data)
+    self._sim = repeatable.jit(jax.vmap(self._sim_one), det, donate_argnums=0,
+                               out_shardings=data)
     # Per device, so that its lax.map over (episode, frame) items walks its own episodes only.
     spec = P(sharding.DATA_AXIS)
-    self._render = jax.jit(jax.shard_map(self._render_frames, mesh=self.mesh, in_specs=spec,
-                                         out_specs=spec))
+    self._render = repeatable.jit(jax.shard_map(self._render_frames, mesh=self.mesh,
+                                                in_specs=spec, out_specs=spec), det)
 
   @property
   def devices(self) -> int:

@@ -46,6 +46,13 @@ def settings(config, embodiment: str) -> dict:
   return _plain(out)
 
 
+def deterministic(config) -> bool:
+  """collect.deterministic (True where a config predates the field): the collection's programs
+  compiled with XLA's deterministic ops (egomimic_jax/repeatable.py). How, not what: not kept in
+  collection.json (a folder collected without them resumes with them)."""
+  return bool(config.collect.get("deterministic", True))
+
+
 def _flat(d: dict, prefix: str = "") -> dict:
   out = {}
   for k, v in d.items():

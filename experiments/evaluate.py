@@ -65,6 +65,9 @@ def define_flags() -> None:
   flags.DEFINE_enum("programs", "split", ["split", "fused"],
                     "Each inference period as two programs (cameras and networks, then control) "
                     "or a whole segment as one.")
+  flags.DEFINE_bool("deterministic", True, "XLA's deterministic ops in the evaluation's "
+                    "programs: the same episodes from every run on one GPU "
+                    "(egomimic_jax/repeatable.py); --nodeterministic: XLA's default kernels.")
   flags.DEFINE_integer("videos", 2, "Episodes per policy recorded as MP4.")
   flags.DEFINE_list("video_hw", ["240", "320"], "Video camera HEIGHT,WIDTH.")
   flags.DEFINE_string("out", None, "Output folder.")
@@ -218,7 +221,7 @@ def main(argv):
   rcfg = rollout.RolloutConfig(infer_every_s=F.infer_every_s, execute_s=F.execute_s,
                                ensemble=F.ensemble, video_episodes=F.videos,
                                render_chunk=F.render_chunk, policy_batching=F.policy_batching,
-                               programs=F.programs,
+                               programs=F.programs, deterministic=F.deterministic,
                                video_hw=tuple(int(x) for x in F.video_hw))
   run(F.checkpoints, F.out, **task_settings(F.config, F.scene, F.episode_s), names=F.names,
       episodes=F.episodes, layout=F.layout, seed=F.seed, rollout_config=rcfg,

@@ -39,12 +39,12 @@ from data_pipelines.aria.recording_writer import recording_layout
 from data_pipelines.aria.rgb_video import RgbVideoWriter
 from data_pipelines.aria.trajectory import trajectory_from_poses, write_trajectory
 from data_pipelines.aria.wrist_and_palm import WristAndPalmPoses, write_wrist_and_palm_poses
-from egomimic_jax import geometry
+from egomimic_jax import geometry, repeatable
 from egomimic_jax.sim import (aria_camera, cameras, garment, human_env, human_expert,
                               human_groceries_env, human_groceries_expert, human_laundry_env,
                               human_laundry_expert, objects, render)
 from egomimic_jax.train import sharding
-from experiments import write_pool
+from experiments import collection_settings, write_pool
 
 T0_NS = 1_000_000_000
 FRAME_EVERY = 4  # control steps (120 Hz) per RGB frame (30 fps)
@@ -122,15 +122,18 @@ class HumanCollector:
     # The batch split over the mesh's data axis (a multiple of its devices), each device
     # simulating and rendering its own episodes.
     data = sharding.data_sharding(self.mesh)
-    self._init = jax.jit(jax.vmap(self._init_one), in_shardings=data, out_shardings=data)
-    self._sim = jax.jit(jax.vmap(self._chunk_one), donate_argnums=0, out_shardings=data)
+    det = collection_settings.deterministic(cfg)  # the same files from run to run
+    self._init = repeatable.jit(jax.vmap(self._init_one), det, in_shardings=data,
+                                out_shardings=data)
+    self._sim = repeatable.jit(jax.vmap(self._chunk_one), det, donate_argnums=0,
+                               out_shardings=data)
     # The frames in a program of their own, `render_chunk` at a time, per device (as the robot
     # collector's cameras). One H100 compiles one 512x512 frame per map step in seconds and had
     # not compiled two, nor the frames inside the simulation's program, in minutes (2026-12-24).
     self.render_chunk = int(h.render_chunk)
     spec = P(sharding.DATA_AXIS)
-    self._render = jax.jit(jax.shard_map(self._render_frames, mesh=self.mesh, in_specs=spec,
-                                         out_specs=spec))
+    self._render = repeatable.jit(jax.shard_map(self._render_frames, mesh=self.mesh,
+                                                in_specs=spec, out_specs=spec), det)
     self.pool = write_pool.from_config(cfg)  # the videos' encoders, one episode per thread
 
   @property

@@ -178,11 +178,15 @@ def test_collect_repeat_finds_a_cpu_collection_repeats(tmp_path):
 
   out = tmp_path / "repeat.json"
   r = subprocess.run([sys.executable, str(_BENCH / "collect_repeat.py"), "--config=bowl.py:smoke",
-                      "--episodes=1", "--repeats=2", "--variants=default", "--parallel=2",
+                      "--episodes=1", "--repeats=1", "--variants=nondeterministic,default",
+                      "--parallel=2",
                       f"--work={tmp_path / 'runs'}", f"--out={out}"],
                      capture_output=True, text=True, timeout=900)
   assert r.returncode == 0, r.stderr[-2000:]
   rows = json.loads(out.read_text())
   assert [r["rc"] for r in rows["runs"]] == [0, 0]
-  (cmp,) = rows["comparisons"]
+  assert [r["collect_flags"] for r in rows["runs"]] == [["--config.collect.deterministic=False"],
+                                                        []]
+  (cmp,) = rows["comparisons"]  # the two variants' runs: on the CPU the option changes nothing
+  assert cmp["a"] == "nondeterministic #0" and cmp["b"] == "default #0"
   assert cmp["identical"] and cmp["episodes"] == 1

@@ -50,7 +50,7 @@ import numpy as np
 from flax import struct
 from jax.sharding import NamedSharding, PartitionSpec as P
 
-from egomimic_jax import cpu_runtime
+from egomimic_jax import cpu_runtime, repeatable
 from egomimic_jax.eval import conditions as cond_lib
 from egomimic_jax.eval import env_map, observation, policies, tasks
 from egomimic_jax.sim import cameras
@@ -84,6 +84,9 @@ class RolloutConfig:
   # one program for the whole segment. Both compute the same; split compiles the two halves apart
   # (each its own entry of JAX's compile cache, each compile timed by bench_eval).
   programs: str = "split"
+  # XLA's deterministic ops in every program (egomimic_jax/repeatable.py): on a GPU an evaluation
+  # run twice gives the same episodes, as a collection does; no effect on the CPU.
+  deterministic: bool = True
 
   def __post_init__(self):
     object.__setattr__(self, "video_hw", tuple(int(x) for x in self.video_hw))
@@ -205,13 +208,14 @@ class Program:
     self.expert = worlds.make_expert(env) if spec.kind == "replay" else None
     self.video_rig = (cameras.CameraRig.build(env.mj_model, rcfg.video_hw, (8, 8))
                       if rcfg.video_episodes else None)
-    self.reset = reset_fn(env.cfg, self.mesh)
-    self.init = jax.jit(self._init)
-    self.infer = jax.jit(self._infer, donate_argnums=1)
-    self.advance = jax.jit(self._advance, donate_argnums=1)
-    self.fused = (jax.jit(self._segment, donate_argnums=1) if rcfg.programs == "fused"
-                  else None)
-    self.metrics = jax.jit(self._metrics)
+    det = rcfg.deterministic
+    self.reset = reset_fn(env.cfg, self.mesh, det)
+    self.init = repeatable.jit(self._init, det)
+    self.infer = repeatable.jit(self._infer, det, donate_argnums=1)
+    self.advance = repeatable.jit(self._advance, det, donate_argnums=1)
+    self.fused = (repeatable.jit(self._segment, det, donate_argnums=1)
+                  if rcfg.programs == "fused" else None)
+    self.metrics = repeatable.jit(self._metrics, det)
 
   @property
   def devices(self) -> int:
@@ -354,13 +358,14 @@ class Program:
 
 
 @functools.lru_cache(maxsize=16)
-def reset_fn(env_cfg: env_lib.EnvConfig, mesh):
+def reset_fn(env_cfg: env_lib.EnvConfig, mesh, deterministic: bool = True):
   """jit(vmap(env.reset)) over (keys (E,), layouts (E, ...) the task's), E on the mesh's data
   axis. Keyed on the env config without its episode length, which resets do not read, so programs
-  of different episode lengths (and the expert's rollouts, eval/replay.py) share one compilation."""
+  of different episode lengths (and the expert's rollouts, eval/replay.py) share one compilation;
+  `deterministic` as RolloutConfig's."""
   env = worlds.make(dataclasses.replace(env_cfg, episode_s=type(env_cfg).episode_s))
   data = NamedSharding(mesh, P(sharding.DATA_AXIS))
-  return jax.jit(jax.vmap(env.reset), in_shardings=(data, data))
+  return repeatable.jit(jax.vmap(env.reset), deterministic, in_shardings=(data, data))
 
 
 @functools.lru_cache(maxsize=16)
@@ -436,7 +441,7 @@ def evaluate(env_cfg: env_lib.EnvConfig, pols: list, conds: cond_lib.Conditions,
   t_all = time.perf_counter()
   for spec, idx in policies.group(pols):
     prog = program(env, spec, rcfg, mesh)
-    reset = reset_fn(env_cfg, prog.mesh)
+    reset = reset_fn(env_cfg, prog.mesh, rcfg.deterministic)
     params = policies.stack([pols[i].params for i in idx])
     B = _pad(min(batch_envs or N, N), prog.devices)
     cpu_runtime.warn_large_batch(len(idx) * B, f"evaluate ({spec.kind}, {len(idx)} policies)")

@@ -78,6 +78,9 @@ def get_config(arg: str | None = None) -> ml_collections.ConfigDict:
   c.collect.compression = 4  # gzip level of the image datasets (0: none)
   c.collect.write_threads = 0  # threads writing frames (0: one per core; 1: inline)
   c.collect.reset_overhead_s = 10.0  # teleoperator's time to reset a robot episode
+  # XLA's deterministic ops in the collection's programs: the same files from every run on one
+  # GPU, at about 4% more time (egomimic_jax/repeatable.py); no effect on the CPU
+  c.collect.deterministic = True
   # The human demonstrator (--embodiment=hand): Aria-like recordings, continuous task.
   c.collect.hand = ml_collections.ConfigDict()
   c.collect.hand.batch = 16
