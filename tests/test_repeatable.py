@@ -20,8 +20,9 @@ def test_the_options_reach_the_compiler(monkeypatch):
   assert float(repeatable.jit(lambda x: (x * 4.0).sum(), False)(jnp.ones(3))) == 12.0
 
 
-@pytest.mark.parametrize("deterministic", [True, False, None])
-def test_every_collection_program_is_compiled_as_the_config_says(monkeypatch, deterministic):
+@pytest.fixture
+def jit_calls(monkeypatch):
+  """The `deterministic` argument of every repeatable.jit call made while the test runs."""
   calls = []
 
   def recording_jit(fun, det, **kwargs):
@@ -29,6 +30,11 @@ def test_every_collection_program_is_compiled_as_the_config_says(monkeypatch, de
     return jax.jit(fun, compiler_options=repeatable.compiler_options(det), **kwargs)
 
   monkeypatch.setattr(repeatable, "jit", recording_jit)
+  return calls
+
+
+@pytest.mark.parametrize("deterministic", [True, False, None])
+def test_every_collection_program_is_compiled_as_the_config_says(jit_calls, deterministic):
   cfg = bowl.get_config("smoke")
   if deterministic is None:  # a config from before the field: deterministic
     del cfg.collect["deterministic"]
@@ -38,7 +44,7 @@ def test_every_collection_program_is_compiled_as_the_config_says(monkeypatch, de
   assert collection_settings.deterministic(cfg) is want
   collect.RobotCollector(cfg)
   human_recorder.HumanCollector(cfg)
-  assert calls == [want] * 6  # init, simulation and cameras of each
+  assert jit_calls == [want] * 6  # init, simulation and cameras of each
 
 
 def test_the_setting_is_not_part_of_what_a_folder_holds(tmp_path):
@@ -50,20 +56,13 @@ def test_the_setting_is_not_part_of_what_a_folder_holds(tmp_path):
 
 
 @pytest.mark.parametrize("deterministic", [True, False])
-def test_every_evaluation_program_is_compiled_as_its_config_says(monkeypatch, deterministic):
+def test_every_evaluation_program_is_compiled_as_its_config_says(jit_calls, deterministic):
   from egomimic_jax.eval import policies, rollout  # noqa: PLC0415
   from egomimic_jax.sim import env as env_lib  # noqa: PLC0415
 
-  calls = []
-
-  def recording_jit(fun, det, **kwargs):
-    calls.append(det)
-    return jax.jit(fun, compiler_options=repeatable.compiler_options(det), **kwargs)
-
-  monkeypatch.setattr(repeatable, "jit", recording_jit)
   rollout.reset_fn.cache_clear()
   rcfg = rollout.RolloutConfig(deterministic=deterministic, programs="fused")
   env = env_lib.make(env_lib.EnvConfig(episode_s=2.0))
   rollout.Program(env, policies.PolicySpec(kind="replay", chunk=10), rcfg)
   rollout.reset_fn.cache_clear()  # its programs were made with the recording jit
-  assert calls == [deterministic] * 6  # reset, init, infer, advance, fused, metrics
+  assert jit_calls == [deterministic] * 6  # reset, init, infer, advance, fused, metrics
