@@ -23,6 +23,9 @@ the same. Two ways to render (`--baseline_render`):
          (ACT's simulated ALOHA tasks and LeRobot's gym environments render each step's images),
          the policy still called at 1 Hz on the latest frames.
 
+The batched program runs the same episodes twice; the row says whether the two ended alike
+(`repeat`: on a GPU they need not without XLA's deterministic ops, `--deterministic off`).
+
 The one-at-a-time baselines run first (seconds), then the batched program (minutes of compile on
 a GPU); the JSON is rewritten after each, so a run stopped early keeps what it reached.
 
@@ -86,7 +89,7 @@ def bench_batched(env, pols, conds, rcfg) -> dict:
     return jax.device_get(m)
 
   t0 = time.perf_counter()
-  episode(log=True)
+  m_first = episode(log=True)
   first = time.perf_counter() - t0
   t0 = time.perf_counter()
   m = episode()
@@ -100,7 +103,19 @@ def bench_batched(env, pols, conds, rcfg) -> dict:
               first_episode_s=first, wall_s=wall,
               robot_s_per_wall_s=P * E * env.cfg.episode_s / wall, env_steps_per_s=steps / wall,
               inferences_per_s=P * E * prog.timing.infers / wall,
-              blowups=int(np.sum(m["blowup"])))
+              blowups=int(np.sum(m["blowup"])), repeat=repeat_check(m_first, m))
+
+
+def repeat_check(a: dict, b: dict) -> dict:
+  """Two runs of the same episodes (same conditions, parameters and executables) -> whether they
+  ended alike: identical (every final metric equal), the largest final-qpos difference, the
+  episodes whose points differ. With XLA's default GPU kernels they need not
+  (egomimic_jax/repeatable.py)."""
+  q = float(np.max(np.abs(np.asarray(a["qpos"], np.float64) - np.asarray(b["qpos"], np.float64)),
+                   initial=0.0))
+  same = all(np.array_equal(np.asarray(a[k]), np.asarray(b[k])) for k in a)
+  return dict(identical=bool(same), final_qpos_max_abs=q,
+              points_differ=int(np.sum(np.asarray(a["points"]) != np.asarray(b["points"]))))
 
 
 class OneEnv:

@@ -178,6 +178,12 @@
 #                                       at 10 of its 40 s 92 s after its start, compile included,
 #                                       when the budget ended. At 10000 steps about 1,150 s of
 #                                       commands expected (trainings about 530 s)
+#   bash bench/gpu_suite.sh OUT_DIR 30  the evaluation's price of repeating: part 1's batched
+#                                       program (E x P = 512 x 2, 10 s episodes, no baselines)
+#                                       with XLA's deterministic ops (the default since
+#                                       2026-12-25) and without, each in its own process and
+#                                       compile cache, each run's two episodes compared (does it
+#                                       repeat); about 5 minutes expected, not yet measured
 # The second H100 lease of 2026-12-21: the evaluation program at E x P = 1024 did not finish its
 # first episode in 450 s (XLA: a very slow compile of a loop_minimum_fusion), the profiled train
 # step not in 190 s, the robot collection not in 90 s: their boxes are longer now, each its own
@@ -592,5 +598,15 @@ case "$part" in
           --out=/tmp/scaling ${QUICK_FLAGS:-}
     quick_results /tmp/scaling $raw/robot "$out/scaling.tar.gz"
     ;;
-  *) echo "part $part: expected 0 to 29" >&2; exit 2 ;;
+  30)  # issue 5's speed figures were taken without deterministic ops: their price, and whether
+    # the batched program repeats without them (the bench compares its two episodes)
+    for det in on off; do
+      mkdir -p /tmp/eval_det_$det
+      JAX_COMPILATION_CACHE_DIR=/tmp/eval_det_$det run 260 eval_deterministic_$det \
+          python3 bench/bench_eval.py --config=bowl.py --envs=512 --policies=2 --episode_s=10 \
+          --cpu_episodes=0 --render_chunk 8 --programs split --deterministic $det \
+          --out "$out/eval_deterministic_$det.json"
+    done
+    ;;
+  *) echo "part $part: expected 0 to 30" >&2; exit 2 ;;
 esac

@@ -190,3 +190,19 @@ def test_collect_repeat_finds_a_cpu_collection_repeats(tmp_path):
   (cmp,) = rows["comparisons"]  # the two variants' runs: on the CPU the option changes nothing
   assert cmp["a"] == "nondeterministic #0" and cmp["b"] == "default #0"
   assert cmp["identical"] and cmp["episodes"] == 1
+
+
+def test_bench_eval_tells_whether_two_runs_of_its_episodes_ended_alike():
+  import numpy as np
+
+  check = _load("bench_eval").repeat_check
+  a = dict(points=np.array([[1, 0, 2]]), qpos=np.zeros((1, 3, 14), np.float32),
+           blowup=np.zeros((1, 3), bool))
+  same = check(a, {k: v.copy() for k, v in a.items()})
+  assert same == dict(identical=True, final_qpos_max_abs=0.0, points_differ=0)
+  b = {k: v.copy() for k, v in a.items()}
+  b["qpos"][0, 1, 4] = -0.25
+  b["points"][0, 2] = 1
+  diff = check(a, b)
+  assert not diff["identical"] and diff["final_qpos_max_abs"] == 0.25
+  assert diff["points_differ"] == 1
