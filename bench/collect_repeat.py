@@ -123,8 +123,8 @@ def collect(config: str, episodes: int, out: Path, variant: tuple, parallel: int
     rc, tail = r.returncode, (r.stdout + r.stderr)[-1500:]
   except subprocess.TimeoutExpired as e:
     rc, tail = "timeout", str(e.stderr or "")[-1500:]
-  return dict(dir=str(out), flags=flags, collect_flags=list(collect_flags), rc=rc, wall_s=round(time.perf_counter() - t0, 1),
-              tail=tail if rc != 0 else "")
+  return dict(dir=str(out), flags=flags, collect_flags=list(collect_flags), rc=rc,
+              wall_s=round(time.perf_counter() - t0, 1), tail=tail if rc != 0 else "")
 
 
 def main() -> int:

@@ -13,8 +13,10 @@ atomics, in a fixed order) both runs wrote the same files, at 4% more wall time 
   f = repeatable.jit(fun, cfg.collect.deterministic, donate_argnums=0)   # jax.jit's arguments
 
 The option is given to each program's compile (jax.jit's compiler_options), not to the process
-(XLA_FLAGS), so the collection's programs repeat and a training or evaluation in the same
-process keeps XLA's default kernels.
+(XLA_FLAGS), so the programs that ask for it (the collections', experiments/collect.py and
+human_recorder.py; the evaluation's, eval/rollout.py) get it and a training in the same process
+keeps XLA's default kernels. That this per-program form repeats as the process-wide flag did is
+checked by suite part 28 (collections) and part 30 (evaluation), not yet run on a GPU.
 """
 
 from __future__ import annotations

@@ -66,7 +66,7 @@ def define_flags() -> None:
                     "Each inference period as two programs (cameras and networks, then control) "
                     "or a whole segment as one.")
   flags.DEFINE_bool("deterministic", True, "XLA's deterministic ops in the evaluation's "
-                    "programs: the same episodes from every run on one GPU "
+                    "programs, so that every run on one GPU gives the same episodes "
                     "(egomimic_jax/repeatable.py); --nodeterministic: XLA's default kernels.")
   flags.DEFINE_integer("videos", 2, "Episodes per policy recorded as MP4.")
   flags.DEFINE_list("video_hw", ["240", "320"], "Video camera HEIGHT,WIDTH.")

@@ -84,8 +84,8 @@ class RolloutConfig:
   # one program for the whole segment. Both compute the same; split compiles the two halves apart
   # (each its own entry of JAX's compile cache, each compile timed by bench_eval).
   programs: str = "split"
-  # XLA's deterministic ops in every program (egomimic_jax/repeatable.py): on a GPU an evaluation
-  # run twice gives the same episodes, as a collection does; no effect on the CPU.
+  # XLA's deterministic ops in every program (egomimic_jax/repeatable.py), so that on a GPU an
+  # evaluation run twice gives the same episodes, as they made a collection; no effect on the CPU.
   deterministic: bool = True
 
   def __post_init__(self):
