@@ -1,4 +1,4 @@
-"""Does a robot collection repeat? The same collection in fresh processes, compared file by file.
+"""Does a collection repeat? The same collection in fresh processes, compared file by file.
 
   python bench/collect_repeat.py --config=bowl.py:quick --episodes 8 --repeats 2 \
       --variants nondeterministic,default,deterministic --parallel 6 --out collect_repeat.json
@@ -6,10 +6,11 @@
 Two sittings of `bowl.py:quick` on one kind of GPU (NVIDIA H200, same driver and jax,
 2026-12-25) collected the same seed's 64 demonstrations with 5.12 and 5.28 teleoperator points per
 episode: the same scenes, different trajectories. On the CPU a collection repeats exactly
-(tests/test_collect.py). This bench runs `experiments.collect --embodiment=robot` `--repeats`
-times per variant, each run in its own process with its own empty compilation cache (so each
-compiles and autotunes as a new machine would), then compares every run with its variant's first
-and the variants' first runs with each other:
+(tests/test_collect.py). This bench runs `experiments.collect --embodiment=robot` (or, with
+`--embodiment hand`, the human recorder) `--repeats` times per variant, each run in its own
+process with its own empty compilation cache (so each compiles and autotunes as a new machine
+would), then compares every run with its variant's first and the variants' first runs with each
+other:
 
   default                    the config as it is (collect.deterministic: the collection's programs
                              compiled with XLA's deterministic ops, egomimic_jax/repeatable.py)
@@ -23,7 +24,8 @@ and the variants' first runs with each other:
 
 Per comparison: whether every episode file is equal, the largest absolute difference of qpos,
 qvel and action, the number of differing image pixels, the first control step at which any
-episode's qpos differs, and both runs' points per episode; per run: its wall time and exit
+episode's qpos differs, and both runs' points per episode (human recordings: every file of each
+recording byte for byte, how many differ and the first, and the points); per run: its wall time and exit
 status (the price of a variant). The flags are XLA:GPU's; on the CPU they change nothing. Runs
 that share the device take `--parallel` slices of its memory (XLA_PYTHON_CLIENT_MEM_FRACTION).
 On one H200 (2026-12-25, suite part 28, before collect.deterministic existed: its "default" was
@@ -47,6 +49,7 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))  # data_pipelines, for the recordings' names
 _PLAIN = ["--config.collect.deterministic=False"]  # XLA's default kernels in the programs
 VARIANTS = {  # name: (XLA_FLAGS added, experiments.collect flags added)
     "default": ("", []),
@@ -103,8 +106,45 @@ def compare_collections(a, b) -> dict:
               points_mean_a=float(np.mean(points_a)), points_mean_b=float(np.mean(points_b)))
 
 
+def _files(path: Path) -> list[Path]:
+  return sorted(q for q in path.rglob("*") if q.is_file()) if path.is_dir() else [path]
+
+
+def compare_recordings(a, b) -> dict:
+  """Two folders of the same human recordings (experiments.collect --embodiment=hand) -> how they
+  differ: every file of each recording (MPS CSVs, calibration, the RGB video, the episode JSON)
+  compared byte for byte, and each recording's points. ValueError when their recordings or files
+  differ in name."""
+  from data_pipelines import collection_time  # noqa: PLC0415
+
+  a, b = Path(a), Path(b)
+  ea, eb = collection_time.hand_episodes(a), collection_time.hand_episodes(b)
+  if [e.name for e in ea] != [e.name for e in eb] or not ea:
+    raise ValueError(f"{a} holds recordings {[e.name for e in ea]}, {b} holds "
+                     f"{[e.name for e in eb]}: expected the same recordings")
+  files = differing = 0
+  first, points_a, points_b = None, [], []
+  for x, y in zip(ea, eb):
+    fa = [f for p in x.paths for f in _files(p)]
+    fb = [f for p in y.paths for f in _files(p)]
+    rel = lambda fs, root: [str(f.relative_to(root)) for f in fs]
+    if rel(fa, a) != rel(fb, b):
+      raise ValueError(f"recording {x.name}: {a} holds files {rel(fa, a)}, {b} holds "
+                       f"{rel(fb, b)}: expected the same files")
+    for f, g in zip(fa, fb):
+      files += 1
+      if f.read_bytes() != g.read_bytes():
+        differing += 1
+        first = first or str(f.relative_to(a))
+    for pts, root in ((points_a, a), (points_b, b)):
+      pts.append(int(json.loads((root / f"{x.name}_episode.json").read_text()).get("points", -1)))
+  return dict(episodes=len(ea), identical=differing == 0, files=files, files_differing=differing,
+              first_differing_file=first, points_a=points_a, points_b=points_b,
+              points_mean_a=float(np.mean(points_a)), points_mean_b=float(np.mean(points_b)))
+
+
 def collect(config: str, episodes: int, out: Path, variant: tuple, parallel: int,
-            timeout: float, extra: list) -> dict:
+            timeout: float, extra: list, embodiment: str = "robot") -> dict:
   """One robot collection in a fresh process with its own empty compilation cache -> its row.
   variant: (XLA_FLAGS added, experiments.collect flags added), as VARIANTS' values."""
   flags, collect_flags = variant
@@ -114,8 +154,9 @@ def collect(config: str, episodes: int, out: Path, variant: tuple, parallel: int
   env["PYTHONPATH"] = os.pathsep.join(x for x in (str(ROOT), env.get("PYTHONPATH", "")) if x)
   if parallel > 1:
     env["XLA_PYTHON_CLIENT_MEM_FRACTION"] = f"{min(0.75, 0.9 / parallel):.3f}"
+  batch = "collect.batch" if embodiment == "robot" else "collect.hand.batch"
   cmd = [sys.executable, "-m", "experiments.collect", f"--config={config}",
-         "--embodiment=robot", f"--episodes={episodes}", f"--config.collect.batch={episodes}",
+         f"--embodiment={embodiment}", f"--episodes={episodes}", f"--config.{batch}={episodes}",
          f"--out={out}", *collect_flags, *extra]
   t0 = time.perf_counter()
   try:
@@ -131,6 +172,9 @@ def main() -> int:
   p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
   p.add_argument("--config", default="bowl.py:quick")
   p.add_argument("--episodes", type=int, default=8, help="episodes per run (one batch)")
+  p.add_argument("--embodiment", default="robot", choices=("robot", "hand"),
+                 help="robot demonstrations (HDF5 compared array by array) or human recordings "
+                 "(compared file by file)")
   p.add_argument("--repeats", type=int, default=2, help="runs per variant")
   p.add_argument("--variants", default="nondeterministic,default",
                  help=f"comma-separated of {', '.join(VARIANTS)}")
@@ -152,7 +196,7 @@ def main() -> int:
         f"in {work}", flush=True)
   with ThreadPoolExecutor(max(1, a.parallel)) as pool:
     futs = {(v, i): pool.submit(collect, a.config, a.episodes, d, VARIANTS[v], a.parallel,
-                                a.timeout, a.extra) for v, i, d in jobs}
+                                a.timeout, a.extra, a.embodiment) for v, i, d in jobs}
     runs = {}
     for key, fut in futs.items():
       runs[key] = dict(variant=key[0], repeat=key[1], **fut.result())
@@ -164,11 +208,16 @@ def main() -> int:
   for x, y in pairs:
     row = dict(a=f"{x[0]} #{x[1]}", b=f"{y[0]} #{y[1]}")
     if x in ok and y in ok:
-      row.update(compare_collections(runs[x]["dir"], runs[y]["dir"]))
-      print(f"{row['a']} vs {row['b']}: identical {row['identical']}, qpos max "
-            f"{row['max_abs']['observations/qpos']:.3g}, first differing step "
-            f"{row['first_qpos_step_differing']}, points {row['points_mean_a']:.2f} / "
-            f"{row['points_mean_b']:.2f}", flush=True)
+      if a.embodiment == "robot":
+        row.update(compare_collections(runs[x]["dir"], runs[y]["dir"]))
+        where = (f"qpos max {row['max_abs']['observations/qpos']:.3g}, first differing step "
+                 f"{row['first_qpos_step_differing']}")
+      else:
+        row.update(compare_recordings(runs[x]["dir"], runs[y]["dir"]))
+        where = (f"{row['files_differing']} of {row['files']} files differ, first "
+                 f"{row['first_differing_file']}")
+      print(f"{row['a']} vs {row['b']}: identical {row['identical']}, {where}, points "
+            f"{row['points_mean_a']:.2f} / {row['points_mean_b']:.2f}", flush=True)
     else:
       row["skipped"] = "a run failed"
     comparisons.append(row)
@@ -177,7 +226,8 @@ def main() -> int:
   dev = jax.devices()[0]
   meta = dict(device=getattr(dev, "device_kind", str(dev)), backend=dev.platform,
               jax=jax.__version__, host=platform.node(), date=time.strftime("%Y-%m-%d"),
-              config=a.config, episodes=a.episodes, repeats=a.repeats)
+              config=a.config, embodiment=a.embodiment, episodes=a.episodes,
+              repeats=a.repeats)
   if a.out:
     tmp = Path(a.out + ".tmp")
     tmp.write_text(json.dumps(dict(meta=meta, runs=list(runs.values()),

@@ -184,6 +184,12 @@
 #                                       2026-12-25) and without, each in its own process and
 #                                       compile cache, each run's two episodes compared (does it
 #                                       repeat); about 5 minutes expected, not yet measured
+#   bash bench/gpu_suite.sh OUT_DIR 31  part 28 for the human recorder: 4 bowl.py:quick
+#                                       recordings twice per variant (as configured, without
+#                                       deterministic ops), 4 at once, every file of each
+#                                       recording compared byte for byte (the sittings' 11.48 and
+#                                       11.38 points per recording of one seed; about 5 minutes
+#                                       expected, not yet measured)
 # The second H100 lease of 2026-12-21: the evaluation program at E x P = 1024 did not finish its
 # first episode in 450 s (XLA: a very slow compile of a loop_minimum_fusion), the profiled train
 # step not in 190 s, the robot collection not in 90 s: their boxes are longer now, each its own
@@ -608,5 +614,12 @@ case "$part" in
           --out "$out/eval_deterministic_$det.json"
     done
     ;;
-  *) echo "part $part: expected 0 to 30" >&2; exit 2 ;;
+  31)  # the human recorder's collections of one seed gave 11.48 and 11.38 points per recording in
+    # two sittings (2026-12-25): part 28's question for it
+    run 420 collect_repeat_hand python3 bench/collect_repeat.py --config=bowl.py:quick \
+        --embodiment hand --episodes 4 --repeats 2 --variants default,nondeterministic \
+        --parallel 4 --timeout 380 --work /tmp/collect_repeat_hand \
+        --out "$out/collect_repeat_hand.json"
+    ;;
+  *) echo "part $part: expected 0 to 31" >&2; exit 2 ;;
 esac

@@ -171,15 +171,41 @@ def test_collect_repeat_names_where_two_collections_part(tmp_path):
     repeat.compare_collections(tmp_path / "a", tmp_path / "c")
 
 
+def _recording(root, name, video=b"frames", points=11):
+  """A human recording's files as collection_time.hand_episodes finds them (contents made up)."""
+  mps = root / f"mps_{name}_vrs" / "hand_tracking"
+  mps.mkdir(parents=True)
+  (mps / "wrist_and_palm_poses.csv").write_text("tracking_timestamp_us\n1\n")
+  (root / f"{name}.mp4").write_bytes(video)
+  (root / f"{name}_episode.json").write_text(json.dumps(dict(collection_time_s=21.0,
+                                                             points=points)))
+
+
+def test_collect_repeat_compares_human_recordings_file_by_file(tmp_path):
+  repeat = _load("collect_repeat")
+  for run, video, pts in (("a", b"x", 11), ("b", b"x", 11), ("c", b"y", 12)):
+    _recording(tmp_path / run, "episode_000000")
+    _recording(tmp_path / run, "episode_000001", video, pts)
+  same = repeat.compare_recordings(tmp_path / "a", tmp_path / "b")
+  assert same["identical"] and same["files"] == 6 and same["first_differing_file"] is None
+  diff = repeat.compare_recordings(tmp_path / "a", tmp_path / "c")
+  assert not diff["identical"] and diff["files_differing"] == 2  # the video and the JSON
+  assert diff["first_differing_file"] == "episode_000001.mp4" and diff["points_b"] == [11, 12]
+  (tmp_path / "c" / "episode_000001.mp4").unlink()
+  with pytest.raises(ValueError, match="expected the same files"):
+    repeat.compare_recordings(tmp_path / "a", tmp_path / "c")
+
+
 @pytest.mark.slow
-def test_collect_repeat_finds_a_cpu_collection_repeats(tmp_path):
+@pytest.mark.parametrize("embodiment", ["robot", "hand"])
+def test_collect_repeat_finds_a_cpu_collection_repeats(tmp_path, embodiment):
   import subprocess
   import sys
 
   out = tmp_path / "repeat.json"
   r = subprocess.run([sys.executable, str(_BENCH / "collect_repeat.py"), "--config=bowl.py:smoke",
                       "--episodes=1", "--repeats=1", "--variants=nondeterministic,default",
-                      "--parallel=2",
+                      f"--embodiment={embodiment}", "--parallel=2",
                       f"--work={tmp_path / 'runs'}", f"--out={out}"],
                      capture_output=True, text=True, timeout=900)
   assert r.returncode == 0, r.stderr[-2000:]
