@@ -199,6 +199,7 @@
 # compiled; gpu.txt records how many entries the cache held at the start (compile times read from
 # a run that started with entries may be cache hits).
 set -uo pipefail
+SUITE_START=$(date +%s)
 out="${1:-bench_out}"
 part="${2:-1}"
 logs="${LOG_DIR:-$out}"
@@ -208,14 +209,19 @@ export JAX_COMPILATION_CACHE_DIR="${JAX_COMPILATION_CACHE_DIR:-/tmp/egomimic_jax
 mkdir -p "$JAX_COMPILATION_CACHE_DIR"
 run() {  # run SECONDS NAME CMD...; SUITE_S=N: no box ends later than N s after the suite's start
   # (the suite's, not the call's: on a fresh machine the wheels' install before it took about 50 s
-  # and a call of 600 s with SUITE_S=560 ran out before its tarball, one H200, 2026-12-25; a
-  # first call takes SUITE_S=520, a later one on the warm machine 560)
+  # and a call of 600 s with SUITE_S=560 ran out before its tarball, one H200, 2026-12-25);
+  # SUITE_END=EPOCH_SECONDS instead: none later than that time, so a call can set it before its
+  # install (`export SUITE_END=$(($(date +%s) + 570))`)
   local secs="$1" name="$2"
   shift 2
-  if [ -n "${SUITE_S:-}" ]; then  # 20 s kept for the reports' tarball
-    local left=$((SUITE_S - SECONDS - 20))
+  local end=""
+  [ -n "${SUITE_S:-}" ] && end=$((SUITE_START + SUITE_S))
+  [ -n "${SUITE_END:-}" ] && end=$SUITE_END
+  if [ -n "$end" ]; then  # 20 s kept for the reports' tarball
+    local left=$((end - $(date +%s) - 20))
     [ "$left" -lt "$secs" ] && secs=$left
-    [ "$secs" -lt 5 ] && { echo "== $name skipped: SUITE_S=$SUITE_S spent"; return 124; }
+    [ "$secs" -lt 5 ] && { echo "== $name skipped: the suite's time (SUITE_S, SUITE_END) spent"
+                            return 124; }
   fi
   echo "== $name (limit ${secs}s) $(date -u +%H:%M:%S)"
   timeout "$secs" "$@" 2>&1 | grep -v -i "import warp" | tee "$logs/$name.log"

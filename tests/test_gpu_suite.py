@@ -47,11 +47,15 @@ def _suite_function(name: str) -> str:
 def test_suite_time_clips_every_box(tmp_path):
   """SUITE_S=N: a box that would end later than N s after the start is cut to fit, and one with
   under 5 s left is skipped, so that the reports still get packed inside the device's limit."""
-  script = (_suite_function("run") + f"logs={tmp_path}\n"
+  script = (_suite_function("run") + f"logs={tmp_path}\nSUITE_START=$(date +%s)\n"
             "run 100 clipped bash -c 'echo started; sleep 30'; echo rc=$?\n"
-            "SUITE_S=10 run 100 skipped echo never; echo rc=$?\n")
+            "SUITE_S=10 run 100 skipped echo never; echo rc=$?\n"
+            # an absolute end, as a call sets before its install: it replaces SUITE_S
+            "SUITE_END=$(($(date +%s) + 31)) run 100 until_end echo ended; echo rc=$?\n")
   out = subprocess.run(["bash", "-c", script], capture_output=True, text=True, timeout=60,
                        env=dict(os.environ, SUITE_S="28"))
   assert "(limit 8s)" in out.stdout and "started" in out.stdout, out.stdout
-  assert "skipped: SUITE_S=10 spent" in out.stdout and "never" not in out.stdout, out.stdout
-  assert out.stdout.count("rc=") == 2, out.stdout
+  assert "skipped skipped: the suite's time" in out.stdout and "never" not in out.stdout, out.stdout
+  assert re.search(r"until_end \(limit (10|11)s\)", out.stdout), out.stdout
+  assert "ended" in out.stdout, out.stdout
+  assert out.stdout.count("rc=") == 3, out.stdout
