@@ -25,9 +25,9 @@ other:
 Per comparison: whether every episode file is equal, the largest absolute difference of qpos,
 qvel and action, the number of differing image pixels, the first control step at which any
 episode's qpos differs, and both runs' points per episode (human recordings: every file of each
-recording byte for byte, how many differ and the first, and the points); per run: its wall time and exit
-status (the price of a variant). The flags are XLA:GPU's; on the CPU they change nothing. Runs
-that share the device take `--parallel` slices of its memory (XLA_PYTHON_CLIENT_MEM_FRACTION).
+recording byte for byte, how many differ and the first, and the points); per run: its wall time
+and exit status (the price of a variant). The flags are XLA:GPU's; on the CPU they change
+nothing. Runs that share the device take `--parallel` slices of its memory (XLA_PYTHON_CLIENT_MEM_FRACTION).
 On one H200 (2026-12-25, suite part 28, before collect.deterministic existed: its "default" was
 today's nondeterministic) two plain runs differed from control step 58 on and two runs of each
 flag variant wrote the same files, 4% slower (docs/PERFORMANCE.md, "Does a collection repeat").
@@ -106,8 +106,12 @@ def compare_collections(a, b) -> dict:
               points_mean_a=float(np.mean(points_a)), points_mean_b=float(np.mean(points_b)))
 
 
-def _files(path: Path) -> list[Path]:
-  return sorted(q for q in path.rglob("*") if q.is_file()) if path.is_dir() else [path]
+def _files(episode, root: Path) -> list[str]:
+  """Every file of a collection_time.Episode (its folders walked), relative to `root`."""
+  out = []
+  for p in episode.paths:
+    out += sorted(q for q in p.rglob("*") if q.is_file()) if p.is_dir() else [p]
+  return [str(f.relative_to(root)) for f in out]
 
 
 def compare_recordings(a, b) -> dict:
@@ -125,17 +129,15 @@ def compare_recordings(a, b) -> dict:
   files = differing = 0
   first, points_a, points_b = None, [], []
   for x, y in zip(ea, eb):
-    fa = [f for p in x.paths for f in _files(p)]
-    fb = [f for p in y.paths for f in _files(p)]
-    rel = lambda fs, root: [str(f.relative_to(root)) for f in fs]
-    if rel(fa, a) != rel(fb, b):
-      raise ValueError(f"recording {x.name}: {a} holds files {rel(fa, a)}, {b} holds "
-                       f"{rel(fb, b)}: expected the same files")
-    for f, g in zip(fa, fb):
+    fa, fb = _files(x, a), _files(y, b)
+    if fa != fb:
+      raise ValueError(f"recording {x.name}: {a} holds files {fa}, {b} holds {fb}: expected the "
+                       "same files")
+    for f in fa:
       files += 1
-      if f.read_bytes() != g.read_bytes():
+      if (a / f).read_bytes() != (b / f).read_bytes():
         differing += 1
-        first = first or str(f.relative_to(a))
+        first = first or f
     for pts, root in ((points_a, a), (points_b, b)):
       pts.append(int(json.loads((root / f"{x.name}_episode.json").read_text()).get("points", -1)))
   return dict(episodes=len(ea), identical=differing == 0, files=files, files_differing=differing,

@@ -160,8 +160,8 @@ def plan(config, out: pathlib.Path, robot_raw, hand_raw, robot_h: float, extra_h
                      config=sweep.run_config(config, "act", seed, (more, ""))))
     for h in human_hs:
       if h > 0:
-        (hand, hand_have), method = hands[h], "egomimic"
-        data = (robot, hand)
+        hand, hand_have = hands[h]
+        method, data = "egomimic", (robot, hand)
       else:
         hand_have, method, data = 0.0, "egomimic_no_human", (robot, "")
       name = f"{method}_robot{hours_label(robot_h)}_human{hours_label(h)}_s{seed}"
@@ -172,34 +172,42 @@ def plan(config, out: pathlib.Path, robot_raw, hand_raw, robot_h: float, extra_h
   return runs
 
 
+def _layout_rows(runs: list[dict], eval_dir, layout: str) -> tuple[list[dict], list[dict]]:
+  """One layout's evaluation -> (rows: one per configuration, seeds pooled; table cells)."""
+  from egomimic_jax.eval import report, tasks  # noqa: PLC0415
+
+  results = {r.name: r for r in report.load_results(eval_dir)}
+  groups: dict = {}
+  for r in runs:
+    key = (r["method"], round(r["robot_h"], 3), round(r["human_h"], 3))
+    groups.setdefault(key, []).append(results[r["name"]])
+  rows, cells = [], []
+  for (method, rh, hh), rs in groups.items():
+    s = report.summarize(rs, name=method)
+    stats = {k: v for k, v in s.items() if k not in ("per_condition", "name", "method")}
+    rows.append(dict(method=method, robot_hours=rh, human_hours=hh, total_hours=rh + hh,
+                     seeds=len(rs), layout=layout, **stats))
+    cell = {"method": method, "robot h": f"{rh:.2f}", "human h": f"{hh:.2f}",
+            "points (95% CI)": report.points_cell(s), "success (95% CI)": report.rate_cell(s)}
+    # The task's other Table I cells (Groceries' Open Bag).
+    cell.update({f"{label} (95% CI)": report.rate_cell(s, key)
+                 for key, label in tasks.get(s["task"]).table if key not in ("points", "success")})
+    cells.append({**cell, "episodes": s["n"], "layout": layout})
+  return rows, cells
+
+
 def write_outputs(out: pathlib.Path, runs: list[dict], eval_dirs) -> dict:
   """scaling.{md,csv,json} (one row per configuration and layout, seeds pooled) and the curves.
   eval_dirs: {layout label: evaluation folder} (one folder: the grid's)."""
-  from egomimic_jax.eval import plots, report, tasks  # noqa: PLC0415
+  from egomimic_jax.eval import plots, report  # noqa: PLC0415
 
   if isinstance(eval_dirs, (str, pathlib.Path)):
     eval_dirs = {"grid": eval_dirs}
   rows, cells, pngs = [], [], {}
   for i, (layout, eval_dir) in enumerate(eval_dirs.items()):
-    results = {r.name: r for r in report.load_results(eval_dir)}
-    groups: dict = {}
-    for r in runs:
-      key = (r["method"], round(r["robot_h"], 3), round(r["human_h"], 3))
-      groups.setdefault(key, []).append(results[r["name"]])
-    mine = []
-    for (method, rh, hh), rs in groups.items():
-      s = report.summarize(rs, name=method)
-      stats = {k: v for k, v in s.items() if k not in ("per_condition", "name", "method")}
-      mine.append(dict(method=method, robot_hours=rh, human_hours=hh, total_hours=rh + hh,
-                       seeds=len(rs), layout=layout, **stats))
-      cell = {"method": method, "robot h": f"{rh:.2f}", "human h": f"{hh:.2f}",
-              "points (95% CI)": report.points_cell(s), "success (95% CI)": report.rate_cell(s)}
-      # The task's other Table I cells (Groceries' Open Bag).
-      cell.update({f"{label} (95% CI)": report.rate_cell(s, key)
-                   for key, label in tasks.get(s["task"]).table
-                   if key not in ("points", "success")})
-      cells.append({**cell, "episodes": s["n"], "layout": layout})
+    mine, my_cells = _layout_rows(runs, eval_dir, layout)
     rows += mine
+    cells += my_cells
     curve = [(r["human_hours"], r) for r in mine
              if r["method"] in ("egomimic", "egomimic_no_human")]
     ref = next(((f"ACT, {r['robot_hours']:.2f} h robot", r) for r in mine

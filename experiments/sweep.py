@@ -265,7 +265,7 @@ def evaluated(out_dir, names, task: str, workdirs=None, settings: dict | None = 
       return False
   if workdirs is None:
     return True
-  steps = {n: c.get("step") for n, c in prev.get("info", {}).get("checkpoints", {}).items()}
+  steps = {n: c.get("step") for n, c in info.get("checkpoints", {}).items()}
   return all(steps.get(n) == policies.latest_step(w) for n, w in zip(names, workdirs))
 
 

@@ -11,8 +11,8 @@ resumes from that step.
 A signal arrives in Python only between bytecodes: during a long compile or a device wait it
 waits for the call to return. So the first signal also starts a `grace_s` timer, after which the
 process exits at once (what the default action would have done at the start) unless it has left
-`requests()` by then; a second signal exits at once too. A checkpoint being written then is not lost half-written: orbax writes into a
-temporary folder and renames it when complete.
+`requests()` by then; a second signal exits at once too. A checkpoint being written then is not
+left half-written: orbax writes into a temporary folder and renames it when complete.
 
 Only in the main thread of a single-process job: with several processes (jax.distributed) one
 host's signal would have it save alone while the others step on, so there `requests()` installs
