@@ -99,6 +99,24 @@ def _exit_on_signal(signum, frame) -> None:
   raise SystemExit(128 + signum)
 
 
+def stop_children(processes: list, grace_s: float = STOP_GRACE_S) -> None:
+  """SIGTERM to every live process at once, then SIGKILL to those still alive `grace_s` after it:
+  one grace for all of them, not one each. A child in a long compile cannot run its Python
+  signal handler (stop_signal) until the compile returns, so three runs compiling at once used
+  to take three graces to stop: 75 s, past the end of a time-boxed call (one H200, 2026-12-25).
+  A run killed so resumes from its last checkpoint."""
+  for p in processes:
+    if p.is_alive():
+      p.terminate()
+  deadline = time.monotonic() + grace_s
+  for p in processes:
+    p.join(max(0.0, deadline - time.monotonic()))
+  for p in processes:
+    if p.is_alive():
+      p.kill()
+      p.join()
+
+
 def child_environment(processes: int, environ=None) -> dict:
   """The variables a child needs beyond the parent's, for `processes` trainings at once: on-demand
   GPU memory, and how many trainings share the host's cores (the loader's "auto" worker
@@ -158,14 +176,8 @@ def train_in_processes(runs: dict, processes: int, poll_s: float = 1.0) -> dict:
           failed.append((workdir, p.exitcode))
           bar.write(f"{workdir}: FAILED (exit code {p.exitcode}) after {walls[workdir]:.0f} s")
         bar.update(1)
-  finally:
-    for _, p, _ in running.values():  # interrupted: each child saves its step (stop_signal)
-      p.terminate()
-    for _, p, _ in running.values():
-      p.join(STOP_GRACE_S)
-      if p.is_alive():  # its grace timer ends it too; the run resumes from its last checkpoint
-        p.kill()
-        p.join()
+  finally:  # interrupted: each child saves its step (stop_signal)
+    stop_children([p for _, p, _ in running.values()])
     bar.close()
     if on_term is not None:
       signal.signal(signal.SIGTERM, on_term)
@@ -258,10 +270,7 @@ class Background:
 
   def stop(self) -> None:
     self.pending = []
-    for _, _, p in self.running:
-      if p.is_alive():
-        p.terminate()
-      p.join()
+    stop_children([p for _, _, p in self.running])
     self.running = []
 
 

@@ -3,6 +3,8 @@ the visual modes' overlay, its own record decoder against TFDS's."""
 
 import functools
 import json
+import os
+import pathlib
 import shutil
 
 import jax
@@ -282,6 +284,56 @@ def test_a_training_child_reads_in_worker_processes_of_its_own(dataset, tmp_path
   assert p.exitcode == 0
   want = loader.DatasetSource(dataset, schema.ROBOT, B, prefetch=0).get(1)["proprio"]
   np.testing.assert_array_equal(np.load(out), want)
+
+
+def _read_then_hang(dataset, out):
+  """A spawned child: a batch read by one worker process, the worker's pid written, then a wait
+  that only SIGKILL ends (a training killed in a compile)."""
+  import time
+
+  src = loader.DatasetSource(dataset, schema.ROBOT, B, prefetch=0, processes=1)
+  src.get(0)
+  pathlib.Path(out).write_text(" ".join(map(str, src._procs._processes)))
+  time.sleep(600)
+
+
+def _alive(pid: int) -> bool:
+  try:
+    os.kill(pid, 0)
+  except ProcessLookupError:
+    return False
+  try:  # a zombie still answers kill(0): read its state
+    return pathlib.Path(f"/proc/{pid}/stat").read_text().split(")")[-1].split()[0] != "Z"
+  except OSError:
+    return True
+
+
+def test_the_workers_end_when_their_process_is_killed(dataset, tmp_path):
+  """A loader's worker processes outlive a parent killed with SIGKILL unless they watch it
+  (parent_watch.py): they end within a few polls."""
+  import multiprocessing
+  import signal
+  import time
+
+  out = tmp_path / "workers.txt"
+  p = multiprocessing.get_context("spawn").Process(target=_read_then_hang,
+                                                   args=(str(dataset), str(out)))
+  p.start()
+  deadline = time.monotonic() + 120
+  while not out.is_file() and time.monotonic() < deadline and p.is_alive():
+    time.sleep(0.2)
+  assert out.is_file(), f"the child read no batch (exit code {p.exitcode})"
+  workers = [int(w) for w in out.read_text().split()]
+  assert workers and all(_alive(w) for w in workers)
+  os.kill(p.pid, signal.SIGKILL)
+  p.join()
+  deadline = time.monotonic() + 15
+  while any(_alive(w) for w in workers) and time.monotonic() < deadline:
+    time.sleep(0.2)
+  left = [w for w in workers if _alive(w)]
+  for w in left:
+    os.kill(w, signal.SIGKILL)
+  assert not left, f"worker processes {left} outlived their killed parent"
 
 
 def test_training_loop_reads_the_dataset_for_data_source_tfds(dataset):

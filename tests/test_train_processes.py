@@ -207,3 +207,34 @@ def test_a_stopped_sweep_leaves_each_child_saved_at_its_last_step(tmp_path):
   steps = checkpoint.Checkpointer(workdir / "checkpoints" / "policy").all_steps()
   assert len(steps) == 1 and 0 < steps[0] < 100_000, steps
   assert "stopped by SIGTERM" in (workdir / train_processes.LOG_NAME).read_text()
+
+
+def _deaf_to_sigterm(ready):
+  """A child whose SIGTERM waits, as a training's does during a compile (its handler cannot run
+  until the compile returns)."""
+  import signal
+  import time
+
+  signal.signal(signal.SIGTERM, signal.SIG_IGN)
+  ready.set()
+  time.sleep(600)
+
+
+def test_children_that_do_not_stop_share_one_grace_before_they_are_killed():
+  """stop_children: three children deaf to SIGTERM are killed one grace after the request, not
+  one grace each (three runs compiling at once took 75 s to stop)."""
+  import multiprocessing
+  import time
+
+  ctx = multiprocessing.get_context("spawn")
+  ready = [ctx.Event() for _ in range(3)]
+  children = [ctx.Process(target=_deaf_to_sigterm, args=(r,)) for r in ready]
+  for p in children:
+    p.start()
+  assert all(r.wait(60) for r in ready)
+  t = time.monotonic()
+  train_processes.stop_children(children, grace_s=2.0)
+  waited = time.monotonic() - t
+  assert all(not p.is_alive() for p in children)
+  assert all(p.exitcode == -9 for p in children), [p.exitcode for p in children]
+  assert 2.0 <= waited < 4.0, waited

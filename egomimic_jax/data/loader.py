@@ -49,7 +49,8 @@ picks their number (auto_processes). The workers are started with `spawn` (the p
 JAX's threads, which `fork` must not copy), each opening the dataset once, a few seconds; a batch
 comes back through a block of shared memory the parent hands out and copies from
 (`_SharedSlots`: pickling 22 MB batches cost more than reading them). The batches are the same
-either way (each is a pure function of its step).
+either way (each is a pure function of its step). A worker ends when the process it reads for is
+gone, however that one ended (egomimic_jax/parent_watch.py).
 
 The dataset folder is what data_pipelines/build.py writes; it is opened with TFDS's generic
 reader (`tfds.builder_from_directory`), no TensorFlow and no import of data_pipelines.
@@ -71,6 +72,7 @@ import jax
 import numpy as np
 import tensorflow_datasets as tfds
 
+from egomimic_jax import parent_watch
 from egomimic_jax.data import batch_overlay, device_overlay, masking, record_decoder, schema
 from egomimic_jax.data.normalization import NormStats, normalize
 
@@ -269,7 +271,7 @@ class DatasetSource:
       self._slots = _SharedSlots(2 * (depth + 1) + 1, self._local_spec())
       self._procs = concurrent.futures.ProcessPoolExecutor(
           self.processes, mp_context=multiprocessing.get_context("spawn"),
-          initializer=_open_worker_source, initargs=(self._args,))
+          initializer=_open_worker_source, initargs=(self._args, os.getpid()))
     read = self._read if self._procs is None else self._read_in_worker
     self._host = _Prefetcher(read, depth, self.workers)
     self._device = (_Prefetcher(lambda step: self.place(read(step)), depth, self.workers)
@@ -420,8 +422,11 @@ _WORKER_SOURCE: DatasetSource | None = None  # a worker process's own reader (pr
 _WORKER_BLOCKS: dict = {}
 
 
-def _open_worker_source(args: dict) -> None:
+def _open_worker_source(args: dict, parent_pid: int) -> None:
+  """A worker's start: it ends with the process whose loader it serves (parent_watch.py), then
+  opens its own source."""
   global _WORKER_SOURCE
+  parent_watch.exit_with_parent(parent_pid)
   _WORKER_SOURCE = DatasetSource(**args, prefetch=0, workers=1)
 
 
