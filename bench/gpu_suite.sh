@@ -211,20 +211,34 @@ run() {  # run SECONDS NAME CMD...; SUITE_S=N: no box ends later than N s after 
   # (the suite's, not the call's: on a fresh machine the wheels' install before it took about 50 s
   # and a call of 600 s with SUITE_S=560 ran out before its tarball, one H200, 2026-12-25);
   # SUITE_END=EPOCH_SECONDS instead: none later than that time, so a call can set it before its
-  # install (`export SUITE_END=$(($(date +%s) + 570))`)
+  # install (`export SUITE_END=$(($(date +%s) + 570))`). At the box's end the step gets SIGTERM
+  # (all of its processes: timeout signals its process group) and STOP_S s (30 unless set) to
+  # save and exit before SIGKILL; whatever is left of its group then is killed too. Its output
+  # goes to NAME.log, not through a pipe: a pipe stays open while any process holding it lives
+  # (a killed training's orphaned loader workers kept a call's log pipe open until the call was
+  # killed, one H200, 2026-12-25), and NAME.log is there even when a call is cut.
   local secs="$1" name="$2"
   shift 2
-  local end=""
+  local end="" stop="${STOP_S:-30}"
   [ -n "${SUITE_S:-}" ] && end=$((SUITE_START + SUITE_S))
   [ -n "${SUITE_END:-}" ] && end=$SUITE_END
-  if [ -n "$end" ]; then  # 20 s kept for the reports' tarball
-    local left=$((end - $(date +%s) - 20))
+  if [ -n "$end" ]; then  # 20 s kept for the reports' tarball, STOP_S for the step's stop
+    local left=$((end - $(date +%s) - 20 - stop))
     [ "$left" -lt "$secs" ] && secs=$left
     [ "$secs" -lt 5 ] && { echo "== $name skipped: the suite's time (SUITE_S, SUITE_END) spent"
                             return 124; }
   fi
   echo "== $name (limit ${secs}s) $(date -u +%H:%M:%S)"
-  timeout "$secs" "$@" 2>&1 | grep -v -i "import warp" | tee "$logs/$name.log"
+  local log="$logs/$name.log" rc
+  timeout -k "$stop" "$secs" "$@" > "$log.part" 2>&1 &
+  local pid=$!
+  wait "$pid"
+  rc=$?
+  kill -KILL -- "-$pid" 2> /dev/null  # timeout's process group: what the step left running
+  grep -v -i "import warp" "$log.part" > "$log"
+  rm -f "$log.part"
+  cat "$log"
+  return "$rc"
 }
 nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv | tee "$out/gpu.txt"
 python3 -c "import jax, mujoco; print(jax.__version__, mujoco.__version__, jax.devices())" | tee -a "$out/gpu.txt"

@@ -5,6 +5,7 @@ import pathlib
 import re
 import subprocess
 import sys
+import time
 
 SUITE = pathlib.Path(__file__).resolve().parents[1] / "bench" / "gpu_suite.sh"
 
@@ -46,16 +47,38 @@ def _suite_function(name: str) -> str:
 
 def test_suite_time_clips_every_box(tmp_path):
   """SUITE_S=N: a box that would end later than N s after the start is cut to fit, and one with
-  under 5 s left is skipped, so that the reports still get packed inside the device's limit."""
+  under 5 s left is skipped, so that the reports still get packed inside the device's limit;
+  each box leaves STOP_S s for its step's stop."""
   script = (_suite_function("run") + f"logs={tmp_path}\nSUITE_START=$(date +%s)\n"
             "run 100 clipped bash -c 'echo started; sleep 30'; echo rc=$?\n"
             "SUITE_S=10 run 100 skipped echo never; echo rc=$?\n"
             # an absolute end, as a call sets before its install: it replaces SUITE_S
             "SUITE_END=$(($(date +%s) + 31)) run 100 until_end echo ended; echo rc=$?\n")
   out = subprocess.run(["bash", "-c", script], capture_output=True, text=True, timeout=60,
-                       env=dict(os.environ, SUITE_S="28"))
-  assert "(limit 8s)" in out.stdout and "started" in out.stdout, out.stdout
+                       env=dict(os.environ, SUITE_S="28", STOP_S="2"))
+  assert "(limit 6s)" in out.stdout and "started" in out.stdout, out.stdout
   assert "skipped skipped: the suite's time" in out.stdout and "never" not in out.stdout, out.stdout
-  assert re.search(r"until_end \(limit (10|11)s\)", out.stdout), out.stdout
+  assert re.search(r"until_end \(limit (8|9)s\)", out.stdout), out.stdout
   assert "ended" in out.stdout, out.stdout
   assert out.stdout.count("rc=") == 3, out.stdout
+  assert (tmp_path / "clipped.log").read_text().strip() == "started"
+
+
+def test_a_box_ends_its_whole_step_and_does_not_wait_for_what_it_left(tmp_path):
+  """At a box's end the step's processes are stopped, one deaf to SIGTERM killed STOP_S later,
+  and a process the step left behind holding its output (a killed training's orphaned loader
+  worker) neither keeps the suite waiting nor survives."""
+  marker = f"orphan_{os.getpid()}"
+  script = (_suite_function("run") + f"logs={tmp_path}\n"
+            # a child that outlives its parent, holding the step's stdout
+            f"run 30 orphan bash -c '(exec -a {marker} sleep 300) & echo left'; echo rc=$?\n"
+            "run 2 deaf bash -c 'trap \"\" TERM; echo deaf; sleep 300 & wait'; echo rc=$?\n")
+  t = time.monotonic()
+  out = subprocess.run(["bash", "-c", script], capture_output=True, text=True, timeout=60,
+                       env=dict(os.environ, STOP_S="2"))
+  waited = time.monotonic() - t
+  assert "left" in out.stdout and "deaf" in out.stdout, out.stdout
+  assert out.stdout.count("rc=") == 2 and "rc=137" in out.stdout, out.stdout
+  assert waited < 20, (waited, out.stdout)
+  survivors = subprocess.run(["pgrep", "-f", marker], capture_output=True, text=True).stdout
+  assert not survivors.strip(), f"left running: {survivors}"
