@@ -21,6 +21,9 @@ placements, the paper's protocol), random (placements drawn like the collection'
 small a policy can sit at the floor on the grid and score on placements like its data's (README,
 "Results"), so `--layouts=grid,random:1` gives the comparison a second measure. --parallel trains
 that many runs at once in child processes, --build_parallel builds that many datasets at once.
+With JAX's persistent compilation cache on (JAX_COMPILATION_CACHE_DIR), the runs' train steps
+compile in child processes while the datasets build and the evaluation's programs while the runs
+train, as in experiments/sweep.py (--nocompile_ahead: not).
 
 Layout under --out, each step skipped on a rerun when its output is complete:
   raw/robot_<h>h, raw/human_<h>h   symlinked subsets of the raw folders
@@ -66,6 +69,10 @@ def define_flags() -> None:
   flags.DEFINE_integer("parallel", 1, "Runs trained at once in child processes.")
   flags.DEFINE_integer("build_parallel", 1, "Datasets built at once in child processes.")
   flags.DEFINE_integer("videos", 1, "Episodes per policy recorded as MP4.")
+  flags.DEFINE_bool("compile_ahead", True, "With the persistent compilation cache on "
+                    "(JAX_COMPILATION_CACHE_DIR): compile the runs' train steps while the "
+                    "datasets build (--parallel at a time), and the evaluation's programs while "
+                    "the runs train.")
   flags.DEFINE_string("out", None, "Experiment folder.")
 
 
@@ -114,8 +121,8 @@ def _build(subset: str, data_dir: str, task: str, embodiment: str, options: dict
 def dataset(raw, kind: str, h: float, out: pathlib.Path, config,
             jobs: list | None = None) -> tuple[str, float]:
   """The TFDS dataset of the first `h` hours of a raw folder -> (its folder, hours it holds).
-  Built here unless `jobs` is a list: then its build is appended to it as a
-  train_processes.Background job (label, log, target, args), unless already listed."""
+  Built here unless `jobs` is a list: then its build is appended to it as a job (label, log,
+  target, args: run_builds, train_processes.Background), unless already listed."""
   from data_pipelines import build, collection_time  # noqa: PLC0415
 
   eps = (collection_time.robot_episodes(raw) if kind == "robot"
@@ -136,23 +143,39 @@ def dataset(raw, kind: str, h: float, out: pathlib.Path, config,
   return str(final), collection_time.hours(take)
 
 
-def plan(config, out: pathlib.Path, robot_raw, hand_raw, robot_h: float, extra_h: float,
-         human_hs, seeds, build_parallel: int = 1) -> list[dict]:
-  """The runs of the experiment: [{name, method, robot_h, human_h, config, workdir}], building the
-  datasets they read (`build_parallel` at once in child processes when more than 1)."""
-  from experiments import sweep, train_processes  # noqa: PLC0415
+def run_builds(jobs: list, processes: int = 1) -> None:
+  """dataset()'s build jobs: `processes` at once in child processes when more than 1 (failures
+  raised together, each with the end of its log), else one after the other here."""
+  if processes > 1 and len(jobs) > 1:
+    from experiments import train_processes  # noqa: PLC0415
 
-  jobs = [] if build_parallel > 1 else None
-  robot, robot_have = dataset(robot_raw, "robot", robot_h, out, config, jobs)
-  more, more_have = dataset(robot_raw, "robot", robot_h + extra_h, out, config, jobs)
-  hands = {h: dataset(hand_raw, "human", h, out, config, jobs) for h in human_hs if h > 0}
-  if jobs:
-    builds = train_processes.Background(jobs, processes=build_parallel, verb="building",
+    builds = train_processes.Background(jobs, processes=processes, verb="building",
                                         required=True)
     try:
       builds.wait()
     finally:
       builds.stop()
+  else:
+    for _, _, target, args in jobs:
+      target(*args)
+
+
+def plan(config, out: pathlib.Path, robot_raw, hand_raw, robot_h: float, extra_h: float,
+         human_hs, seeds, build_parallel: int = 1, compile_parallel: int = 0) -> list[dict]:
+  """The runs of the experiment: [{name, method, robot_h, human_h, config, workdir}], building the
+  datasets they read (`build_parallel` at once in child processes when more than 1).
+
+  compile_parallel > 0, with datasets to build and JAX's persistent compilation cache on: the
+  runs' train steps (each distinct program once, sweep.compile_steps_ahead) are compiled that
+  many at a time in child processes at a lower CPU priority while the datasets build, so that
+  the trainings load them from the cache (on one H200, 2026-12-25, three runs compiling at once
+  took about 250 s before their first steps, after builds of 220 to 320 s)."""
+  from experiments import sweep  # noqa: PLC0415
+
+  jobs: list = []
+  robot, robot_have = dataset(robot_raw, "robot", robot_h, out, config, jobs)
+  more, more_have = dataset(robot_raw, "robot", robot_h + extra_h, out, config, jobs)
+  hands = {h: dataset(hand_raw, "human", h, out, config, jobs) for h in human_hs if h > 0}
   runs = []
   for seed in seeds:
     name = f"act_robot{hours_label(robot_h + extra_h)}_s{seed}"
@@ -169,6 +192,15 @@ def plan(config, out: pathlib.Path, robot_raw, hand_raw, robot_h: float, extra_h
                        config=sweep.run_config(config, method, seed, data)))
   for r in runs:
     r["workdir"] = out / "runs" / r["name"]
+  ahead = (sweep.compile_steps_ahead({r["workdir"]: r["config"] for r in runs}, compile_parallel)
+           if compile_parallel > 0 and jobs else None)
+  try:
+    run_builds(jobs, build_parallel)
+    if ahead is not None:
+      ahead.wait()
+  finally:
+    if ahead is not None:
+      ahead.stop()
   return runs
 
 
@@ -238,18 +270,31 @@ def main(argv):
     os.environ.update(train_processes.child_environment(F.parallel))
   human_hs = sorted(float(h) for h in F.human_hours)
   runs = plan(F.config, out, F.robot_raw, F.hand_raw, F.robot_hours, F.extra_hours, human_hs,
-              [int(s) for s in F.seeds], build_parallel=F.build_parallel)
-  sweep.train_all({r["workdir"]: r["config"] for r in runs}, F.parallel)
+              [int(s) for s in F.seeds], build_parallel=F.build_parallel,
+              compile_parallel=F.parallel if F.compile_ahead else 0)
   settings = evaluate.task_settings(F.config, episode_s=F.episode_s)
   del settings["scene"]  # --scene
+  rcfg = rollout.RolloutConfig(video_episodes=F.videos)
+  configs = {r["workdir"]: r["config"] for r in runs}
+  first, first_seed = layouts[0]  # every layout runs the same programs
+  ahead = (sweep.compile_eval_ahead(
+      configs, out / eval_dir_name(F.scene, settings["options"], first, first_seed),
+      dict(settings, scene=F.scene, episodes=F.episodes, layout=first, seed=first_seed,
+           rollout_config=rcfg)) if F.compile_ahead else None)
+  try:
+    sweep.train_all(configs, F.parallel)
+    if ahead is not None:
+      ahead.wait()
+  finally:
+    if ahead is not None:
+      ahead.stop()
   command = "python -m experiments.scaling " + shlex.join(sys.argv[1:])
   eval_dirs = {}
   for layout, seed in layouts:
     folder = out / eval_dir_name(F.scene, settings["options"], layout, seed)
     eval_dirs[layout_label(layout, seed)] = sweep.evaluate_all(
         [r["workdir"] for r in runs], folder, F.scene, **settings, episodes=F.episodes,
-        layout=layout, seed=seed, rollout_config=rollout.RolloutConfig(video_episodes=F.videos),
-        command=command)
+        layout=layout, seed=seed, rollout_config=rcfg, command=command)
   write_outputs(out, runs, eval_dirs)
 
 

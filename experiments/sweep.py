@@ -188,26 +188,48 @@ def compile_eval_ahead(runs: dict, out_dir, kwargs: dict):
                                     niceness=train_processes.AHEAD_NICENESS)
 
 
-def compile_ahead(base, plan: dict, processes: int):
-  """train_processes.precompiling over the unfinished runs of `plan` ({workdir: (method, seed,
-  data)}) when the simulated data are still to be collected and the persistent compilation cache
-  is on; else None (nothing to overlap, or nowhere to keep what is compiled)."""
-  from experiments import sim_data, train_processes  # noqa: PLC0415
+def program_key(config) -> str:
+  """What a run's train steps are a function of: its config but the seed (a step input) and the
+  dataset folders (read by the loader alone: the shapes are the config's, loop.make_sources
+  checks them), so runs that differ only in those compile one program."""
+  d = config.to_dict()
+  d["seed"] = None
+  d["data"] = {k: v for k, v in d.get("data", {}).items()
+               if k not in ("robot_dataset", "hand_dataset", "sim")}
+  return json.dumps(d, sort_keys=True, default=str)
+
+
+def compile_steps_ahead(runs: dict, processes: int):
+  """train_processes.precompiling over the distinct programs (program_key) of the unfinished runs
+  of {workdir: config} when the persistent compilation cache is on; else None (nowhere to keep
+  what is compiled, or nothing left to compile)."""
+  from experiments import train_processes  # noqa: PLC0415
 
   if not cache_on():
     return None
   todo, programs = {}, set()
-  for workdir, (method, seed, d) in plan.items():
-    if d is not None:
-      continue  # its datasets are given: no collection to overlap with
-    c = _with_method(base, method, seed)
-    program = json.dumps({**c.to_dict(), "seed": None}, sort_keys=True, default=str)
-    if program in programs:
-      continue  # another seed of the same run: the same program (the seed is a step input)
-    if sim_data.needs_collection(c) and not is_finished(c, workdir):
+  for workdir, c in runs.items():
+    if is_finished(c, workdir):
+      continue
+    key = program_key(c)
+    if key not in programs:
       todo[workdir] = c
-      programs.add(program)
+      programs.add(key)
   return train_processes.precompiling(todo, processes) if todo else None
+
+
+def compile_ahead(base, plan: dict, processes: int):
+  """compile_steps_ahead over the runs of `plan` ({workdir: (method, seed, data)}) whose
+  simulated data are still to be collected (with given datasets there is no collection to
+  overlap with); None when there are none."""
+  from experiments import sim_data  # noqa: PLC0415
+
+  todo = {}
+  for workdir, (method, seed, d) in plan.items():
+    c = _with_method(base, method, seed)
+    if d is None and sim_data.needs_collection(c):
+      todo[workdir] = c
+  return compile_steps_ahead(todo, processes) if todo else None
 
 
 def is_finished(config, workdir) -> bool:

@@ -100,11 +100,55 @@ def test_plan_builds_every_dataset_once_in_child_processes(tmp_path, monkeypatch
   assert "labels" not in seen
 
 
+def test_the_train_steps_compile_while_the_datasets_build(tmp_path, monkeypatch):
+  """compile_parallel: with the persistent cache on, each distinct program of the runs (EgoMimic
+  on 0.5 h and on 1 h of human data share one) is compiled ahead, started before the builds and
+  waited for after them; with nothing to build, or no cache, nothing is compiled ahead."""
+  from data_pipelines import build
+  from experiments import train_processes
+  from train_setup import config
+
+  robot, aria = _raw(tmp_path, [1800.0] * 6, [1800.0] * 2)
+  events = []
+
+  def fake_build(subset, data_dir, task, embodiment, options):
+    events.append(("build", pathlib.Path(data_dir).name))
+    build.dataset_dir(data_dir, task, embodiment).mkdir(parents=True)
+
+  class FakeAhead:
+    def __init__(self, todo, processes):
+      events.append(("ahead", sorted(pathlib.Path(w).name for w in todo), processes))
+
+    def wait(self):
+      events.append(("waited",))
+
+    def stop(self):
+      events.append(("stopped",))
+
+  monkeypatch.setattr(scaling, "_build", fake_build)
+  monkeypatch.setattr(train_processes, "precompiling", FakeAhead)
+  monkeypatch.setenv("JAX_COMPILATION_CACHE_DIR", str(tmp_path / "cache"))
+  args = (config("egomimic", steps=2), tmp_path / "out", robot, aria, 2.0, 1.0, [0.0, 0.5, 1.0],
+          [0])
+  scaling.plan(*args, compile_parallel=3)
+  assert events[0] == ("ahead", ["act_robot3h_s0", "egomimic_no_human_robot2h_human0h_s0",
+                                 "egomimic_robot2h_human0p5h_s0"], 3)
+  assert [e[0] for e in events[1:]] == ["build"] * 4 + ["waited", "stopped"]
+  events.clear()
+  scaling.plan(*args, compile_parallel=3)  # built: nothing to overlap
+  assert events == []
+  monkeypatch.delenv("JAX_COMPILATION_CACHE_DIR")
+  scaling.plan(*args[:2], robot, aria, 1.0, 1.0, [0.0], [0], compile_parallel=3)
+  assert events == [("build", "robot_1h")]  # robot_2h is built
+
+
 @pytest.mark.slow
 def test_the_command_on_a_smoke_collection(tmp_path):
   """experiments.scaling end to end on 2-core CPU sizes: 2 robot episodes and 1 human recording
-  collected, three datasets built two at a time in child processes, ACT, EgoMimic w/o human and
-  EgoMimic trained 4 steps, each evaluated on the grid and on random placements."""
+  collected, three datasets built two at a time in child processes while the three train steps
+  compile ahead into the persistent cache, ACT, EgoMimic w/o human and EgoMimic trained 4 steps
+  two at a time (the evaluation compiling ahead beside them), each evaluated on the grid and on
+  random placements."""
   import os
   import subprocess
   import sys
@@ -123,9 +167,18 @@ def test_the_command_on_a_smoke_collection(tmp_path):
                       f"--hand_raw={tmp_path / 'hand'}", "--robot_hours=0.0045",
                       "--extra_hours=0.0045", "--human_hours=0,0.0015",
                       "--layouts=grid,random:1", "--episodes=1", "--episode_s=1",
-                      "--build_parallel=2", "--videos=0", f"--out={tmp_path / 'out'}"],
-                     cwd=root, env=env, capture_output=True, text=True, timeout=1500)
+                      "--build_parallel=2", "--parallel=2", "--videos=0",
+                      f"--out={tmp_path / 'out'}"],
+                     cwd=root, env=dict(env, JAX_COMPILATION_CACHE_DIR=str(tmp_path / "cache"),
+                                        JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS="0"),
+                     capture_output=True, text=True, timeout=1500)
   assert r.returncode == 0, r.stderr[-3000:]
+  for run in ("act_robot0p009h_s0", "egomimic_no_human_robot0p0045h_human0h_s0",
+              "egomimic_robot0p0045h_human0p0015h_s0"):
+    log = tmp_path / "out" / "runs" / run / "precompile.log"
+    assert "compiled policy in" in log.read_text(), log.read_text()[-2000:]
+  log = (tmp_path / "out" / "compile_eval.log").read_text()
+  assert "evaluation program(s)" in log, log[-2000:]
   rows = json.loads((tmp_path / "out" / "scaling.json").read_text())
   got = sorted((x["layout"], x["method"], x["robot_hours"], x["human_hours"]) for x in rows)
   assert got == sorted((layout, m, rh, hh) for layout in ("grid", "random_s1")

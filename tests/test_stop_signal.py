@@ -50,12 +50,25 @@ def _child(script: str) -> tuple[int, float]:
 
 
 def test_a_second_request_or_the_grace_time_ends_the_process():
-  rc, _ = _child("with stop_signal.requests(grace_s=60.0):\n"
+  rc, _ = _child("with stop_signal.requests(grace_s=60.0, same_s=0.2):\n"
                  "  os.kill(os.getpid(), signal.SIGTERM)\n"
-                 "  time.sleep(0.1)\n"
+                 "  time.sleep(0.5)\n"
                  "  os.kill(os.getpid(), signal.SIGTERM)\n"
                  "  time.sleep(30)\n")
   assert rc == 128 + signal.SIGTERM
+
+
+def test_the_same_request_twice_at_once_is_one_request():
+  """A process group's SIGTERM and the parent's forward of it, arriving together: the process
+  goes on to save and leave requests() as after one signal."""
+  rc, _ = _child("with stop_signal.requests(grace_s=60.0) as stop:\n"
+                 "  os.kill(os.getpid(), signal.SIGTERM)\n"
+                 "  time.sleep(0.05)\n"
+                 "  os.kill(os.getpid(), signal.SIGTERM)\n"
+                 "  time.sleep(0.5)  # the save\n"
+                 "  assert stop.is_set()\n"
+                 "raise SystemExit(7)\n")
+  assert rc == 7
   rc, wall = _child("with stop_signal.requests(grace_s=0.5):\n"
                     "  os.kill(os.getpid(), signal.SIGTERM)\n"
                     "  time.sleep(30)  # a long compile that never looks at the event\n")

@@ -238,3 +238,58 @@ def test_children_that_do_not_stop_share_one_grace_before_they_are_killed():
   assert all(not p.is_alive() for p in children)
   assert all(p.exitcode == -9 for p in children), [p.exitcode for p in children]
   assert 2.0 <= waited < 4.0, waited
+
+
+_GROUP_SCRIPT = """
+import sys
+sys.path.insert(0, {tests!r})
+from experiments import train_processes
+from train_setup import config
+c = config("act", steps=100_000, checkpoint_every=100_000, log_every=1)
+train_processes.train_in_processes({{sys.argv[1]: c}}, processes=2)
+"""
+
+
+def test_a_signal_to_the_whole_group_still_leaves_each_child_saved(tmp_path):
+  """SIGTERM to a sweep's whole process group (a time box's `timeout`, Ctrl-C in a terminal)
+  reaches each child twice: directly, and as its parent's forward of it a moment later. The
+  child still saves its step: here the direct one first, the parent's 0.2 s later (on a GPU the
+  child's handler ran in between and the forward ended it unsaved, one H200, 2026-12-25)."""
+  import pathlib
+  import re
+  import signal
+  import subprocess
+  import sys
+  import time
+
+  from egomimic_jax.train import checkpoint
+
+  root = pathlib.Path(__file__).resolve().parents[1]
+  workdir = tmp_path / "long"
+  env = dict(os.environ, JAX_PLATFORMS="cpu", PYTHONUNBUFFERED="1",
+             PYTHONPATH=os.pathsep.join([str(root), os.environ.get("PYTHONPATH", "")]))
+  p = subprocess.Popen([sys.executable, "-c", _GROUP_SCRIPT.format(tests=str(root / "tests")),
+                        str(workdir)], cwd=root, env=env, start_new_session=True,
+                       stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+  child, seen = None, []
+  for line in p.stdout:
+    seen.append(line)
+    m = re.search(r"in process (\d+)", line)
+    if m:
+      child = int(m.group(1))
+      break
+  assert child, "".join(seen)[-3000:]
+  metrics = workdir / "metrics.jsonl"
+  deadline = time.monotonic() + 300
+  while not (metrics.is_file() and metrics.read_text().strip()) and time.monotonic() < deadline:
+    assert p.poll() is None, "".join(seen)[-3000:]
+    time.sleep(0.2)
+  os.kill(child, signal.SIGTERM)
+  time.sleep(0.2)
+  os.kill(p.pid, signal.SIGTERM)  # the parent forwards it
+  out, _ = p.communicate(timeout=120)
+  assert p.returncode == 128 + signal.SIGTERM, out[-3000:]
+  log = (workdir / train_processes.LOG_NAME).read_text()
+  assert "stopped by SIGTERM" in log, log[-2000:]
+  steps = checkpoint.Checkpointer(workdir / "checkpoints" / "policy").all_steps()
+  assert len(steps) == 1 and 0 < steps[0] < 100_000, steps

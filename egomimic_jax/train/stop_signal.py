@@ -11,8 +11,12 @@ resumes from that step.
 A signal arrives in Python only between bytecodes: during a long compile or a device wait it
 waits for the call to return. So the first signal also starts a `grace_s` timer, after which the
 process exits at once (what the default action would have done at the start) unless it has left
-`requests()` by then; a second signal exits at once too. A checkpoint being written then is not
-left half-written: orbax writes into a temporary folder and renames it when complete.
+`requests()` by then; a second signal exits at once too, unless it comes within `same_s` (1 s) of
+the first: a signal to a whole process group (`timeout`'s at a time box's end, Ctrl-C in a
+terminal) reaches a child together with its parent's forward of it, and those two are one
+request (a run stopped so exited without its save, one H200, 2026-12-25). A checkpoint being
+written then is not left half-written: orbax writes into a temporary folder and renames it when
+complete.
 
 Only in the main thread of a single-process job: with several processes (jax.distributed) one
 host's signal would have it save alone while the others step on, so there `requests()` installs
@@ -25,9 +29,11 @@ import contextlib
 import os
 import signal
 import threading
+import time
 
 SIGNALS = (signal.SIGTERM, signal.SIGINT)
 GRACE_S = 20.0
+SAME_S = 1.0  # a signal this soon after the first is the same request
 
 
 class Stopped(SystemExit):
@@ -35,7 +41,7 @@ class Stopped(SystemExit):
 
 
 @contextlib.contextmanager
-def requests(enabled: bool = True, grace_s: float = GRACE_S):
+def requests(enabled: bool = True, grace_s: float = GRACE_S, same_s: float = SAME_S):
   """Within: SIGTERM and SIGINT set the yielded threading.Event (None when not enabled, or not
   in the main thread); the event's `signum` attribute says which came. The previous handlers are
   restored on the way out."""
@@ -44,12 +50,15 @@ def requests(enabled: bool = True, grace_s: float = GRACE_S):
     return
   event = threading.Event()
   event.signum = None
-  timers = []
+  timers, first = [], []
 
   def on_signal(signum, frame):
     del frame
-    if event.is_set():  # a second request: now
-      os._exit(128 + signum)
+    if event.is_set():
+      if time.monotonic() - first[0] < same_s:
+        return  # the first request again (a group's signal and a parent's forward of it)
+      os._exit(128 + signum)  # a second request: now
+    first.append(time.monotonic())
     event.signum = signum
     event.set()
     timers.append(threading.Timer(grace_s, os._exit, (128 + signum,)))

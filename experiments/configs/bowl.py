@@ -255,7 +255,10 @@ def _quick_sized(c: ml_collections.ConfigDict) -> None:
   c.collect.wrist_hw = (60, 80)
   c.collect.hand.rgb_size = 256
   c.data.update(robot_batch=32, hand_batch=32)
-  c.train.update(steps=3000, planner_steps=1500, checkpoint_every=500, keep_checkpoints=2)
+  # A save of this model's state held its run for about 5.6 s, some 100 steps' time (three runs at
+  # once at 17.5 steps/s, one H200, 2026-12-25): every 2000 steps, not 500, costs a 10000-step run
+  # 28 s of saves instead of 112. A stop (SIGTERM: a time box, a sweep) still saves its last step.
+  c.train.update(steps=3000, planner_steps=1500, checkpoint_every=2000, keep_checkpoints=2)
   c.train.optimizer.lr = 1e-4
 
 
