@@ -177,7 +177,12 @@
 #                                       steps/s), the grid's evaluation (135 episodes at once)
 #                                       at 10 of its 40 s 92 s after its start, compile included,
 #                                       when the budget ended. At 10000 steps about 1,150 s of
-#                                       commands expected (trainings about 530 s)
+#                                       commands expected (trainings about 530 s). One H200 with
+#                                       slower host cores, 2026-12-25, 10000 steps, three calls:
+#                                       collections 230 s beside 164 s, builds 216 s and a cut
+#                                       one redone alone in 320 s, the trainings' compiles 250 s
+#                                       (now overlapped with the builds), 17.5, 17.5 and 9.6
+#                                       steps/s; stopped at 1,606 steps
 #   bash bench/gpu_suite.sh OUT_DIR 30  the evaluation's price of repeating: part 1's batched
 #                                       program (E x P = 512 x 2, 10 s episodes, no baselines)
 #                                       with XLA's deterministic ops (the default since

@@ -237,7 +237,7 @@ def _tfds_config(method, dataset, **data):
 
 def test_auto_processes_divide_the_cores_among_the_runs_and_sources():
   assert [loader.auto_processes(c) for c in (1, 2, 7, 8, 16, 32, 64)] == [0, 0, 0, 2, 4, 8, 8]
-  assert [loader.auto_processes(16, r) for r in (1, 2, 3, 4)] == [4, 2, 0, 0]
+  assert [loader.auto_processes(16, r) for r in (1, 2, 3, 4, 8)] == [4, 2, 1, 1, 1]
   assert loader.auto_processes(64, 4) == 4
   env = {loader.RUNS_ON_HOST_ENV: "2"}
   assert loader.resolve_processes("auto", cores=16, environ=env) == 2

@@ -89,14 +89,17 @@ _CAMERAS = {schema.ROBOT: ("head",) + schema.WRIST_CAMERAS, schema.HAND: ("head"
 
 def auto_processes(cores: int, runs_on_host: int = 1) -> int:
   """Worker processes per dataset source for `"auto"`: a quarter of the cores a run gets (each
-  run reads two sources, and the processes share the cores with the training), at most 8; 0
-  (threads) on hosts of fewer than AUTO_MIN_CORES cores or where fewer than 2 would be left, since
-  one process reads about what the threads do (docs/PERFORMANCE.md, "Robot dataset loader": on a
-  16-core host 4 processes read 2,741 sim-default samples/s, 8 threads 1,501)."""
+  run reads two sources, and the processes share the cores with the training), at least 1, at
+  most 8; 0 (threads) on hosts of fewer than AUTO_MIN_CORES cores (docs/PERFORMANCE.md, "Robot
+  dataset loader": on a 16-core host 4 processes read 2,741 sim-default samples/s, 8 threads
+  1,501). One process reads about what the threads do for one source, but the threads share the
+  training's GIL with the other source's threads and with the step's dispatch: with threads,
+  three runs at once on that host (16 // 12 = 1 process each, which used to mean threads) gave
+  EgoMimic, the run of two sources, 9.6 steps/s against 17.5 for the one-source runs beside it
+  (bowl.py:quick, one H200, 2026-12-25)."""
   if cores < AUTO_MIN_CORES:
     return 0
-  n = min(8, cores // (4 * max(1, runs_on_host)))
-  return n if n >= 2 else 0
+  return max(1, min(8, cores // (4 * max(1, runs_on_host))))
 
 
 def resolve_processes(value, cores: int | None = None, environ=None) -> int:
