@@ -25,8 +25,13 @@ not resize), or to --hand_hw, default (240, 320) for a bare task name. Output, u
 
 Each dataset is built in a temporary folder beside its final place and renamed at the end, so a
 failed or interrupted build leaves nothing under the final name (and an older build stays until a
-new one is complete). With both --robot and --hand the robot dataset is built first; each is
-complete or absent on its own. One JSON summary per built dataset is printed.
+new one is complete). An interrupted build resumes: the records of each episode read are kept in
+.episodes-<version>/ beside the final place (episode_dataset.py, "resume"), a build of the same
+folder with the same options reads them back instead of the episodes, and the folder is removed
+once a build is complete (the temporary folders of builds whose process is gone too); while a
+build runs the kept records take about the dataset's size again on disk. With both
+--robot and --hand the robot dataset is built first; each is complete or absent on its own. One
+JSON summary per built dataset is printed.
 """
 
 from __future__ import annotations
@@ -85,6 +90,31 @@ def dataset_dir(out, task: str, embodiment: str = "robot") -> pathlib.Path:
   return pathlib.Path(out) / NAMES[embodiment] / task / str(BUILDERS[embodiment].VERSION)
 
 
+def episode_cache_dir(final: pathlib.Path) -> pathlib.Path:
+  """Where a build of `final` keeps its episodes' records until it is complete."""
+  return final.parent / f".episodes-{final.name}"
+
+
+def _alive(pid: int) -> bool:
+  try:
+    os.kill(pid, 0)
+  except ProcessLookupError:
+    return False
+  except PermissionError:
+    return True
+  return True
+
+
+def _remove_orphans(final: pathlib.Path) -> None:
+  """Removes the temporary folders (.build-<version>-<pid>) of builds of `final` whose process
+  is gone (a killed build leaves its folder, as big as the dataset)."""
+  prefix = f".build-{final.name}-"
+  for d in final.parent.glob(prefix + "*"):
+    pid = d.name[len(prefix):]
+    if pid.isdigit() and int(pid) != os.getpid() and not _alive(int(pid)):
+      shutil.rmtree(d, ignore_errors=True)
+
+
 def _finish_report(r: dict, built: pathlib.Path) -> None:
   """Per-frame and on-disk bytes: zlib bytes of each image kind / records, files / records."""
   frames = max(r["steps"], 1)
@@ -107,12 +137,15 @@ def build(source_dir, out, task: str = "bowl", val_fraction: float = DEFAULT_VAL
   final.parent.mkdir(parents=True, exist_ok=True)
   tmp = final.parent / f".build-{final.name}-{os.getpid()}"
   shutil.rmtree(tmp, ignore_errors=True)
+  _remove_orphans(final)
+  kept = episode_cache_dir(final)
   t0 = time.perf_counter()
   tfds.disable_progress_bar()  # one bar over episodes instead of TFDS's per-shard ones
   bar = builder = None
   try:
     builder = BUILDERS[embodiment](config=task, data_dir=tmp, file_format="array_record",
-                                   val_fraction=val_fraction, **options)
+                                   val_fraction=val_fraction, episode_cache=kept,
+                                   cache_settings=dict(options), **options)
     bar = tqdm(total=len(builder.episode_paths(source_dir)), desc=f"{NAMES[embodiment]}/{task}",
                unit=builder.UNIT, disable=not progress, dynamic_ncols=True)
 
@@ -130,7 +163,7 @@ def build(source_dir, out, task: str = "bowl", val_fraction: float = DEFAULT_VAL
     r = builder.report
     r.update(task=task, embodiment=embodiment, source_dir=str(source_dir.resolve()),
              val_fraction=val_fraction, options=dict(options),
-             build_s=round(time.perf_counter() - t0, 3))
+             build_s=round(time.perf_counter() - t0, 3), episodes_resumed=builder.cache_hits)
     _finish_report(r, built)
     r["dataset_dir"] = str(final)
     (built / REPORT).write_text(json.dumps(r, indent=1))
@@ -139,6 +172,7 @@ def build(source_dir, out, task: str = "bowl", val_fraction: float = DEFAULT_VAL
       final.rename(old)
     built.rename(final)
     shutil.rmtree(old, ignore_errors=True)
+    shutil.rmtree(kept, ignore_errors=True)  # complete: nothing left to resume
   finally:
     if builder is not None:
       builder.close()

@@ -14,7 +14,12 @@ RecordingError on a bad one); this class does the rest:
   spills   a split over TFDS's in-memory shuffle buffer goes to disk without TensorFlow
            (tfds_spill.py);
   report   counts summed over episodes (`EpisodeRecords.counts`), zlib bytes of the stored images
-           (`image_bytes`, per camera or mask) and one entry per episode (`info`).
+           (`image_bytes`, per camera or mask) and one entry per episode (`info`);
+  resume   with `episode_cache=DIR`, each episode's records are kept in DIR as they are read
+           (a pickle, written under a temporary name and renamed) and read back by a later
+           build instead of the episode, when the episode's files, the folder's other files and
+           the build's settings are what they were (`episode_key`): reading the episodes is
+           about 90% of a build, so a cut build picks up where it stopped.
 
 data_pipelines/build.py turns the report into build_report.json (bytes per frame and on disk) and
 saves the statistics beside the dataset.
@@ -28,8 +33,10 @@ import concurrent.futures
 import dataclasses
 import hashlib
 import inspect
+import json
 import os
 import pathlib
+import pickle
 import zlib
 
 import numpy as np
@@ -41,6 +48,7 @@ from data_pipelines.errors import RecordingError
 from egomimic_jax.data.normalization import StatsAccumulator
 
 DEFAULT_VAL_FRACTION = 0.1
+CACHE_VERSION = 1  # of what read_episode returns: a change to any builder's records bumps it
 SPLITS = ("train", "validation")
 # The tasks, one builder config each in both datasets: name -> description.
 TASKS = {
@@ -144,6 +152,27 @@ def overlay_features() -> dict:
                    "valid": tfds.features.Tensor(shape=(2,), dtype=np.bool_)}}
 
 
+def _file_stats(path: pathlib.Path, base: pathlib.Path) -> list:
+  """[(name relative to base, bytes, mtime ns)] of a file, or of every file under a folder
+  (links followed: a symlinked subset of a collection keys like the collection)."""
+  files = sorted(q for q in path.rglob("*") if q.is_file()) if path.is_dir() else [path]
+  out = []
+  for q in files:
+    st = q.stat()
+    out.append((str(q.relative_to(base)), st.st_size, st.st_mtime_ns))
+  return out
+
+
+def episode_key(path, root, others, settings: dict) -> str:
+  """The cache key of an episode's records: a sha256 over the episode's files, the folder's
+  other files (`others`: a rig calibration, the collection's settings), `settings` (the builder,
+  its version and config, the build's options) and CACHE_VERSION."""
+  path, root = pathlib.Path(path), pathlib.Path(root)
+  material = dict(version=CACHE_VERSION, settings=settings, episode=_file_stats(path, root),
+                  others=[s for o in sorted(others) for s in _file_stats(pathlib.Path(o), root)])
+  return hashlib.sha256(json.dumps(material, sort_keys=True, default=str).encode()).hexdigest()[:24]
+
+
 @dataclasses.dataclass
 class EpisodeRecords:
   """The records of one episode and what the build report and statistics take from it.
@@ -179,11 +208,17 @@ class EpisodeBuilder(tfds.core.GeneratorBasedBuilder, skip_registration=True):
     return epath.Path(inspect.getfile(cls))
 
   def __init__(self, *, val_fraction: float = DEFAULT_VAL_FRACTION, progress=None,
-               threads: int = 0, **kwargs):
+               threads: int = 0, episode_cache=None, cache_settings: dict | None = None,
+               **kwargs):
     """progress: optional callable(episode_path, ok) called after each episode (a progress bar).
-    threads: threads compressing an episode's images (0: one per core, at most 16; 1: none)."""
+    threads: threads compressing an episode's images (0: one per core, at most 16; 1: none).
+    episode_cache: a folder keeping each episode's records (module docstring, "resume"), None: not
+    kept; cache_settings: what else the records depend on (the build's options), in their key."""
     self.val_fraction = val_fraction
     self.progress = progress
+    self.episode_cache = None if episode_cache is None else pathlib.Path(episode_cache)
+    self.cache_settings = dict(cache_settings or {})
+    self.cache_hits = 0
     self.threads = int(threads) or min(16, os.cpu_count() or 1)
     self.pool = None  # made when the splits are generated; close() ends it
     self.train_stats = StatsAccumulator()
@@ -231,15 +266,42 @@ class EpisodeBuilder(tfds.core.GeneratorBasedBuilder, skip_registration=True):
     paths = self.episode_paths(root)
     if not paths:
       raise RecordingError(root, "folder", self.EPISODES, "none")
+    self._root = root
+    self._others = [q for q in root.iterdir() if q.is_file() and q not in set(paths)]
     by_split = {s: [p for p in paths if split_of(p, self.val_fraction) == s] for s in SPLITS}
     return {s: self._generate_examples(ps, s) for s, ps in by_split.items() if ps}
+
+  def _episode(self, path: pathlib.Path) -> EpisodeRecords:
+    """read_episode(path), through the episode cache when there is one."""
+    if self.episode_cache is None:
+      return self.read_episode(path)
+    settings = dict(self.cache_settings, builder=type(self).__name__, version=str(self.VERSION),
+                    config=self.builder_config.name)
+    key = episode_key(path, self._root, self._others, settings)
+    kept = self.episode_cache / f"{path.name}.{key}.pkl"
+    if kept.is_file():
+      try:
+        with open(kept, "rb") as f:
+          ep = pickle.load(f)
+        if isinstance(ep, EpisodeRecords):
+          self.cache_hits += 1
+          return ep
+      except Exception:  # noqa: BLE001 (a torn or foreign file: the episode is read again)
+        pass
+    ep = self.read_episode(path)  # a bad episode raises here and is not kept
+    self.episode_cache.mkdir(parents=True, exist_ok=True)
+    tmp = kept.with_name(f"{kept.name}.tmp-{os.getpid()}")
+    with open(tmp, "wb") as f:
+      pickle.dump(ep, f, protocol=pickle.HIGHEST_PROTOCOL)
+    os.replace(tmp, kept)
+    return ep
 
   def _generate_examples(self, paths, split: str):
     r = self.report
     errors = []
     for path in paths:
       try:
-        ep = self.read_episode(path)
+        ep = self._episode(path)
       except RecordingError as e:
         r["episodes_skipped"] += 1
         r["skipped"].append({"file": path.name, "field": e.field, "error": str(e)})

@@ -187,6 +187,67 @@ def test_compressing_threads_build_the_records_one_thread_builds(built, tmp_path
   assert head / report["steps"] == pytest.approx(report["head_bytes_per_frame"], rel=1e-12)
 
 
+def test_a_cut_build_resumes_from_the_episodes_it_read(built, tmp_path, monkeypatch):
+  """A build killed in its third episode keeps the two it read (.episodes-<version>/); the next
+  build reads only the others, writes the records and statistics a straight build writes, and
+  removes what it kept. An episode whose file changed since is read again; the temporary folder of
+  a build whose process is gone is removed, a running one's is not."""
+  import os
+  root, _, straight = built
+  src, out = root / "collection", tmp_path / "tfds"
+  final = build.dataset_dir(out, "bowl")
+  kept = build.episode_cache_dir(final)
+  read_episode = robot_dataset.RobotDataset.read_episode
+  reads = []
+
+  def killed_in_the_third(self, path):
+    if len(reads) == 2:
+      raise KeyboardInterrupt
+    reads.append(path.name)
+    return read_episode(self, path)
+
+  monkeypatch.setattr(robot_dataset.RobotDataset, "read_episode", killed_in_the_third)
+  with pytest.raises(KeyboardInterrupt):
+    build.build(src, out, "bowl", progress=False)
+  assert not final.exists()
+  bad = {e["file"] for e in straight["skipped"]}  # the collection's corrupt episode: not kept
+  ok = [n for n in reads if n not in bad]
+  assert sorted(q.name.split(".hdf5.")[0] + ".hdf5" for q in kept.glob("*.pkl")) == sorted(ok)
+  dead = final.parent / f".build-{final.name}-999999999"
+  running = final.parent / f".build-{final.name}-{os.getppid()}"
+  dead.mkdir()
+  running.mkdir()
+  reads.clear()
+  monkeypatch.setattr(robot_dataset.RobotDataset, "read_episode",
+                      lambda self, path: reads.append(path.name) or read_episode(self, path))
+  report = build.build(src, out, "bowl", progress=False)
+  assert report["episodes_resumed"] == len(ok)
+  assert not set(reads) & set(ok) and report["episodes_read"] == 3
+  assert not kept.exists() and not dead.exists() and running.is_dir()
+  running.rmdir()
+  for g, w in _record_pairs(out, root / "tfds"):
+    assert int(g["episode_id"]) == int(w["episode_id"]) and int(g["step"]) == int(w["step"])
+    np.testing.assert_array_equal(g["images"]["head"], w["images"]["head"])
+    np.testing.assert_array_equal(g["masks"]["head"], w["masks"]["head"])
+    np.testing.assert_array_equal(g["joint_actions"], w["joint_actions"])
+  assert ((final / build.NORM_STATS).read_text()
+          == (build.dataset_dir(root / "tfds", "bowl") / build.NORM_STATS).read_text())
+  # kept again, then one episode's file changes: only that one is read again
+  monkeypatch.setattr(robot_dataset.RobotDataset, "read_episode", killed_in_the_third)
+  reads.clear()
+  with pytest.raises(KeyboardInterrupt):
+    build.build(src, tmp_path / "again", "bowl", progress=False)
+  changed = ok[0]
+  st = (src / changed).stat()
+  os.utime(src / changed, ns=(st.st_atime_ns, st.st_mtime_ns + 1_000_000))
+  reads.clear()
+  monkeypatch.setattr(robot_dataset.RobotDataset, "read_episode",
+                      lambda self, path: reads.append(path.name) or read_episode(self, path))
+  report = build.build(src, tmp_path / "again", "bowl", progress=False)
+  assert report["episodes_resumed"] == len(ok) - 1 and changed in reads
+  os.utime(src / changed, ns=(st.st_atime_ns, st.st_mtime_ns))
+
+
 def test_spill_stand_in_refuses_remote_paths():
   from data_pipelines import tfds_spill
   with pytest.raises(ValueError, match="gs://b/x.*TensorFlow"):
