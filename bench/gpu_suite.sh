@@ -219,9 +219,9 @@ run() {  # run SECONDS NAME CMD...; SUITE_S=N: no box ends later than N s after 
   # install (`export SUITE_END=$(($(date +%s) + 570))`). At the box's end the step gets SIGTERM
   # (all of its processes: timeout signals its process group) and STOP_S s (30 unless set) to
   # save and exit before SIGKILL; whatever is left of its group then is killed too. Its output
-  # goes to NAME.log, not through a pipe: a pipe stays open while any process holding it lives
-  # (a killed training's orphaned loader workers kept a call's log pipe open until the call was
-  # killed, one H200, 2026-12-25), and NAME.log is there even when a call is cut.
+  # goes to NAME.log, not through a pipe: a pipe stays open while any process holding it lives,
+  # and a call cut by the device's limit lost what the pipe's grep had buffered (the whole log of
+  # a scaling step, one H200, 2026-12-25); NAME.log is there even when a call is cut.
   local secs="$1" name="$2"
   shift 2
   local end="" stop="${STOP_S:-30}"

@@ -170,7 +170,8 @@ def episode_key(path, root, others, settings: dict) -> str:
   path, root = pathlib.Path(path), pathlib.Path(root)
   material = dict(version=CACHE_VERSION, settings=settings, episode=_file_stats(path, root),
                   others=[s for o in sorted(others) for s in _file_stats(pathlib.Path(o), root)])
-  return hashlib.sha256(json.dumps(material, sort_keys=True, default=str).encode()).hexdigest()[:24]
+  text = json.dumps(material, sort_keys=True, default=str)
+  return hashlib.sha256(text.encode()).hexdigest()[:24]
 
 
 @dataclasses.dataclass

@@ -3,8 +3,8 @@
 A ProcessPoolExecutor's spawned workers outlive a parent killed with SIGKILL: each holds its
 own end of the task queue's pipe, so it never sees the queue close and waits on it forever. A
 training stopped that way (a run stuck in a compile is killed once its grace is over) left its
-loader's workers behind, and with them multiprocessing's resource tracker, whose inherited
-stdout kept a time-boxed call's log pipe open until the call was killed.
+loader's workers behind, idle, with their memory and their datasets open, and with them
+multiprocessing's resource tracker, until something killed them by hand.
 
   exit_with_parent(parent_pid)   # in the worker, e.g. as (part of) the pool's initializer
 
@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import os
 import threading
+import time
 
 POLL_S = 1.0
 
@@ -29,10 +30,9 @@ def exit_with_parent(parent_pid: int, poll_s: float = POLL_S) -> threading.Threa
   parent_pid = int(parent_pid)
   if os.getppid() != parent_pid:
     os._exit(1)
-  stop = threading.Event()
-
   def watch():
-    while not stop.wait(poll_s):
+    while True:
+      time.sleep(poll_s)
       if os.getppid() != parent_pid:
         os._exit(1)
 
