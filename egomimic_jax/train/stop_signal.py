@@ -9,14 +9,15 @@ signal's number), so the loader and the checkpoint manager are closed on the way
 resumes from that step.
 
 A signal arrives in Python only between bytecodes: during a long compile or a device wait it
-waits for the call to return. So the first signal also starts a `grace_s` timer, after which the
-process exits at once (what the default action would have done at the start) unless it has left
-`requests()` by then; a second signal exits at once too, unless it comes within `same_s` (1 s) of
-the first: a signal to a whole process group (`timeout`'s at a time box's end, Ctrl-C in a
-terminal) reaches a child together with its parent's forward of it, and those two are one
-request (a run stopped so exited without its save, one H200, 2026-12-25). A checkpoint being
-written then is not left half-written: orbax writes into a temporary folder and renames it when
-complete.
+waits for the call to return (a parent stopping its children kills those still compiling once
+their grace is over). Once the handler has run it starts a `grace_s` timer, after which the
+process exits at once (what the default action would have done) unless it has left `requests()`
+by then, so a save or a step that hangs cannot keep it; a second signal exits at once too, unless
+it comes within `same_s` (1 s) of the first: a signal to a whole process group (`timeout`'s at a
+time box's end, Ctrl-C in a terminal) reaches a child together with its parent's forward of it,
+and those two are one request (a run stopped so exited without its save, one H200, 2026-12-25).
+A checkpoint being written then is not left half-written: orbax writes into a temporary folder
+and renames it when complete.
 
 Only in the main thread of a single-process job: with several processes (jax.distributed) one
 host's signal would have it save alone while the others step on, so there `requests()` installs
