@@ -267,8 +267,8 @@ class EpisodeBuilder(tfds.core.GeneratorBasedBuilder, skip_registration=True):
     paths = self.episode_paths(root)
     if not paths:
       raise RecordingError(root, "folder", self.EPISODES, "none")
-    self._root = root
-    self._others = [q for q in root.iterdir() if q.is_file() and q not in set(paths)]
+    self._root, episodes = root, set(paths)
+    self._others = [q for q in root.iterdir() if q.is_file() and q not in episodes]
     by_split = {s: [p for p in paths if split_of(p, self.val_fraction) == s] for s in SPLITS}
     return {s: self._generate_examples(ps, s) for s, ps in by_split.items() if ps}
 
