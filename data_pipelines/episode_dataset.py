@@ -18,8 +18,8 @@ RecordingError on a bad one); this class does the rest:
   resume   with `episode_cache=DIR`, each episode's records are kept in DIR as they are read
            (a pickle, written under a temporary name and renamed) and read back by a later
            build instead of the episode, when the episode's files, the folder's other files and
-           the build's settings are what they were (`episode_key`): reading the episodes is
-           about 90% of a build, so a cut build picks up where it stopped.
+           the build's settings are what they were (`episode_key`, `folder_key`): reading the
+           episodes is about 90% of a build, so a cut build picks up where it stopped.
 
 data_pipelines/build.py turns the report into build_report.json (bytes per frame and on disk) and
 saves the statistics beside the dataset.
@@ -163,13 +163,19 @@ def _file_stats(path: pathlib.Path, base: pathlib.Path) -> list:
   return out
 
 
-def episode_key(path, root, others, settings: dict) -> str:
-  """The cache key of an episode's records: a sha256 over the episode's files, the folder's
-  other files (`others`: a rig calibration, the collection's settings), `settings` (the builder,
-  its version and config, the build's options) and CACHE_VERSION."""
-  path, root = pathlib.Path(path), pathlib.Path(root)
-  material = dict(version=CACHE_VERSION, settings=settings, episode=_file_stats(path, root),
-                  others=[s for o in sorted(others) for s in _file_stats(pathlib.Path(o), root)])
+def folder_key(root, others, settings: dict) -> dict:
+  """What every episode's cache key of one build shares: the folder's other files (`others`: a
+  rig calibration, the collection's settings; their sizes and times, read once), `settings`
+  (the builder, its version and config, the build's options) and CACHE_VERSION."""
+  root = pathlib.Path(root)
+  return dict(version=CACHE_VERSION, settings=settings,
+              others=[s for o in sorted(others) for s in _file_stats(pathlib.Path(o), root)])
+
+
+def episode_key(path, root, shared: dict) -> str:
+  """The cache key of an episode's records: a sha256 over the episode's files and `shared`
+  (folder_key)."""
+  material = dict(shared, episode=_file_stats(pathlib.Path(path), pathlib.Path(root)))
   text = json.dumps(material, sort_keys=True, default=str)
   return hashlib.sha256(text.encode()).hexdigest()[:24]
 
@@ -267,8 +273,12 @@ class EpisodeBuilder(tfds.core.GeneratorBasedBuilder, skip_registration=True):
     paths = self.episode_paths(root)
     if not paths:
       raise RecordingError(root, "folder", self.EPISODES, "none")
-    self._root, episodes = root, set(paths)
-    self._others = [q for q in root.iterdir() if q.is_file() and q not in episodes]
+    if self.episode_cache is not None:
+      episodes = set(paths)
+      others = [q for q in root.iterdir() if q.is_file() and q not in episodes]
+      settings = dict(self.cache_settings, builder=type(self).__name__,
+                      version=str(self.VERSION), config=self.builder_config.name)
+      self._root, self._shared_key = root, folder_key(root, others, settings)
     by_split = {s: [p for p in paths if split_of(p, self.val_fraction) == s] for s in SPLITS}
     return {s: self._generate_examples(ps, s) for s, ps in by_split.items() if ps}
 
@@ -276,9 +286,7 @@ class EpisodeBuilder(tfds.core.GeneratorBasedBuilder, skip_registration=True):
     """read_episode(path), through the episode cache when there is one."""
     if self.episode_cache is None:
       return self.read_episode(path)
-    settings = dict(self.cache_settings, builder=type(self).__name__, version=str(self.VERSION),
-                    config=self.builder_config.name)
-    key = episode_key(path, self._root, self._others, settings)
+    key = episode_key(path, self._root, self._shared_key)
     kept = self.episode_cache / f"{path.name}.{key}.pkl"
     if kept.is_file():
       try:

@@ -149,12 +149,9 @@ def run_builds(jobs: list, processes: int = 1) -> None:
   if processes > 1 and len(jobs) > 1:
     from experiments import train_processes  # noqa: PLC0415
 
-    builds = train_processes.Background(jobs, processes=processes, verb="building",
-                                        required=True)
-    try:
-      builds.wait()
-    finally:
-      builds.stop()
+    with train_processes.beside(train_processes.Background(jobs, processes=processes,
+                                                           verb="building", required=True)):
+      pass
   else:
     for _, _, target, args in jobs:
       target(*args)
@@ -170,7 +167,7 @@ def plan(config, out: pathlib.Path, robot_raw, hand_raw, robot_h: float, extra_h
   many at a time in child processes at a lower CPU priority while the datasets build, so that
   the trainings load them from the cache (on one H200, 2026-12-25, three runs compiling at once
   took about 250 s before their first steps, after builds of 220 to 320 s)."""
-  from experiments import sweep  # noqa: PLC0415
+  from experiments import sweep, train_processes  # noqa: PLC0415
 
   jobs: list = []
   robot, robot_have = dataset(robot_raw, "robot", robot_h, out, config, jobs)
@@ -194,13 +191,8 @@ def plan(config, out: pathlib.Path, robot_raw, hand_raw, robot_h: float, extra_h
     r["workdir"] = out / "runs" / r["name"]
   ahead = (sweep.compile_steps_ahead({r["workdir"]: r["config"] for r in runs}, compile_parallel)
            if compile_parallel > 0 and jobs else None)
-  try:
+  with train_processes.beside(ahead):
     run_builds(jobs, build_parallel)
-    if ahead is not None:
-      ahead.wait()
-  finally:
-    if ahead is not None:
-      ahead.stop()
   return runs
 
 
@@ -259,14 +251,12 @@ def write_outputs(out: pathlib.Path, runs: list[dict], eval_dirs) -> dict:
 def main(argv):
   del argv
   from egomimic_jax.eval import rollout  # noqa: PLC0415
-  from experiments import evaluate, sweep  # noqa: PLC0415
+  from experiments import evaluate, sweep, train_processes  # noqa: PLC0415
 
   F = flags.FLAGS
   out = pathlib.Path(F.out)
   layouts = parse_layouts(F.layouts)
   if F.parallel > 1:  # before this process's first device use
-    from experiments import train_processes  # noqa: PLC0415
-
     os.environ.update(train_processes.child_environment(F.parallel))
   human_hs = sorted(float(h) for h in F.human_hours)
   runs = plan(F.config, out, F.robot_raw, F.hand_raw, F.robot_hours, F.extra_hours, human_hs,
@@ -281,13 +271,8 @@ def main(argv):
       configs, out / eval_dir_name(F.scene, settings["options"], first, first_seed),
       dict(settings, scene=F.scene, episodes=F.episodes, layout=first, seed=first_seed,
            rollout_config=rcfg)) if F.compile_ahead else None)
-  try:
+  with train_processes.beside(ahead):
     sweep.train_all(configs, F.parallel)
-    if ahead is not None:
-      ahead.wait()
-  finally:
-    if ahead is not None:
-      ahead.stop()
   command = "python -m experiments.scaling " + shlex.join(sys.argv[1:])
   eval_dirs = {}
   for layout, seed in layouts:

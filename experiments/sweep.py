@@ -382,24 +382,19 @@ def main(argv):
   from egomimic_jax.eval import rollout  # noqa: PLC0415
   from experiments import evaluate  # noqa: PLC0415
 
+  from experiments import train_processes  # noqa: PLC0415
+
   F = flags.FLAGS
   if F.parallel > 1:  # before this process's first device use (the simulated data's collection)
-    from experiments import train_processes  # noqa: PLC0415
-
     os.environ.update(train_processes.child_environment(F.parallel))
   out = pathlib.Path(F.out)
   data = parse_data(F.data)
   more = parse_columns(F.columns)
   plan = {out / "runs" / f"{method}_{label}_s{seed}": (method, int(seed), d)
           for label, d in data.items() for method in F.methods for seed in F.seeds}
-  ahead = compile_ahead(F.config, plan, F.parallel) if F.compile_ahead else None
-  try:
+  with train_processes.beside(compile_ahead(F.config, plan, F.parallel)
+                             if F.compile_ahead else None):
     runs = run_configs(F.config, plan)  # collects the simulated data
-    if ahead is not None:
-      ahead.wait()
-  finally:
-    if ahead is not None:
-      ahead.stop()
   rcfg = rollout.RolloutConfig(video_episodes=F.videos)
   command = "python -m experiments.sweep " + shlex.join(sys.argv[1:])
   settings = evaluate.task_settings(F.config, episode_s=F.episode_s)
@@ -410,13 +405,8 @@ def main(argv):
                               dict(settings, scene=first, options=first_options,
                                    episodes=F.episodes, rollout_config=rcfg))
            if F.compile_ahead else None)
-  try:
+  with train_processes.beside(ahead):
     train_all(runs, F.parallel)
-    if ahead is not None:
-      ahead.wait()
-  finally:
-    if ahead is not None:
-      ahead.stop()
   evals = {}
   for label, folder, scene, options in columns:
     evals[label] = evaluate_all(list(runs), out / folder, scene, **dict(settings, options=options),

@@ -274,6 +274,19 @@ class Background:
     self.running = []
 
 
+@contextlib.contextmanager
+def beside(job):
+  """The block runs beside `job` (a Background, or None: nothing), which is then waited for; it
+  is stopped however the block or the wait ends."""
+  try:
+    yield
+    if job is not None:
+      job.wait()
+  finally:
+    if job is not None:
+      job.stop()
+
+
 AHEAD_NICENESS = 10  # a compile ahead of its use yields the cores to the work it overlaps
 
 
