@@ -295,13 +295,14 @@ quick_results() {  # quick_results SWEEP_DIR DATA_DIR TARBALL: the sweep's repor
 collect_both() {  # collect_both BOX NAME CONFIG ROBOT_OUT HAND_OUT "ROBOT FLAGS" "HAND FLAGS":
   # the robot and the human collection at once, each in BOX s and under half of the card's memory
   # (two JAX processes on one card: the second one's cuBLAS and cuSolver handles find none left
-  # otherwise, one H100, 2026-12-24);
+  # otherwise, one H100, 2026-12-24; COLLECT_MEM replaces the .45, to leave room beside them);
   # logs NAME_robot.log and NAME_hand.log
-  XLA_PYTHON_CLIENT_MEM_FRACTION=.45 run "$1" "$2_robot" python3 -m experiments.collect \
-      --config="$3" --embodiment=robot $6 --out="$4" > /dev/null &
-  XLA_PYTHON_CLIENT_MEM_FRACTION=.45 run "$1" "$2_hand" python3 -m experiments.collect \
-      --config="$3" --embodiment=hand $7 --out="$5" > /dev/null &
-  wait
+  XLA_PYTHON_CLIENT_MEM_FRACTION=${COLLECT_MEM:-.45} run "$1" "$2_robot" \
+      python3 -m experiments.collect --config="$3" --embodiment=robot $6 --out="$4" > /dev/null &
+  local robot=$!
+  XLA_PYTHON_CLIENT_MEM_FRACTION=${COLLECT_MEM:-.45} run "$1" "$2_hand" \
+      python3 -m experiments.collect --config="$3" --embodiment=hand $7 --out="$5" > /dev/null &
+  wait "$robot" $!  # these two only: a caller may have its own job beside them
   tail -n 3 "$logs/$2_robot.log" "$logs/$2_hand.log"
 }
 off_grid() {  # off_grid collected|random CONFIG METHODS TAG: a quick sweep's runs of METHODS
@@ -617,16 +618,28 @@ case "$part" in
     ;;
   29)  # issue 5's scaling comparison: the two collections at once (each resumes where it stopped),
     # then the experiment's builds (3 at once), trainings (3 at once) and evaluations
+    # The train steps compile (--compile_only, into the persistent cache) beside the collections:
+    # at 10000 steps three compiles took about 250 s after the builds (one H200, 2026-12-25).
     raw=/tmp/scaling_raw
-    collect_both "${COLLECT_S:-330}" scaling bowl.py:quick $raw/robot $raw/aria \
-        --episodes=64 --episodes=64
-    [ "$(ls $raw/robot 2>/dev/null | grep -c 'hdf5$')" -ge 64 ] &&
-      [ "$(ls -d $raw/aria/mps_*_vrs 2>/dev/null | wc -l)" -ge 64 ] &&
-      run "${SWEEP_BOX:-540}" scaling python3 -m experiments.scaling --config=bowl.py:quick \
-          --robot_raw=$raw/robot --hand_raw=$raw/aria --robot_hours=${SCALING_ROBOT_H:-0.57} \
-          --extra_hours=${SCALING_EXTRA_H:-0.28} --human_hours=${SCALING_HUMAN_H:-0,0.28} \
-          --layouts=grid,random:1 --episodes=45 --parallel=3 --build_parallel=3 \
-          --out=/tmp/scaling ${QUICK_FLAGS:-}
+    scaling=(python3 -m experiments.scaling --config=bowl.py:quick --robot_raw=$raw/robot
+             --hand_raw=$raw/aria --robot_hours=${SCALING_ROBOT_H:-0.57}
+             --extra_hours=${SCALING_EXTRA_H:-0.28} --human_hours=${SCALING_HUMAN_H:-0,0.28}
+             --layouts=grid,random:1 --episodes=45 --parallel=3 --build_parallel=3
+             --out=/tmp/scaling ${QUICK_FLAGS:-})
+    collected() {
+      [ "$(ls $raw/robot 2>/dev/null | grep -c 'hdf5$')" -ge 64 ] &&
+        [ "$(ls -d $raw/aria/mps_*_vrs 2>/dev/null | wc -l)" -ge 64 ]
+    }
+    ahead=""
+    if ! collected; then
+      XLA_PYTHON_CLIENT_PREALLOCATE=false run "${COLLECT_S:-330}" scaling_compile \
+          "${scaling[@]}" --compile_only > /dev/null &
+      ahead=$!
+    fi
+    COLLECT_MEM=.4 collect_both "${COLLECT_S:-330}" scaling bowl.py:quick $raw/robot $raw/aria \
+        --episodes=64 --episodes=64  # a fifth of the card left for the compiles' autotuning
+    [ -n "$ahead" ] && { wait "$ahead"; tail -n 4 "$logs/scaling_compile.log"; }
+    collected && run "${SWEEP_BOX:-540}" scaling "${scaling[@]}"
     quick_results /tmp/scaling $raw/robot "$out/scaling.tar.gz"
     ;;
   30)  # issue 5's speed figures were taken without deterministic ops: their price, and whether

@@ -31,7 +31,8 @@ folder with the same options reads them back instead of the episodes, and the fo
 once a build is complete (the temporary folders of builds whose process is gone too); while a
 build runs the kept records take about the dataset's size again on disk. With both
 --robot and --hand the robot dataset is built first; each is complete or absent on its own. One
-JSON summary per built dataset is printed.
+JSON summary per built dataset is printed. On hosts of 8 cores or more the episodes are read in
+worker processes (--readers, default from the cores), the records written in order by this one.
 """
 
 from __future__ import annotations
@@ -127,9 +128,12 @@ def _finish_report(r: dict, built: pathlib.Path) -> None:
 
 
 def build(source_dir, out, task: str = "bowl", val_fraction: float = DEFAULT_VAL_FRACTION,
-          progress: bool = True, embodiment: str = "robot", **options) -> dict:
+          progress: bool = True, embodiment: str = "robot", readers: int = 0,
+          **options) -> dict:
   """Builds <embodiment>_dataset/<task> from `source_dir` into data_dir `out` -> the build report.
 
+  readers: worker processes reading the episodes (episode_dataset.py; 0: auto_readers() for one
+  build on the host; the records are the same for any number).
   options: the builder's own (hand: image_hw, point, min_chunk_valid).
   """
   source_dir, out = pathlib.Path(source_dir), pathlib.Path(out)
@@ -145,7 +149,7 @@ def build(source_dir, out, task: str = "bowl", val_fraction: float = DEFAULT_VAL
   try:
     builder = BUILDERS[embodiment](config=task, data_dir=tmp, file_format="array_record",
                                    val_fraction=val_fraction, episode_cache=kept,
-                                   cache_settings=dict(options), **options)
+                                   cache_settings=dict(options), readers=readers, **options)
     bar = tqdm(total=len(builder.episode_paths(source_dir)), desc=f"{NAMES[embodiment]}/{task}",
                unit=builder.UNIT, disable=not progress, dynamic_ncols=True)
 
@@ -163,7 +167,8 @@ def build(source_dir, out, task: str = "bowl", val_fraction: float = DEFAULT_VAL
     r = builder.report
     r.update(task=task, embodiment=embodiment, source_dir=str(source_dir.resolve()),
              val_fraction=val_fraction, options=dict(options),
-             build_s=round(time.perf_counter() - t0, 3), episodes_resumed=builder.cache_hits)
+             build_s=round(time.perf_counter() - t0, 3), episodes_resumed=builder.cache_hits,
+             readers=builder.readers)
     _finish_report(r, built)
     r["dataset_dir"] = str(final)
     (built / REPORT).write_text(json.dumps(r, indent=1))
@@ -202,6 +207,8 @@ def main(argv=None) -> int:
                  "config's data.head_hw, else 240,320)")
   p.add_argument("--hand_point", default="palm", choices=("palm", "wrist"),
                  help="the hand point of proprio and pose_actions")
+  p.add_argument("--readers", type=int, default=0, help="worker processes reading episodes "
+                 "(0: from the host's cores, one under 8 cores)")
   a = p.parse_args(argv)
   if not (a.robot or a.hand):
     p.error("give --robot=DIR and/or --hand=DIR")
@@ -215,7 +222,8 @@ def main(argv=None) -> int:
                        else hand_dataset.DEFAULT_IMAGE_HW)
     jobs.append(("hand", a.hand, {"image_hw": tuple(hw), "point": a.hand_point}))
   for embodiment, source, options in jobs:
-    report = build(source, a.out, task, a.val_fraction, embodiment=embodiment, **options)
+    report = build(source, a.out, task, a.val_fraction, embodiment=embodiment,
+                   readers=a.readers, **options)
     print(json.dumps({k: v for k, v in report.items() if k not in ("skipped", "episodes")},
                      indent=1))
     for s in report["skipped"]:

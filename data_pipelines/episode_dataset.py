@@ -19,7 +19,11 @@ RecordingError on a bad one); this class does the rest:
            (a pickle, written under a temporary name and renamed) and read back by a later
            build instead of the episode, when the episode's files, the folder's other files and
            the build's settings are what they were (`episode_key`, `folder_key`): reading the
-           episodes is about 90% of a build, so a cut build picks up where it stopped.
+           episodes is about 90% of a build, so a cut build picks up where it stopped;
+  readers  with `readers` > 1, episodes are read that many at a time in worker processes, ahead of
+           the records' writing (in order: the dataset is the same), each worker compressing in
+           its own threads; `auto_readers` picks how many from the host's cores and the builds
+           sharing them (one on hosts under 8 cores, where a worker's start is most of an episode).
 
 data_pipelines/build.py turns the report into build_report.json (bytes per frame and on disk) and
 saves the statistics beside the dataset.
@@ -34,6 +38,7 @@ import dataclasses
 import hashlib
 import inspect
 import json
+import multiprocessing
 import os
 import pathlib
 import pickle
@@ -45,9 +50,11 @@ from etils import epath
 
 from data_pipelines import tfds_spill
 from data_pipelines.errors import RecordingError
+from egomimic_jax import parent_watch
 from egomimic_jax.data.normalization import StatsAccumulator
 
 DEFAULT_VAL_FRACTION = 0.1
+MAX_READERS = 8
 CACHE_VERSION = 1  # of what read_episode returns: a change to any builder's records bumps it
 SPLITS = ("train", "validation")
 # The tasks, one builder config each in both datasets: name -> description.
@@ -197,6 +204,62 @@ class EpisodeRecords:
   info: dict = dataclasses.field(default_factory=dict)
 
 
+def auto_readers(builds: int = 1, cores: int | None = None) -> int:
+  """Worker processes reading one build's episodes when `builds` builds share the host: one on
+  hosts under 8 cores (a worker's start, its imports, costs about an episode's read there), else
+  the build's share of the cores less one (its own process writes the records), 1 to
+  MAX_READERS."""
+  cores = (os.cpu_count() or 1) if cores is None else int(cores)
+  if cores < 8:
+    return 1
+  return max(1, min(MAX_READERS, cores // max(1, int(builds)) - 1))
+
+
+def write_kept(ep: EpisodeRecords, kept: pathlib.Path) -> None:
+  """Pickles `ep` to `kept` under a temporary name, then renames it (never a torn final file)."""
+  kept.parent.mkdir(parents=True, exist_ok=True)
+  tmp = kept.with_name(f"{kept.name}.tmp-{os.getpid()}")
+  with open(tmp, "wb") as f:
+    pickle.dump(ep, f, protocol=pickle.HIGHEST_PROTOCOL)
+  os.replace(tmp, kept)
+
+
+def read_kept(kept: pathlib.Path) -> EpisodeRecords | None:
+  """A kept episode's records, or None when there is none or it is torn or foreign."""
+  if not kept.is_file():
+    return None
+  try:
+    with open(kept, "rb") as f:
+      ep = pickle.load(f)
+  except Exception:  # noqa: BLE001 (a torn or foreign file: the episode is read again)
+    return None
+  return ep if isinstance(ep, EpisodeRecords) else None
+
+
+_reader_pool = None  # a reading worker's compressing threads (_start_reader)
+
+
+def _start_reader(parent_pid: int, threads: int) -> None:
+  """A reading worker's initializer: it ends with its build (parent_watch), compresses in
+  `threads` threads (none when 1) and takes GPU memory as it needs it (the robot's masks are
+  one jitted call per episode: robot_masks.py), not JAX's default three quarters of the card."""
+  global _reader_pool
+  parent_watch.exit_with_parent(parent_pid)
+  os.environ["XLA_PYTHON_CLIENT_PREALLOCATE"] = "false"  # before the worker's first JAX call
+  if threads > 1:
+    _reader_pool = concurrent.futures.ThreadPoolExecutor(threads, thread_name_prefix="compress")
+
+
+def _read_in_reader(read, args: tuple, path: pathlib.Path, kept: pathlib.Path | None):
+  """In a reading worker: read(path, *args, pool=...) -> its records, or None once they are
+  kept in `kept` (the build loads them from there). A RecordingError reaches the build."""
+  ep = read(path, *args, pool=_reader_pool)
+  if kept is None:
+    return ep
+  write_kept(ep, kept)
+  return None
+
+
 class EpisodeBuilder(tfds.core.GeneratorBasedBuilder, skip_registration=True):
   """A per-step dataset over a folder of episodes (module docstring). Subclasses set EMBODIMENT
   (normalization statistics' name), UNIT (what an episode is called in progress bars), EPISODES,
@@ -216,12 +279,16 @@ class EpisodeBuilder(tfds.core.GeneratorBasedBuilder, skip_registration=True):
 
   def __init__(self, *, val_fraction: float = DEFAULT_VAL_FRACTION, progress=None,
                threads: int = 0, episode_cache=None, cache_settings: dict | None = None,
-               **kwargs):
+               readers: int = 1, **kwargs):
     """progress: optional callable(episode_path, ok) called after each episode (a progress bar).
-    threads: threads compressing an episode's images (0: one per core, at most 16; 1: none).
-    episode_cache: a folder keeping each episode's records (module docstring, "resume"), None: not
-    kept; cache_settings: what else the records depend on (the build's options), in their key."""
+    threads: threads compressing an episode's images (0: one per core, at most 16; 1: none),
+    shared by the reading workers when there are several. episode_cache: a folder keeping each
+    episode's records (module docstring, "resume"), None: not kept; cache_settings: what else the
+    records depend on (the build's options), in their key. readers: worker processes reading
+    episodes ahead (module docstring; 0: auto_readers(), 1: none, read here)."""
     self.val_fraction = val_fraction
+    self.readers = int(readers) if int(readers) > 0 else auto_readers()
+    self._readers = None  # the reading workers' pool, made when first needed; close() ends it
     self.progress = progress
     self.episode_cache = None if episode_cache is None else pathlib.Path(episode_cache)
     self.cache_settings = dict(cache_settings or {})
@@ -252,6 +319,11 @@ class EpisodeBuilder(tfds.core.GeneratorBasedBuilder, skip_registration=True):
   def read_episode(self, path: pathlib.Path) -> EpisodeRecords:
     """One episode's records. Raises RecordingError on a bad episode (it is then skipped)."""
 
+  @abc.abstractmethod
+  def episode_reader(self) -> tuple:
+    """(read, args): read(path, *args, pool=executor or None) does what read_episode does, a
+    module-level function of picklable arguments, so that a worker process can call it."""
+
   def prepare(self, root: pathlib.Path) -> None:
     """Reads what every episode of `root` needs (e.g. a rig calibration); errors fail the build."""
 
@@ -259,7 +331,11 @@ class EpisodeBuilder(tfds.core.GeneratorBasedBuilder, skip_registration=True):
     """Writes the files a dataset needs beside its records (build.py calls it once built)."""
 
   def close(self) -> None:
-    """Ends the compressing threads (build.py calls it when the build ends, however it ends)."""
+    """Ends the reading workers and the compressing threads (build.py calls it when the build
+    ends, however it ends)."""
+    if self._readers is not None:
+      self._readers.shutdown(wait=True, cancel_futures=True)
+      self._readers = None
     if self.pool is not None:
       self.pool.shutdown(wait=True)
       self.pool = None
@@ -282,36 +358,77 @@ class EpisodeBuilder(tfds.core.GeneratorBasedBuilder, skip_registration=True):
     by_split = {s: [p for p in paths if split_of(p, self.val_fraction) == s] for s in SPLITS}
     return {s: self._generate_examples(ps, s) for s, ps in by_split.items() if ps}
 
+  def _kept_path(self, path: pathlib.Path) -> pathlib.Path | None:
+    if self.episode_cache is None:
+      return None
+    return self.episode_cache / f"{path.name}.{episode_key(path, self._root, self._shared_key)}.pkl"
+
   def _episode(self, path: pathlib.Path) -> EpisodeRecords:
     """read_episode(path), through the episode cache when there is one."""
-    if self.episode_cache is None:
+    kept = self._kept_path(path)
+    if kept is None:
       return self.read_episode(path)
-    key = episode_key(path, self._root, self._shared_key)
-    kept = self.episode_cache / f"{path.name}.{key}.pkl"
-    if kept.is_file():
-      try:
-        with open(kept, "rb") as f:
-          ep = pickle.load(f)
-        if isinstance(ep, EpisodeRecords):
-          self.cache_hits += 1
-          return ep
-      except Exception:  # noqa: BLE001 (a torn or foreign file: the episode is read again)
-        pass
+    ep = read_kept(kept)
+    if ep is not None:
+      self.cache_hits += 1
+      return ep
     ep = self.read_episode(path)  # a bad episode raises here and is not kept
-    self.episode_cache.mkdir(parents=True, exist_ok=True)
-    tmp = kept.with_name(f"{kept.name}.tmp-{os.getpid()}")
-    with open(tmp, "wb") as f:
-      pickle.dump(ep, f, protocol=pickle.HIGHEST_PROTOCOL)
-    os.replace(tmp, kept)
+    write_kept(ep, kept)
     return ep
+
+  def _episodes(self, paths):
+    """(path, EpisodeRecords or the RecordingError it raised) for each of `paths` in order;
+    with several readers, episodes not kept are read in the workers, `readers` ahead."""
+    if self.readers <= 1 or len(paths) <= 1:
+      for path in paths:
+        try:
+          yield path, self._episode(path)
+        except RecordingError as e:
+          yield path, e
+      return
+    if self._readers is None:
+      threads = max(1, self.threads // self.readers)
+      self._readers = concurrent.futures.ProcessPoolExecutor(
+          self.readers, mp_context=multiprocessing.get_context("spawn"),
+          initializer=_start_reader, initargs=(os.getpid(), threads))
+    read, args = self.episode_reader()
+    ahead = collections.deque()
+
+    def submit(path):
+      kept = self._kept_path(path)
+      ep = None if kept is None else read_kept(kept)
+      if ep is not None:
+        self.cache_hits += 1
+        return path, kept, ep
+      return path, kept, self._readers.submit(_read_in_reader, read, args, path, kept)
+
+    def result(path, kept, got):
+      if isinstance(got, EpisodeRecords):
+        return path, got
+      try:
+        ep = got.result()
+      except RecordingError as e:
+        return path, e
+      if ep is None:
+        ep = read_kept(kept)
+        if ep is None:
+          raise RuntimeError(f"{kept}: a reading worker kept {path.name}'s records there, and "
+                             "they are gone or unreadable")
+      return path, ep
+
+    for path in paths:
+      ahead.append(submit(path))
+      if len(ahead) > self.readers:
+        yield result(*ahead.popleft())
+    while ahead:
+      yield result(*ahead.popleft())
 
   def _generate_examples(self, paths, split: str):
     r = self.report
     errors = []
-    for path in paths:
-      try:
-        ep = self._episode(path)
-      except RecordingError as e:
+    for path, ep in self._episodes(paths):
+      if isinstance(ep, RecordingError):
+        e = ep
         r["episodes_skipped"] += 1
         r["skipped"].append({"file": path.name, "field": e.field, "error": str(e)})
         errors.append(str(e))

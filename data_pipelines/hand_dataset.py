@@ -255,6 +255,10 @@ class HandDataset(EpisodeBuilder):
     return recording_steps(path, self.options, self._undistort_maps, self.builder_config.task,
                            self.pool)
 
+  def episode_reader(self):
+    # A worker builds each recording's remap grid itself (a few ms at the stored sizes).
+    return recording_steps, (self.options, None, self.builder_config.task)
+
   def write_beside(self, dataset_dir, root):
     pin = self.options.pinhole
     write_text_atomic(pathlib.Path(dataset_dir) / CAMERA, json.dumps({

@@ -201,6 +201,9 @@ class RobotDataset(EpisodeBuilder):
   def read_episode(self, path):
     return episode_steps(path, self.calibration, self.builder_config.task, self.pool)
 
+  def episode_reader(self):
+    return episode_steps, (self.calibration, self.builder_config.task)
+
   def write_beside(self, dataset_dir, root):
     # Masking and projections need the camera and the arms' bases; the head images keep K.
     shutil.copyfile(pathlib.Path(root) / CALIBRATION, pathlib.Path(dataset_dir) / CALIBRATION)

@@ -23,7 +23,8 @@ small a policy can sit at the floor on the grid and score on placements like its
 that many runs at once in child processes, --build_parallel builds that many datasets at once.
 With JAX's persistent compilation cache on (JAX_COMPILATION_CACHE_DIR), the runs' train steps
 compile in child processes while the datasets build and the evaluation's programs while the runs
-train, as in experiments/sweep.py (--nocompile_ahead: not).
+train, as in experiments/sweep.py (--nocompile_ahead: not); --compile_only compiles the train
+steps and exits, before the raw folders exist (beside the collections: bench/gpu_suite.sh part 29).
 
 Layout under --out, each step skipped on a rerun when its output is complete:
   raw/robot_<h>h, raw/human_<h>h   symlinked subsets of the raw folders
@@ -73,6 +74,9 @@ def define_flags() -> None:
                     "(JAX_COMPILATION_CACHE_DIR): compile the runs' train steps while the "
                     "datasets build (--parallel at a time), and the evaluation's programs while "
                     "the runs train.")
+  flags.DEFINE_bool("compile_only", False, "Only compile the runs' train steps into the "
+                    "persistent cache (--parallel at a time) and exit: needs no raw episode, so "
+                    "it can run while the collections are made.")
   flags.DEFINE_string("out", None, "Experiment folder.")
 
 
@@ -145,7 +149,13 @@ def dataset(raw, kind: str, h: float, out: pathlib.Path, config,
 
 def run_builds(jobs: list, processes: int = 1) -> None:
   """dataset()'s build jobs: `processes` at once in child processes when more than 1 (failures
-  raised together, each with the end of its log), else one after the other here."""
+  raised together, each with the end of its log), else one after the other here; each build
+  reads its episodes in its share of the host's cores (episode_dataset.auto_readers)."""
+  from data_pipelines.episode_dataset import auto_readers  # noqa: PLC0415
+
+  at_once = max(1, min(processes, len(jobs)))  # each build reads in its share of the cores
+  jobs = [(label, log, target, (*args[:-1], dict(args[-1], readers=auto_readers(at_once))))
+          for label, log, target, args in jobs]
   if processes > 1 and len(jobs) > 1:
     from experiments import train_processes  # noqa: PLC0415
 
@@ -155,6 +165,51 @@ def run_builds(jobs: list, processes: int = 1) -> None:
   else:
     for _, _, target, args in jobs:
       target(*args)
+
+
+def runs_of(config, out: pathlib.Path, robot_h: float, extra_h: float, human_hs, seeds, robot,
+            more, hands: dict) -> list[dict]:
+  """[{name, method, robot_h, human_h, config, workdir}]: ACT on `more`, EgoMimic on `robot` and
+  each of `hands` ({human hours: dataset}) or none; each dataset a (folder, hours it holds)."""
+  from experiments import sweep  # noqa: PLC0415
+
+  runs = []
+  for seed in seeds:
+    name = f"act_robot{hours_label(robot_h + extra_h)}_s{seed}"
+    runs.append(dict(name=name, method="act", robot_h=more[1], human_h=0.0,
+                     config=sweep.run_config(config, "act", seed, (more[0], ""))))
+    for h in human_hs:
+      if h > 0:
+        hand, hand_have = hands[h]
+        method, data = "egomimic", (robot[0], hand)
+      else:
+        hand_have, method, data = 0.0, "egomimic_no_human", (robot[0], "")
+      name = f"{method}_robot{hours_label(robot_h)}_human{hours_label(h)}_s{seed}"
+      runs.append(dict(name=name, method=method, robot_h=robot[1], human_h=hand_have,
+                       config=sweep.run_config(config, method, seed, data)))
+  for r in runs:
+    r["workdir"] = out / "runs" / r["name"]
+  return runs
+
+
+def compile_only(config, out: pathlib.Path, robot_h: float, extra_h: float, human_hs, seeds,
+                 processes: int) -> int:
+  """Compiles the runs' train steps into the persistent cache (`processes` at a time) and
+  returns how many distinct programs it compiled, before any raw episode exists: the steps'
+  shapes are the config's, no dataset is read (train/precompile.py), so this can run beside the
+  collections. Raises ValueError without the persistent cache (nowhere to keep them)."""
+  from experiments import sweep, train_processes  # noqa: PLC0415
+
+  if not sweep.cache_on():
+    raise ValueError("--compile_only: JAX's persistent compilation cache is off (set "
+                     "JAX_COMPILATION_CACHE_DIR): the compiled steps would be lost")
+  unbuilt = (str(out / "data" / "unbuilt"), 0.0)  # never read: program_key leaves data out
+  runs = runs_of(config, out, robot_h, extra_h, human_hs, seeds, unbuilt, unbuilt,
+                 {h: unbuilt for h in human_hs if h > 0})
+  job = sweep.compile_steps_ahead({r["workdir"]: r["config"] for r in runs}, processes)
+  with train_processes.beside(job):
+    pass
+  return 0 if job is None else len(job.started)
 
 
 def plan(config, out: pathlib.Path, robot_raw, hand_raw, robot_h: float, extra_h: float,
@@ -170,25 +225,10 @@ def plan(config, out: pathlib.Path, robot_raw, hand_raw, robot_h: float, extra_h
   from experiments import sweep, train_processes  # noqa: PLC0415
 
   jobs: list = []
-  robot, robot_have = dataset(robot_raw, "robot", robot_h, out, config, jobs)
-  more, more_have = dataset(robot_raw, "robot", robot_h + extra_h, out, config, jobs)
+  robot = dataset(robot_raw, "robot", robot_h, out, config, jobs)
+  more = dataset(robot_raw, "robot", robot_h + extra_h, out, config, jobs)
   hands = {h: dataset(hand_raw, "human", h, out, config, jobs) for h in human_hs if h > 0}
-  runs = []
-  for seed in seeds:
-    name = f"act_robot{hours_label(robot_h + extra_h)}_s{seed}"
-    runs.append(dict(name=name, method="act", robot_h=more_have, human_h=0.0,
-                     config=sweep.run_config(config, "act", seed, (more, ""))))
-    for h in human_hs:
-      if h > 0:
-        hand, hand_have = hands[h]
-        method, data = "egomimic", (robot, hand)
-      else:
-        hand_have, method, data = 0.0, "egomimic_no_human", (robot, "")
-      name = f"{method}_robot{hours_label(robot_h)}_human{hours_label(h)}_s{seed}"
-      runs.append(dict(name=name, method=method, robot_h=robot_have, human_h=hand_have,
-                       config=sweep.run_config(config, method, seed, data)))
-  for r in runs:
-    r["workdir"] = out / "runs" / r["name"]
+  runs = runs_of(config, out, robot_h, extra_h, human_hs, seeds, robot, more, hands)
   ahead = (sweep.compile_steps_ahead({r["workdir"]: r["config"] for r in runs}, compile_parallel)
            if compile_parallel > 0 and jobs else None)
   with train_processes.beside(ahead):
@@ -259,8 +299,13 @@ def main(argv):
   if F.parallel > 1:  # before this process's first device use
     os.environ.update(train_processes.child_environment(F.parallel))
   human_hs = sorted(float(h) for h in F.human_hours)
+  seeds = [int(s) for s in F.seeds]
+  if F.compile_only:
+    n = compile_only(F.config, out, F.robot_hours, F.extra_hours, human_hs, seeds, F.parallel)
+    print(f"compiled the train steps of {n} distinct programs", flush=True)
+    return
   runs = plan(F.config, out, F.robot_raw, F.hand_raw, F.robot_hours, F.extra_hours, human_hs,
-              [int(s) for s in F.seeds], build_parallel=F.build_parallel,
+              seeds, build_parallel=F.build_parallel,
               compile_parallel=F.parallel if F.compile_ahead else 0)
   settings = evaluate.task_settings(F.config, episode_s=F.episode_s)
   del settings["scene"]  # --scene

@@ -82,3 +82,23 @@ def test_a_box_ends_its_whole_step_and_does_not_wait_for_what_it_left(tmp_path):
   assert waited < 20, (waited, out.stdout)
   survivors = subprocess.run(["pgrep", "-f", marker], capture_output=True, text=True).stdout
   assert not survivors.strip(), f"left running: {survivors}"
+
+
+def test_both_collections_return_without_waiting_for_the_callers_own_job(tmp_path):
+  """collect_both waits for its two collections only: part 29 compiles the train steps beside
+  them and joins that job itself."""
+  fake = tmp_path / "bin"
+  fake.mkdir()
+  (fake / "python3").write_text("#!/bin/bash\necho \"collected $*\"\n")
+  (fake / "python3").chmod(0o755)
+  script = (_suite_function("run") + _suite_function("collect_both") + f"logs={tmp_path}\n"
+            "sleep 30 & ahead=$!\n"
+            "collect_both 20 c bowl.py:quick /tmp/r /tmp/h --episodes=2 --episodes=1\n"
+            "echo returned; kill $ahead\n")
+  t = time.monotonic()
+  out = subprocess.run(["bash", "-c", script], capture_output=True, text=True, timeout=60,
+                       env=dict(os.environ, PATH=f"{fake}:{os.environ['PATH']}"))
+  assert time.monotonic() - t < 15, out.stdout
+  assert "returned" in out.stdout, out.stdout + out.stderr
+  assert "--embodiment=robot --episodes=2" in (tmp_path / "c_robot.log").read_text()
+  assert "--embodiment=hand --episodes=1" in (tmp_path / "c_hand.log").read_text()

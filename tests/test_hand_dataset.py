@@ -186,6 +186,29 @@ def test_report_counts_drops_and_skips_the_recording_without_hands(built):
   assert (cam["height"], cam["width"]) == hr.HW
 
 
+def test_reading_workers_build_the_records_one_process_builds(built, tmp_path):
+  """readers=2 against the fixture's one-process build: the same report (the recording without
+  hands skipped with its error, raised in a worker), statistics and records."""
+  root, _, straight = built
+  report = build.build(root / "aria", tmp_path / "tfds", "bowl", progress=False,
+                       embodiment="hand", image_hw=hr.HW, readers=2)
+  assert report["readers"] == 2
+  for k in ("episodes_read", "episodes_skipped", "skipped", "steps", "frames", "episodes",
+            "frames_dropped", "head_bytes_per_frame", "mask_bytes_per_frame"):
+    assert report[k] == straight[k], k
+  got_dir, want_dir = (build.dataset_dir(d, "bowl", "hand") for d in (tmp_path / "tfds",
+                                                                       root / "tfds"))
+  assert (got_dir / build.NORM_STATS).read_text() == (want_dir / build.NORM_STATS).read_text()
+  for split in ("train", "validation"):
+    got = tfds.data_source("hand_dataset/bowl", data_dir=str(tmp_path / "tfds"), split=split)
+    want = tfds.data_source("hand_dataset/bowl", data_dir=str(root / "tfds"), split=split)
+    assert len(got) == len(want) > 0
+    for i in range(len(want)):
+      np.testing.assert_array_equal(got[i]["images"]["head"], want[i]["images"]["head"])
+      np.testing.assert_array_equal(got[i]["pose_actions"], want[i]["pose_actions"])
+      assert int(got[i]["step"]) == int(want[i]["step"])
+
+
 def test_norm_stats_are_train_only_and_skip_missing_hands(built):
   root, _, _ = built
   stats = NormStats.load(build.dataset_dir(root / "tfds", "bowl", "hand") / build.NORM_STATS)

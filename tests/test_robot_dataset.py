@@ -248,6 +248,57 @@ def test_a_cut_build_resumes_from_the_episodes_it_read(built, tmp_path, monkeypa
   os.utime(src / changed, ns=(st.st_atime_ns, st.st_mtime_ns))
 
 
+def test_reading_workers_build_the_records_one_process_builds(built, tmp_path, monkeypatch):
+  """readers=2 (episodes read in two worker processes, ahead of the writing) against the
+  fixture's build in one process: the same report (the corrupt episode skipped with its error,
+  raised in a worker), records, order and statistics, nothing kept afterwards; a build cut in
+  its third episode resumes in the workers from the two it kept."""
+  root, names, straight = built
+  src, want = root / "collection", root / "tfds"
+  report = build.build(src, tmp_path / "tfds", "bowl", progress=False, readers=2)
+  assert report["readers"] == 2 and straight["readers"] == 1
+  for k in ("episodes_read", "episodes_skipped", "skipped", "steps", "steps_per_split",
+            "episodes", "head_bytes_per_frame", "wrist_bytes_per_frame", "mask_bytes_per_frame"):
+    assert report[k] == straight[k], k
+  assert report["skipped"][0]["file"] == names["corrupt"]
+  final = build.dataset_dir(tmp_path / "tfds", "bowl")
+  assert not build.episode_cache_dir(final).exists()
+  for g, w in _record_pairs(tmp_path / "tfds", want):
+    assert int(g["episode_id"]) == int(w["episode_id"]) and int(g["step"]) == int(w["step"])
+    for cam in ("head", "left_wrist", "right_wrist"):
+      np.testing.assert_array_equal(g["images"][cam], w["images"][cam])
+    np.testing.assert_array_equal(g["masks"]["head"], w["masks"]["head"])
+    np.testing.assert_array_equal(g["pose_actions"], w["pose_actions"])
+  assert ((final / build.NORM_STATS).read_text()
+          == (build.dataset_dir(want, "bowl") / build.NORM_STATS).read_text())
+  read_episode, reads = robot_dataset.RobotDataset.read_episode, []
+
+  def killed_in_the_third(self, path):
+    if len(reads) == 2:
+      raise KeyboardInterrupt
+    reads.append(path.name)
+    return read_episode(self, path)
+
+  monkeypatch.setattr(robot_dataset.RobotDataset, "read_episode", killed_in_the_third)
+  with pytest.raises(KeyboardInterrupt):
+    build.build(src, tmp_path / "cut", "bowl", progress=False, readers=1)
+  monkeypatch.undo()
+  resumed = build.build(src, tmp_path / "cut", "bowl", progress=False, readers=2)
+  kept = len([n for n in reads if n != names["corrupt"]])
+  assert resumed["episodes_resumed"] == kept > 0 and resumed["episodes_read"] == 3
+  for g, w in _record_pairs(tmp_path / "cut", want):
+    np.testing.assert_array_equal(g["images"]["head"], w["images"]["head"])
+    np.testing.assert_array_equal(g["joint_actions"], w["joint_actions"])
+
+
+def test_auto_readers_share_the_cores_between_builds():
+  from data_pipelines.episode_dataset import MAX_READERS, auto_readers
+  assert auto_readers(1, cores=2) == 1 and auto_readers(1, cores=7) == 1  # a start costs more
+  assert auto_readers(1, cores=16) == MAX_READERS == 8
+  assert auto_readers(3, cores=16) == 4 and auto_readers(8, cores=16) == 1
+  assert auto_readers(0, cores=8) == 7
+
+
 def test_spill_stand_in_refuses_remote_paths():
   from data_pipelines import tfds_spill
   with pytest.raises(ValueError, match="gs://b/x.*TensorFlow"):

@@ -142,6 +142,48 @@ def test_the_train_steps_compile_while_the_datasets_build(tmp_path, monkeypatch)
   assert events == [("build", "robot_1h")]  # robot_2h is built
 
 
+def test_compile_only_needs_no_raw_folder_and_compiles_the_plans_programs(tmp_path, monkeypatch):
+  """--compile_only (beside the collections): before any raw episode exists, the runs' distinct
+  programs are compiled, each the program (sweep.program_key) of the run plan() makes once the
+  data are there, so the trainings find them in the cache; without the cache it refuses."""
+  from data_pipelines import build
+  from experiments import sweep, train_processes
+  from train_setup import config
+
+  compiled = {}
+
+  class FakeAhead:
+    def __init__(self, todo, processes):
+      compiled.update(processes=processes, todo=dict(todo))
+      self.started = list(todo)
+
+    def wait(self):
+      pass
+
+    def stop(self):
+      pass
+
+  monkeypatch.setattr(train_processes, "precompiling", FakeAhead)
+  monkeypatch.setenv("JAX_COMPILATION_CACHE_DIR", str(tmp_path / "cache"))
+  base = config("egomimic", steps=2)
+  n = scaling.compile_only(base, tmp_path / "out", 2.0, 1.0, [0.0, 0.5, 1.0], [0], 3)
+  assert n == 3 and compiled["processes"] == 3
+  assert not (tmp_path / "out" / "data").exists()  # nothing built, nothing read
+  ahead = {pathlib.Path(w).name: sweep.program_key(c) for w, c in compiled["todo"].items()}
+  assert sorted(ahead) == ["act_robot3h_s0", "egomimic_no_human_robot2h_human0h_s0",
+                           "egomimic_robot2h_human0p5h_s0"]
+  robot, aria = _raw(tmp_path, [1800.0] * 6, [1800.0] * 2)
+  monkeypatch.setattr(scaling, "_build", lambda subset, data_dir, task, embodiment, options:
+                      build.dataset_dir(data_dir, task, embodiment).mkdir(parents=True))
+  runs = scaling.plan(base, tmp_path / "out", robot, aria, 2.0, 1.0, [0.0, 0.5, 1.0], [0])
+  keys = {r["name"]: sweep.program_key(r["config"]) for r in runs}
+  assert {name: keys[name] for name in ahead} == ahead
+  assert keys["egomimic_robot2h_human1h_s0"] == ahead["egomimic_robot2h_human0p5h_s0"]
+  monkeypatch.delenv("JAX_COMPILATION_CACHE_DIR")
+  with pytest.raises(ValueError, match="JAX_COMPILATION_CACHE_DIR"):
+    scaling.compile_only(base, tmp_path / "out", 2.0, 1.0, [0.0], [0], 3)
+
+
 @pytest.mark.slow
 def test_the_command_on_a_smoke_collection(tmp_path):
   """experiments.scaling end to end on 2-core CPU sizes: 2 robot episodes and 1 human recording

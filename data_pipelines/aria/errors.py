@@ -21,3 +21,7 @@ class RecordingError(ValueError):
     if found is not None:
       msg += f"; found {found}"
     super().__init__(msg)
+
+  def __reduce__(self):
+    # Rebuilt from its four fields: an episode read in a worker process raises it across a pipe.
+    return type(self), (self.path, self.field, self.expected, self.found)
