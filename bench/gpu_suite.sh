@@ -620,12 +620,13 @@ case "$part" in
     # then the experiment's builds (3 at once), trainings (3 at once) and evaluations
     # The train steps compile (--compile_only, into the persistent cache) beside the collections:
     # at 10000 steps three compiles took about 250 s after the builds (one H200, 2026-12-25).
+    # The new placements are evaluated first (the grid has been at the floor at this scale).
     raw=/tmp/scaling_raw
     scaling=(python3 -m experiments.scaling --config=bowl.py:quick --robot_raw=$raw/robot
              --hand_raw=$raw/aria --robot_hours=${SCALING_ROBOT_H:-0.57}
              --extra_hours=${SCALING_EXTRA_H:-0.28} --human_hours=${SCALING_HUMAN_H:-0,0.28}
-             --layouts=grid,random:1 --episodes=45 --parallel=3 --build_parallel=3
-             --out=/tmp/scaling ${QUICK_FLAGS:-})
+             --layouts=${SCALING_LAYOUTS:-random:1,grid} --episodes=45 --parallel=3
+             --build_parallel=3 --out=/tmp/scaling ${QUICK_FLAGS:-})
     collected() {
       [ "$(ls $raw/robot 2>/dev/null | grep -c 'hdf5$')" -ge 64 ] &&
         [ "$(ls -d $raw/aria/mps_*_vrs 2>/dev/null | wc -l)" -ge 64 ]
