@@ -182,7 +182,10 @@
 #                                       collections 230 s beside 164 s, builds 216 s and a cut
 #                                       one redone alone in 320 s, the trainings' compiles 250 s
 #                                       (now overlapped with the builds), 17.5, 17.5 and 9.6
-#                                       steps/s; stopped at 1,606 steps
+#                                       steps/s; stopped at 1,606 steps. Best run detached
+#                                       (bench/detached.sh: started once, then followed by each
+#                                       call to its limit) with SWEEP_BOX=2400, so that the
+#                                       trainings are not stopped and resumed at every call's end
 #   bash bench/gpu_suite.sh OUT_DIR 30  the evaluation's price of repeating: part 1's batched
 #                                       program (E x P = 512 x 2, 10 s episodes, no baselines)
 #                                       with XLA's deterministic ops (the default since
