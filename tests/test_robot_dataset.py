@@ -187,6 +187,20 @@ def test_compressing_threads_build_the_records_one_thread_builds(built, tmp_path
   assert head / report["steps"] == pytest.approx(report["head_bytes_per_frame"], rel=1e-12)
 
 
+def _killed_in_the_third(reads: list):
+  """A RobotDataset.read_episode that appends each episode's name to `reads` and raises
+  KeyboardInterrupt (a build killed) on the third."""
+  read_episode = robot_dataset.RobotDataset.read_episode
+
+  def killed_in_the_third(self, path):
+    if len(reads) == 2:
+      raise KeyboardInterrupt
+    reads.append(path.name)
+    return read_episode(self, path)
+
+  return killed_in_the_third
+
+
 def test_a_cut_build_resumes_from_the_episodes_it_read(built, tmp_path, monkeypatch):
   """A build killed in its third episode keeps the two it read (.episodes-<version>/); the next
   build reads only the others, writes the records and statistics a straight build writes, and
@@ -199,13 +213,7 @@ def test_a_cut_build_resumes_from_the_episodes_it_read(built, tmp_path, monkeypa
   kept = build.episode_cache_dir(final)
   read_episode = robot_dataset.RobotDataset.read_episode
   reads = []
-
-  def killed_in_the_third(self, path):
-    if len(reads) == 2:
-      raise KeyboardInterrupt
-    reads.append(path.name)
-    return read_episode(self, path)
-
+  killed_in_the_third = _killed_in_the_third(reads)
   monkeypatch.setattr(robot_dataset.RobotDataset, "read_episode", killed_in_the_third)
   with pytest.raises(KeyboardInterrupt):
     build.build(src, out, "bowl", progress=False)
@@ -271,15 +279,8 @@ def test_reading_workers_build_the_records_one_process_builds(built, tmp_path, m
     np.testing.assert_array_equal(g["pose_actions"], w["pose_actions"])
   assert ((final / build.NORM_STATS).read_text()
           == (build.dataset_dir(want, "bowl") / build.NORM_STATS).read_text())
-  read_episode, reads = robot_dataset.RobotDataset.read_episode, []
-
-  def killed_in_the_third(self, path):
-    if len(reads) == 2:
-      raise KeyboardInterrupt
-    reads.append(path.name)
-    return read_episode(self, path)
-
-  monkeypatch.setattr(robot_dataset.RobotDataset, "read_episode", killed_in_the_third)
+  reads = []
+  monkeypatch.setattr(robot_dataset.RobotDataset, "read_episode", _killed_in_the_third(reads))
   with pytest.raises(KeyboardInterrupt):
     build.build(src, tmp_path / "cut", "bowl", progress=False, readers=1)
   monkeypatch.undo()
