@@ -20,7 +20,8 @@ placements, the paper's protocol), random (placements drawn like the collection'
 (the collection's own scenes), each LAYOUT or LAYOUT:SEED (seed 0 unless given). On data this
 small a policy can sit at the floor on the grid and score on placements like its data's (README,
 "Results"), so `--layouts=grid,random:1` gives the comparison a second measure. --parallel trains
-that many runs at once in child processes, --build_parallel builds that many datasets at once.
+that many runs at once in child processes, --build_parallel builds that many datasets at once
+beside them: each run starts training as soon as its own datasets are built.
 With JAX's persistent compilation cache on (JAX_COMPILATION_CACHE_DIR), the runs' train steps
 compile in child processes while the datasets build and the evaluation's programs while the runs
 train, as in experiments/sweep.py (--nocompile_ahead: not); --compile_only compiles the train
@@ -38,6 +39,7 @@ Layout under --out, each step skipped on a rerun when its output is complete:
 
 from __future__ import annotations
 
+import contextlib
 import os
 import pathlib
 import shlex
@@ -147,15 +149,21 @@ def dataset(raw, kind: str, h: float, out: pathlib.Path, config,
   return str(final), collection_time.hours(take)
 
 
+def _with_readers(jobs: list, at_once: int) -> list:
+  """dataset()'s jobs, each build reading its episodes in its share of the host's cores when
+  `at_once` builds run together (episode_dataset.auto_readers)."""
+  from data_pipelines.episode_dataset import auto_readers  # noqa: PLC0415
+
+  readers = auto_readers(max(1, min(at_once, len(jobs))))
+  return [(label, log, target, (*args[:-1], dict(args[-1], readers=readers)))
+          for label, log, target, args in jobs]
+
+
 def run_builds(jobs: list, processes: int = 1) -> None:
   """dataset()'s build jobs: `processes` at once in child processes when more than 1 (failures
   raised together, each with the end of its log), else one after the other here; each build
   reads its episodes in its share of the host's cores (episode_dataset.auto_readers)."""
-  from data_pipelines.episode_dataset import auto_readers  # noqa: PLC0415
-
-  at_once = max(1, min(processes, len(jobs)))  # each build reads in its share of the cores
-  jobs = [(label, log, target, (*args[:-1], dict(args[-1], readers=auto_readers(at_once))))
-          for label, log, target, args in jobs]
+  jobs = _with_readers(jobs, processes)
   if processes > 1 and len(jobs) > 1:
     from experiments import train_processes  # noqa: PLC0415
 
@@ -212,27 +220,75 @@ def compile_only(config, out: pathlib.Path, robot_h: float, extra_h: float, huma
   return 0 if job is None else len(job.started)
 
 
-def plan(config, out: pathlib.Path, robot_raw, hand_raw, robot_h: float, extra_h: float,
-         human_hs, seeds, build_parallel: int = 1, compile_parallel: int = 0) -> list[dict]:
-  """The runs of the experiment: [{name, method, robot_h, human_h, config, workdir}], building the
-  datasets they read (`build_parallel` at once in child processes when more than 1).
-
-  compile_parallel > 0, with datasets to build and JAX's persistent compilation cache on: the
-  runs' train steps (each distinct program once, sweep.compile_steps_ahead) are compiled that
-  many at a time in child processes at a lower CPU priority while the datasets build, so that
-  the trainings load them from the cache (on one H200, 2026-12-25, three runs compiling at once
-  took about 250 s before their first steps, after builds of 220 to 320 s)."""
-  from experiments import sweep, train_processes  # noqa: PLC0415
-
+def planned(config, out: pathlib.Path, robot_raw, hand_raw, robot_h: float, extra_h: float,
+            human_hs, seeds) -> tuple[list[dict], list]:
+  """The runs of the experiment ([{name, method, robot_h, human_h, config, workdir}]) and the
+  builds of the datasets they read that are not built yet (dataset()'s jobs), none started."""
   jobs: list = []
   robot = dataset(robot_raw, "robot", robot_h, out, config, jobs)
   more = dataset(robot_raw, "robot", robot_h + extra_h, out, config, jobs)
   hands = {h: dataset(hand_raw, "human", h, out, config, jobs) for h in human_hs if h > 0}
-  runs = runs_of(config, out, robot_h, extra_h, human_hs, seeds, robot, more, hands)
+  return runs_of(config, out, robot_h, extra_h, human_hs, seeds, robot, more, hands), jobs
+
+
+def _datasets(config) -> list[str]:
+  d = config.data
+  return [d.robot_dataset] + ([d.hand_dataset] if d.get("hand_dataset") else [])
+
+
+@contextlib.contextmanager
+def building(runs: list[dict], jobs: list, build_parallel: int = 1, compile_parallel: int = 0):
+  """Builds `jobs` (planned()'s) around the block -> yields ready(workdir): whether that run's
+  datasets are built and the train steps compiled ahead are done (it raises a failed build), for
+  sweep.train_all, so each run starts training once its own data are there.
+
+  build_parallel > 1: the builds run that many at once in child processes beside the block;
+  else one after the other before it. compile_parallel > 0, with builds to do and JAX's
+  persistent compilation cache on: the runs' train steps (each distinct program once,
+  sweep.compile_steps_ahead) compile that many at a time in child processes at a lower CPU
+  priority beside the builds, so that the trainings load them from the cache (on one H200,
+  2026-12-25, three runs compiling at once took about 250 s before their first steps, after
+  builds of 220 to 320 s). Whatever is left is waited for when the block ends, stopped if it
+  raises."""
+  from experiments import sweep, train_processes  # noqa: PLC0415
+
   ahead = (sweep.compile_steps_ahead({r["workdir"]: r["config"] for r in runs}, compile_parallel)
            if compile_parallel > 0 and jobs else None)
-  with train_processes.beside(ahead):
-    run_builds(jobs, build_parallel)
+  builds = None
+  configs = {pathlib.Path(r["workdir"]): r["config"] for r in runs}
+  try:
+    if build_parallel > 1 and len(jobs) > 1:
+      builds = train_processes.Background(_with_readers(jobs, build_parallel),
+                                          processes=build_parallel, verb="building",
+                                          required=True)
+    else:
+      run_builds(jobs, build_parallel)
+
+    def ready(workdir) -> bool:
+      if builds is not None:
+        builds.poll()
+      if ahead is not None and not ahead.poll():
+        return False
+      return all(pathlib.Path(d).is_dir() for d in _datasets(configs[pathlib.Path(workdir)]))
+
+    yield ready
+    if builds is not None:
+      builds.wait()
+    if ahead is not None:
+      ahead.wait()
+  finally:
+    for job in (builds, ahead):
+      if job is not None:
+        job.stop()
+
+
+def plan(config, out: pathlib.Path, robot_raw, hand_raw, robot_h: float, extra_h: float,
+         human_hs, seeds, build_parallel: int = 1, compile_parallel: int = 0) -> list[dict]:
+  """The runs of the experiment: [{name, method, robot_h, human_h, config, workdir}], once the
+  datasets they read are built (planned(), then building() around nothing)."""
+  runs, jobs = planned(config, out, robot_raw, hand_raw, robot_h, extra_h, human_hs, seeds)
+  with building(runs, jobs, build_parallel, compile_parallel):
+    pass
   return runs
 
 
@@ -304,9 +360,8 @@ def main(argv):
     n = compile_only(F.config, out, F.robot_hours, F.extra_hours, human_hs, seeds, F.parallel)
     print(f"compiled the train steps of {n} distinct programs", flush=True)
     return
-  runs = plan(F.config, out, F.robot_raw, F.hand_raw, F.robot_hours, F.extra_hours, human_hs,
-              seeds, build_parallel=F.build_parallel,
-              compile_parallel=F.parallel if F.compile_ahead else 0)
+  runs, jobs = planned(F.config, out, F.robot_raw, F.hand_raw, F.robot_hours, F.extra_hours,
+                       human_hs, seeds)
   settings = evaluate.task_settings(F.config, episode_s=F.episode_s)
   del settings["scene"]  # --scene
   rcfg = rollout.RolloutConfig(video_episodes=F.videos)
@@ -316,8 +371,10 @@ def main(argv):
       configs, out / eval_dir_name(F.scene, settings["options"], first, first_seed),
       dict(settings, scene=F.scene, episodes=F.episodes, layout=first, seed=first_seed,
            rollout_config=rcfg)) if F.compile_ahead else None)
-  with train_processes.beside(ahead):
-    sweep.train_all(configs, F.parallel)
+  # Each run starts once its own datasets are built (the others still building beside it).
+  with building(runs, jobs, F.build_parallel, F.parallel if F.compile_ahead else 0) as ready:
+    with train_processes.beside(ahead):
+      sweep.train_all(configs, F.parallel, ready=ready)
   command = "python -m experiments.scaling " + shlex.join(sys.argv[1:])
   eval_dirs = {}
   for layout, seed in layouts:

@@ -48,6 +48,7 @@ import os
 import pathlib
 import shlex
 import sys
+import time
 
 from absl import app, flags
 from ml_collections import config_flags
@@ -242,9 +243,10 @@ def is_finished(config, workdir) -> bool:
           and (workdir / "checkpoints" / last.name / str(last.steps)).is_dir())
 
 
-def train_all(runs: dict, parallel: int = 1) -> None:
+def train_all(runs: dict, parallel: int = 1, ready=None, poll_s: float = 1.0) -> None:
   """{workdir: config}: trains every unfinished run (resuming partial ones), `parallel` at once
-  in child processes when more than 1."""
+  in child processes when more than 1. ready: optional callable(workdir) -> bool; a run starts
+  once it says True (train_processes.train_in_processes; here, the runs in order)."""
   todo = {}
   for workdir, config in runs.items():
     if is_finished(config, workdir):
@@ -254,11 +256,13 @@ def train_all(runs: dict, parallel: int = 1) -> None:
   if parallel > 1 and len(todo) > 1:
     from experiments import train_processes  # noqa: PLC0415
 
-    train_processes.train_in_processes(todo, min(parallel, len(todo)))
+    train_processes.train_in_processes(todo, min(parallel, len(todo)), ready=ready)
     return
   from egomimic_jax.train import loop  # noqa: PLC0415
 
   for workdir, config in todo.items():
+    while ready is not None and not ready(workdir):
+      time.sleep(poll_s)
     print(f"{workdir}: training {config.method} (seed {config.seed})", flush=True)
     loop.train(config, workdir)
 

@@ -133,9 +133,12 @@ def child_environment(processes: int, environ=None) -> dict:
   return out
 
 
-def train_in_processes(runs: dict, processes: int, poll_s: float = 1.0) -> dict:
+def train_in_processes(runs: dict, processes: int, poll_s: float = 1.0, ready=None) -> dict:
   """Trains {workdir: config} with at most `processes` children at once -> {workdir: wall s}.
 
+  ready: optional callable(workdir) -> bool, asked every poll_s for the pending runs in order:
+  a run starts once it says True (its datasets are built); what it raises ends the trainings
+  (the running ones saved, as on a stop) and is raised.
   Raises RuntimeError naming every run that failed (exit code and the end of its train.log),
   after the others have finished.
   """
@@ -157,8 +160,11 @@ def train_in_processes(runs: dict, processes: int, poll_s: float = 1.0) -> dict:
     on_term = signal.signal(signal.SIGTERM, _exit_on_signal)
   try:
     while pending or running:
-      while pending and len(running) < processes:
-        workdir, config = pending.pop(0)
+      while len(running) < processes:
+        now = [i for i, (w, _) in enumerate(pending) if ready is None or ready(w)]
+        if not now:
+          break
+        workdir, config = pending.pop(now[0])
         workdir = pathlib.Path(workdir)
         p = ctx.Process(target=_train_child, args=(config.to_dict(), str(workdir)),
                         name=f"train {workdir.name}")
@@ -166,6 +172,8 @@ def train_in_processes(runs: dict, processes: int, poll_s: float = 1.0) -> dict:
         running[p.sentinel] = (workdir, p, time.perf_counter())
         bar.write(f"{workdir}: training {config.method} (seed {config.seed}) in process "
                   f"{p.pid}; its console: {workdir / LOG_NAME}")
+      if not running:  # every pending run waits for its data
+        time.sleep(poll_s)
       for sentinel in connection.wait(list(running), timeout=poll_s):
         workdir, p, t0 = running.pop(sentinel)
         p.join()
@@ -235,6 +243,7 @@ class Background:
     self.niceness = niceness
     self.processes, self.running, self.started = max(1, processes), [], []
     self.ctx = multiprocessing.get_context("spawn")
+    self._t0, self._failed = time.perf_counter(), []
     self._fill()
 
   def _fill(self) -> None:
@@ -251,22 +260,33 @@ class Background:
       print(f"{label}: {self.verb} in process {p.pid}; its console: {log}", flush=True)
 
   def wait(self) -> None:
-    t0, failed = time.perf_counter(), []
-    while self.running:
-      label, log, p = self.running.pop(0)
+    while not self.poll():
+      time.sleep(0.2)
+
+  def poll(self) -> bool:
+    """Reports the jobs that have ended and starts pending ones in their place, without waiting
+    -> whether every job is done. Raises the required ones' failures together (wait() too)."""
+    still = []
+    for label, log, p in self.running:
+      if p.is_alive():
+        still.append((label, log, p))
+        continue
       p.join()
       if p.exitcode == 0:
-        print(f"{label}: done {self.verb} ({time.perf_counter() - t0:.0f} s waited)", flush=True)
+        print(f"{label}: done {self.verb} ({time.perf_counter() - self._t0:.0f} s waited)",
+              flush=True)
       else:
         head = f"{label}: {self.verb} in process {p.pid} failed (exit code {p.exitcode})"
         end = f"the end of {log}:\n{tail(pathlib.Path(log))}"
         if self.required:
-          failed.append(f"{head}; {end}")
+          self._failed.append(f"{head}; {end}")
         else:
           print(f"{head}; it is done where it is used. {end[0].upper()}{end[1:]}", flush=True)
-      self._fill()
-    if failed:
-      raise RuntimeError("\n".join(failed))
+    self.running = still
+    self._fill()
+    if self._failed and not self.running:
+      raise RuntimeError("\n".join(self._failed))
+    return not self.running and not self.pending
 
   def stop(self) -> None:
     self.pending = []

@@ -142,6 +142,51 @@ def test_the_train_steps_compile_while_the_datasets_build(tmp_path, monkeypatch)
   assert events == [("build", "robot_1h")]  # robot_2h is built
 
 
+def test_each_run_is_ready_once_its_own_datasets_are_built(tmp_path, monkeypatch):
+  """building() with --build_parallel: the builds run beside the trainings and ready(run) turns
+  True as soon as that run's datasets are built (EgoMimic w/o human before ACT, whose larger
+  robot dataset is still building; EgoMimic on 0.5 h not before its human dataset), not when
+  every build is done; a failed build raises from ready."""
+  from data_pipelines import build
+  from experiments import train_processes
+  from train_setup import config
+
+  robot, aria = _raw(tmp_path, [1800.0] * 6, [1800.0] * 2)
+
+  class OneBuildPerPoll:  # each poll finishes the next build, in the order they were listed
+    def __init__(self, jobs, processes=1, verb="", required=False, niceness=0):
+      self.jobs, self.stopped = list(jobs), False
+
+    def poll(self):
+      if self.jobs:
+        label, _, target, args = self.jobs.pop(0)
+        if label == "human_1h":
+          raise RuntimeError("human_1h: building failed")
+        subset, data_dir, task, embodiment, _ = args
+        build.dataset_dir(data_dir, task, embodiment).mkdir(parents=True)
+      return not self.jobs
+
+    def wait(self):
+      while not self.poll():
+        pass
+
+    def stop(self):
+      self.stopped = True
+
+  monkeypatch.setattr(train_processes, "Background", OneBuildPerPoll)
+  runs, jobs = scaling.planned(config("egomimic", steps=2), tmp_path / "out", robot, aria, 2.0,
+                               1.0, [0.0, 0.5, 1.0], [0])
+  assert [j[0] for j in jobs] == ["robot_2h", "robot_3h", "human_0p5h", "human_1h"]
+  w = {r["name"]: r["workdir"] for r in runs}
+  with scaling.building(runs, jobs, build_parallel=3) as ready:
+    assert ready(w["egomimic_no_human_robot2h_human0h_s0"])  # robot_2h: the first poll
+    assert not ready(w["egomimic_robot2h_human0p5h_s0"])  # robot_3h done now, human_0p5h not
+    assert ready(w["act_robot3h_s0"])  # this poll built human_0p5h
+    assert (pathlib.Path(runs[2]["config"].data.hand_dataset)).is_dir()
+    with pytest.raises(RuntimeError, match="human_1h: building failed"):
+      ready(w["egomimic_robot2h_human1h_s0"])
+
+
 def test_compile_only_needs_no_raw_folder_and_compiles_the_plans_programs(tmp_path, monkeypatch):
   """--compile_only (beside the collections): before any raw episode exists, the runs' distinct
   programs are compiled, each the program (sweep.program_key) of the run plan() makes once the

@@ -293,3 +293,32 @@ def test_a_signal_to_the_whole_group_still_leaves_each_child_saved(tmp_path):
   assert "stopped by SIGTERM" in log, log[-2000:]
   steps = checkpoint.Checkpointer(workdir / "checkpoints" / "policy").all_steps()
   assert len(steps) == 1 and 0 < steps[0] < 100_000, steps
+
+
+def test_a_run_starts_only_once_it_is_ready_and_a_raising_ready_ends_the_trainings(tmp_path):
+  """ready(workdir) gates each pending run (experiments.scaling: its datasets built): the second
+  run, ready only once the first has ended, starts after it although two could run at once; what
+  ready raises (a failed build) is raised before anything else starts."""
+  bad = config("act", steps=2)
+  bad.method = "no_such_method"  # a child that ends within seconds (exit code 1)
+  first, second = tmp_path / "first", tmp_path / "second"
+  asked = []
+
+  def ready(workdir):
+    asked.append(workdir.name)
+    log = first / train_processes.LOG_NAME
+    return workdir == first or (log.is_file() and "no_such_method" in log.read_text())
+
+  with pytest.raises(RuntimeError, match=r"(?s)first \(exit code 1\).*second \(exit code 1\)"):
+    train_processes.train_in_processes({second: bad, first: bad}, processes=2, poll_s=0.2,
+                                       ready=ready)
+  assert (second / train_processes.LOG_NAME).stat().st_mtime >= (
+      first / train_processes.LOG_NAME).stat().st_mtime
+  assert asked.count("second") > 1  # asked again while the first one ran
+
+  def broken(workdir):
+    raise RuntimeError("robot_2h: building failed")
+
+  with pytest.raises(RuntimeError, match="building failed"):
+    train_processes.train_in_processes({tmp_path / "third": bad}, processes=2, ready=broken)
+  assert not (tmp_path / "third").exists()
