@@ -182,7 +182,11 @@
 #                                       collections 230 s beside 164 s, builds 216 s and a cut
 #                                       one redone alone in 320 s, the trainings' compiles 250 s
 #                                       (now overlapped with the builds), 17.5, 17.5 and 9.6
-#                                       steps/s; stopped at 1,606 steps. Best run detached
+#                                       steps/s; stopped at 1,606 steps. Later that day, detached,
+#                                       the compiles beside the collections (robot 304 s, human
+#                                       213 s), builds with reading workers 68, 175 and 248 s,
+#                                       19.4, 18.4 and 9.9 steps/s (the budget ended in them).
+#                                       About 1,500 s of commands in all. Best run detached
 #                                       (bench/detached.sh: started once, then followed by each
 #                                       call to its limit) with SWEEP_BOX=2400, so that the
 #                                       trainings are not stopped and resumed at every call's end

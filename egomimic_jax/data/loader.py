@@ -93,10 +93,10 @@ def auto_processes(cores: int, runs_on_host: int = 1) -> int:
   most 8; 0 (threads) on hosts of fewer than AUTO_MIN_CORES cores (docs/PERFORMANCE.md, "Robot
   dataset loader": on a 16-core host 4 processes read 2,741 sim-default samples/s, 8 threads
   1,501). One process reads about what the threads do for one source, but the threads share the
-  training's GIL with the other source's threads and with the step's dispatch: with threads,
-  three runs at once on that host (16 // 12 = 1 process each, which used to mean threads) gave
-  EgoMimic, the run of two sources, 9.6 steps/s against 17.5 for the one-source runs beside it
-  (bowl.py:quick, one H200, 2026-12-25)."""
+  training's GIL with the other source's threads and with the step's dispatch. Three runs at
+  once on that host (16 // 12 = 1 process each) made 19.4, 18.4 and 9.9 steps/s (ACT, EgoMimic
+  w/o human, EgoMimic; bowl.py:quick, one H200, 2026-12-25), as with threads (17.5, 17.5, 9.6):
+  EgoMimic's lower rate is its step's share of the card, not its two sources."""
   if cores < AUTO_MIN_CORES:
     return 0
   return max(1, min(8, cores // (4 * max(1, runs_on_host))))
