@@ -13,6 +13,7 @@ import robot_collection as rc
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 HIT = "Persistent compilation cache hit for 'jit_train_step'"
+INIT_HIT = "Persistent compilation cache hit for 'jit_init_fn'"
 
 _SCRIPT = """
 import json, logging, sys
@@ -53,3 +54,4 @@ def test_training_loads_the_step_compiled_ahead_from_the_cache(dataset, tmp_path
   trained = run("train", str(tmp_path / "run"))
   assert trained.returncode == 0, trained.stderr[-3000:]
   assert HIT in trained.stderr, trained.stderr[-3000:]
+  assert INIT_HIT in trained.stderr, trained.stderr[-3000:]  # the new run's initialization

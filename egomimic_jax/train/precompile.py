@@ -8,7 +8,8 @@ for each of four runs compiling at once on an H200). When the persistent cache i
 the training process later, which then loads it in seconds: experiments.sweep compiles its runs'
 steps this way while the simulated data are still being collected.
 
-What is compiled is what loop.run_stage calls (loop.stage_program): each stage's step, lowered
+What is compiled is what loop.run_stage calls (loop.stage_program): each stage's initialization
+(sharding.init_program, what a run with no checkpoint yet runs first) and its step, lowered
 on the abstract state (replicated on the mesh), the batches of schema.batch_spec at the config's
 sizes (split over the mesh's data axis) and the run's key, with nothing read from a dataset. The
 batches are those the loader makes with data.overlay_on="host" (the default); a run that draws its
@@ -51,6 +52,8 @@ def train_steps(config, mesh=None) -> dict:
     _, init_fn, args, step_fn = loop.stage_program(config, stage, i, specs, mesh,
                                                    planner_variables)
     state = loop.abstract_state(init_fn, args, mesh)
+    init = sharding.init_program(init_fn, mesh, *args)[0]  # a new run's initialization
+    init.lower(*args).compile()
     rng = jax.eval_shape(lambda i=i: loop.stage_key(config, i))
     rng = jax.ShapeDtypeStruct(rng.shape, rng.dtype, sharding=rep)
     step_fn.lower(state, specs[ROBOT], specs[HAND] if stage.uses_hand else None, rng).compile()

@@ -99,10 +99,17 @@ def init_replicated(init_fn, mesh: Mesh, *args):
   leaf, so a large model is never materialized on one device and then copied.
   -> (state, abstract state with shardings)
   """
+  jitted, abstract, shardings = init_program(init_fn, mesh, *args)
+  state = jitted(*args)
+  return state, with_shardings(abstract, shardings)
+
+
+def init_program(init_fn, mesh: Mesh, *args):
+  """-> (the jit init_replicated runs, the abstract state, its replicated shardings): also what
+  train/precompile.py compiles ahead, so a new run's initialization is a cache hit too."""
   abstract = jax.eval_shape(init_fn, *args)
   shardings = jax.tree.map(lambda _: replicated(mesh), abstract)
-  state = jax.jit(init_fn, out_shardings=shardings)(*args)
-  return state, with_shardings(abstract, shardings)
+  return jax.jit(init_fn, out_shardings=shardings), abstract, shardings
 
 
 def with_shardings(abstract, shardings):
