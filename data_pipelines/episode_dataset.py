@@ -361,7 +361,8 @@ class EpisodeBuilder(tfds.core.GeneratorBasedBuilder, skip_registration=True):
   def _kept_path(self, path: pathlib.Path) -> pathlib.Path | None:
     if self.episode_cache is None:
       return None
-    return self.episode_cache / f"{path.name}.{episode_key(path, self._root, self._shared_key)}.pkl"
+    key = episode_key(path, self._root, self._shared_key)
+    return self.episode_cache / f"{path.name}.{key}.pkl"
 
   def _episode(self, path: pathlib.Path) -> EpisodeRecords:
     """read_episode(path), through the episode cache when there is one."""

@@ -265,11 +265,14 @@ def building(runs: list[dict], jobs: list, build_parallel: int = 1, compile_para
       run_builds(jobs, build_parallel)
 
     def ready(workdir) -> bool:
-      if builds is not None:
-        builds.poll()
+      built = builds is None or builds.poll()
       if ahead is not None and not ahead.poll():
         return False
-      return all(pathlib.Path(d).is_dir() for d in _datasets(configs[pathlib.Path(workdir)]))
+      missing = [d for d in _datasets(configs[pathlib.Path(workdir)])
+                 if not pathlib.Path(d).is_dir()]
+      if missing and built:  # every build has ended: waiting would never end
+        raise RuntimeError(f"{workdir}: its datasets {missing} are not there after the builds")
+      return not missing
 
     yield ready
     if builds is not None:

@@ -185,6 +185,12 @@ def test_each_run_is_ready_once_its_own_datasets_are_built(tmp_path, monkeypatch
     assert (pathlib.Path(runs[2]["config"].data.hand_dataset)).is_dir()
     with pytest.raises(RuntimeError, match="human_1h: building failed"):
       ready(w["egomimic_robot2h_human1h_s0"])
+  gone = (str(tmp_path / "nowhere"), 1.0)  # nothing to build, and the dataset is not there
+  runs = scaling.runs_of(config("egomimic", steps=2), tmp_path / "out", 2.0, 1.0, [0.0], [0],
+                         gone, gone, {})
+  with scaling.building(runs, [], build_parallel=3) as ready:
+    with pytest.raises(RuntimeError, match="not there after the builds"):
+      ready(runs[0]["workdir"])
 
 
 def test_compile_only_needs_no_raw_folder_and_compiles_the_plans_programs(tmp_path, monkeypatch):
