@@ -188,8 +188,10 @@
 #                                       19.4, 18.4 and 9.9 steps/s (the budget ended in them).
 #                                       About 1,500 s of commands in all. Best run detached
 #                                       (bench/detached.sh: started once, then followed by each
-#                                       call to its limit) with SWEEP_BOX=2400, so that the
-#                                       trainings are not stopped and resumed at every call's end
+#                                       call to its limit) with SWEEP_BOX=2400 COLLECT_S=600
+#                                       (the robot collection took 304 s of the default 330),
+#                                       so that the trainings are not stopped and resumed at
+#                                       every call's end
 #   bash bench/gpu_suite.sh OUT_DIR 30  the evaluation's price of repeating: part 1's batched
 #                                       program (E x P = 512 x 2, 10 s episodes, no baselines)
 #                                       with XLA's deterministic ops (the default since
