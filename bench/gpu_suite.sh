@@ -187,7 +187,8 @@
 #                                       213 s), builds with reading workers 68, 175 and 248 s,
 #                                       19.4, 18.4 and 9.9 steps/s (the budget ended in them).
 #                                       About 1,500 s of commands in all. Best run detached
-#                                       (bench/detached.sh: started once, then followed by each
+#                                       (bench/part29_call.sh, the same command in each call:
+#                                       started once by bench/detached.sh, then followed by each
 #                                       call to its limit) with SWEEP_BOX=2400 COLLECT_S=600
 #                                       (the robot collection took 304 s of the default 330),
 #                                       so that the trainings are not stopped and resumed at
