@@ -364,17 +364,22 @@ class EpisodeBuilder(tfds.core.GeneratorBasedBuilder, skip_registration=True):
     key = episode_key(path, self._root, self._shared_key)
     return self.episode_cache / f"{path.name}.{key}.pkl"
 
-  def _episode(self, path: pathlib.Path) -> EpisodeRecords:
-    """read_episode(path), through the episode cache when there is one."""
+  def _from_cache(self, path: pathlib.Path) -> tuple:
+    """-> (where the episode's records are kept or None without a cache, them or None)."""
     kept = self._kept_path(path)
-    if kept is None:
-      return self.read_episode(path)
-    ep = read_kept(kept)
+    ep = None if kept is None else read_kept(kept)
     if ep is not None:
       self.cache_hits += 1
+    return kept, ep
+
+  def _episode(self, path: pathlib.Path) -> EpisodeRecords:
+    """read_episode(path), through the episode cache when there is one."""
+    kept, ep = self._from_cache(path)
+    if ep is not None:
       return ep
     ep = self.read_episode(path)  # a bad episode raises here and is not kept
-    write_kept(ep, kept)
+    if kept is not None:
+      write_kept(ep, kept)
     return ep
 
   def _episodes(self, paths):
@@ -396,10 +401,8 @@ class EpisodeBuilder(tfds.core.GeneratorBasedBuilder, skip_registration=True):
     ahead = collections.deque()
 
     def submit(path):
-      kept = self._kept_path(path)
-      ep = None if kept is None else read_kept(kept)
+      kept, ep = self._from_cache(path)
       if ep is not None:
-        self.cache_hits += 1
         return path, kept, ep
       return path, kept, self._readers.submit(_read_in_reader, read, args, path, kept)
 

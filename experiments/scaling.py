@@ -128,7 +128,7 @@ def dataset(raw, kind: str, h: float, out: pathlib.Path, config,
             jobs: list | None = None) -> tuple[str, float]:
   """The TFDS dataset of the first `h` hours of a raw folder -> (its folder, hours it holds).
   Built here unless `jobs` is a list: then its build is appended to it as a job (label, log,
-  target, args: run_builds, train_processes.Background), unless already listed."""
+  target, args: building(), train_processes.Background), unless already listed."""
   from data_pipelines import build, collection_time  # noqa: PLC0415
 
   eps = (collection_time.robot_episodes(raw) if kind == "robot"
@@ -157,22 +157,6 @@ def _with_readers(jobs: list, at_once: int) -> list:
   readers = auto_readers(max(1, min(at_once, len(jobs))))
   return [(label, log, target, (*args[:-1], dict(args[-1], readers=readers)))
           for label, log, target, args in jobs]
-
-
-def run_builds(jobs: list, processes: int = 1) -> None:
-  """dataset()'s build jobs: `processes` at once in child processes when more than 1 (failures
-  raised together, each with the end of its log), else one after the other here; each build
-  reads its episodes in its share of the host's cores (episode_dataset.auto_readers)."""
-  jobs = _with_readers(jobs, processes)
-  if processes > 1 and len(jobs) > 1:
-    from experiments import train_processes  # noqa: PLC0415
-
-    with train_processes.beside(train_processes.Background(jobs, processes=processes,
-                                                           verb="building", required=True)):
-      pass
-  else:
-    for _, _, target, args in jobs:
-      target(*args)
 
 
 def runs_of(config, out: pathlib.Path, robot_h: float, extra_h: float, human_hs, seeds, robot,
@@ -261,8 +245,9 @@ def building(runs: list[dict], jobs: list, build_parallel: int = 1, compile_para
       builds = train_processes.Background(_with_readers(jobs, build_parallel),
                                           processes=build_parallel, verb="building",
                                           required=True)
-    else:
-      run_builds(jobs, build_parallel)
+    else:  # one after the other, here
+      for _, _, target, args in _with_readers(jobs, 1):
+        target(*args)
 
     def ready(workdir) -> bool:
       built = builds is None or builds.poll()

@@ -161,10 +161,10 @@ def train_in_processes(runs: dict, processes: int, poll_s: float = 1.0, ready=No
   try:
     while pending or running:
       while len(running) < processes:
-        now = [i for i, (w, _) in enumerate(pending) if ready is None or ready(w)]
-        if not now:
+        first = next((i for i, (w, _) in enumerate(pending) if ready is None or ready(w)), None)
+        if first is None:
           break
-        workdir, config = pending.pop(now[0])
+        workdir, config = pending.pop(first)
         workdir = pathlib.Path(workdir)
         p = ctx.Process(target=_train_child, args=(config.to_dict(), str(workdir)),
                         name=f"train {workdir.name}")

@@ -225,9 +225,8 @@ def stage_program(config, stage: methods.Stage, stage_index: int, specs: dict, m
 
 def abstract_state(init_fn, args: tuple, mesh):
   """The train state init_fn(*args) makes, as shapes replicated on the mesh (no computation)."""
-  abstract = jax.eval_shape(init_fn, *args)
-  return sharding.with_shardings(abstract, jax.tree.map(lambda _: sharding.replicated(mesh),
-                                                        abstract))
+  _, abstract, shardings = sharding.init_program(init_fn, mesh, *args)
+  return sharding.with_shardings(abstract, shardings)
 
 
 def run_stage(config, stage: methods.Stage, stage_index: int, workdir: pathlib.Path, mesh,

@@ -51,9 +51,9 @@ def train_steps(config, mesh=None) -> dict:
     t = time.perf_counter()
     _, init_fn, args, step_fn = loop.stage_program(config, stage, i, specs, mesh,
                                                    planner_variables)
-    state = loop.abstract_state(init_fn, args, mesh)
-    init = sharding.init_program(init_fn, mesh, *args)[0]  # a new run's initialization
-    init.lower(*args).compile()
+    init, abstract, shardings = sharding.init_program(init_fn, mesh, *args)
+    init.lower(*args).compile()  # a new run's initialization
+    state = sharding.with_shardings(abstract, shardings)
     rng = jax.eval_shape(lambda i=i: loop.stage_key(config, i))
     rng = jax.ShapeDtypeStruct(rng.shape, rng.dtype, sharding=rep)
     step_fn.lower(state, specs[ROBOT], specs[HAND] if stage.uses_hand else None, rng).compile()
