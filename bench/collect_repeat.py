@@ -26,16 +26,24 @@ Per comparison: whether every episode file is equal, the largest absolute differ
 qvel and action, the number of differing image pixels, the first control step at which any
 episode's qpos differs, and both runs' points per episode (human recordings: every file of each
 recording byte for byte, how many differ and the first, and the points); per run: its wall time
-and exit status (the price of a variant). The flags are XLA:GPU's; on the CPU they change
-nothing. Runs that share the device take `--parallel` slices of its memory (XLA_PYTHON_CLIENT_MEM_FRACTION).
+and exit status (the price of a variant) and the digests of what it wrote (`digests`: one per
+robot episode over its arrays and points, one per file of a human recording), so that a later
+sitting on another machine can ask whether its runs wrote the same (`--against EARLIER.json`:
+each variant's first run against the earlier JSON's, digest by digest). The flags are XLA:GPU's;
+on the CPU they change nothing. Runs that share the device take `--parallel` slices of its memory
+(XLA_PYTHON_CLIENT_MEM_FRACTION).
 On one H200 (2026-12-25, suite part 28, before collect.deterministic existed: its "default" was
 today's nondeterministic) two plain runs differed from control step 58 on and two runs of each
 flag variant wrote the same files, 4% slower (docs/PERFORMANCE.md, "Does a collection repeat").
+In a later H200 sitting that day (parts 28 and 31) the default's two runs wrote the same episodes
+(robot: 8, 6% slower than nondeterministic, with the process-wide flag's points of the morning;
+hand: 4 recordings, 28 files, 2% slower) and the nondeterministic runs did not ("A tenth sitting").
 """
 
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
 import os
 import platform
@@ -145,6 +153,62 @@ def compare_recordings(a, b) -> dict:
               points_mean_a=float(np.mean(points_a)), points_mean_b=float(np.mean(points_b)))
 
 
+def digests(folder, embodiment: str = "robot") -> dict:
+  """{name: sha256 hex} of a run's contents, to compare runs of different machines without their
+  files: robot, one per episode file over its VECTORS and IMAGES arrays (name, dtype, shape,
+  bytes) and its points, so HDF5's container bytes do not count; hand, one per file of every
+  recording (relative path), as compare_recordings compares them."""
+  folder = Path(folder)
+  out = {}
+  if embodiment == "robot":
+    for f in sorted(folder.glob("*.hdf5")):
+      ep, h = read_episode(f), hashlib.sha256()
+      for k in sorted(k for k in ep if k != "points"):
+        a = np.ascontiguousarray(ep[k])
+        h.update(f"{k} {a.dtype.str} {a.shape}".encode())
+        h.update(a.tobytes())
+      h.update(f"points {ep['points']}".encode())
+      out[f.name] = h.hexdigest()
+    return out
+  from data_pipelines import collection_time  # noqa: PLC0415
+
+  for e in collection_time.hand_episodes(folder):
+    for f in _files(e, folder):
+      out[f] = hashlib.sha256((folder / f).read_bytes()).hexdigest()
+  return out
+
+
+def compare_digests(new: dict, old: dict) -> dict:
+  """Two runs' digests ({name: hex}) -> how many names both have, how many of those differ, the
+  first that does, and the names only one of them has."""
+  both = sorted(set(new) & set(old))
+  differing = [n for n in both if new[n] != old[n]]
+  return dict(compared=len(both), differing=len(differing),
+              first_differing=differing[0] if differing else None,
+              only_new=sorted(set(new) - set(old)), only_old=sorted(set(old) - set(new)),
+              identical=bool(both) and not differing and set(new) == set(old))
+
+
+def against(runs: list, path) -> list:
+  """This sitting's runs against an earlier JSON of this bench (another machine's): each variant's
+  first run against the earlier one's first run of the same variant -> one row per variant both
+  have. ValueError naming the file and field when the earlier JSON carries no digests."""
+  old = json.loads(Path(path).read_text())
+  first = {}
+  for i, r in enumerate(old.get("runs", [])):
+    if r.get("repeat") == 0 and r.get("rc") == 0:
+      if not isinstance(r.get("digests"), dict):
+        raise ValueError(f"{path}: runs[{i}].digests: expected the per-episode digests this "
+                         "bench writes (an older JSON has none)")
+      first[r["variant"]] = r["digests"]
+  rows = []
+  for r in runs:
+    if r["repeat"] == 0 and r.get("digests") and r["variant"] in first:
+      rows.append(dict(variant=r["variant"], against=str(path),
+                       **compare_digests(r["digests"], first[r["variant"]])))
+  return rows
+
+
 def collect(config: str, episodes: int, out: Path, variant: tuple, parallel: int,
             timeout: float, extra: list, embodiment: str = "robot") -> dict:
   """One robot collection in a fresh process with its own empty compilation cache -> its row.
@@ -183,7 +247,10 @@ def main() -> int:
   p.add_argument("--parallel", type=int, default=1, help="runs at once")
   p.add_argument("--timeout", type=float, default=600.0, help="seconds per run")
   p.add_argument("--work", default="", help="folder for the runs (default: a temporary one)")
-  p.add_argument("--out", default="", help="JSON {meta, runs, comparisons}")
+  p.add_argument("--out", default="", help="JSON {meta, runs, comparisons, against}")
+  p.add_argument("--against", default="",
+                 help="an earlier JSON of this bench (another machine's): each variant's first "
+                 "run compared with its first run there, digest by digest")
   p.add_argument("extra", nargs="*", help="more experiments.collect flags (after --)")
   a = p.parse_args()
   names = a.variants.split(",")
@@ -191,6 +258,8 @@ def main() -> int:
   if bad or a.repeats < 1 or a.episodes < 1:
     p.error(f"--variants: unknown {bad} (known: {', '.join(VARIANTS)}); --repeats and "
             "--episodes: at least 1")
+  if a.against:
+    against([], a.against)  # an unreadable or digest-less earlier JSON fails before any run
   work = Path(a.work or tempfile.mkdtemp(prefix="collect_repeat_"))
   work.mkdir(parents=True, exist_ok=True)
   jobs = [(v, i, work / f"{v}_{i}") for v in names for i in range(a.repeats)]
@@ -202,6 +271,8 @@ def main() -> int:
     runs = {}
     for key, fut in futs.items():
       runs[key] = dict(variant=key[0], repeat=key[1], **fut.result())
+      if runs[key]["rc"] == 0:
+        runs[key]["digests"] = digests(runs[key]["dir"], a.embodiment)
       print(f"{key[0]} #{key[1]}: rc {runs[key]['rc']}, {runs[key]['wall_s']} s", flush=True)
   ok = {k for k, r in runs.items() if r["rc"] == 0}
   pairs = [((v, 0), (v, i)) for v in names for i in range(1, a.repeats)]
@@ -223,6 +294,11 @@ def main() -> int:
     else:
       row["skipped"] = "a run failed"
     comparisons.append(row)
+  earlier = against(list(runs.values()), a.against) if a.against else []
+  for row in earlier:
+    print(f"{row['variant']} #0 vs {row['against']}: identical {row['identical']}, "
+          f"{row['differing']} of {row['compared']} differ, first {row['first_differing']}",
+          flush=True)
   import jax  # noqa: PLC0415 (after the children: this process takes no device memory before)
 
   dev = jax.devices()[0]
@@ -233,7 +309,7 @@ def main() -> int:
   if a.out:
     tmp = Path(a.out + ".tmp")
     tmp.write_text(json.dumps(dict(meta=meta, runs=list(runs.values()),
-                                   comparisons=comparisons), indent=1))
+                                   comparisons=comparisons, against=earlier), indent=1))
     os.replace(tmp, a.out)
   return 0 if len(ok) == len(runs) else 1
 

@@ -155,12 +155,14 @@
 #   bash bench/gpu_suite.sh OUT_DIR 28  does a GPU collection repeat: 8 bowl.py:quick robot
 #                                       episodes collected twice in fresh processes with empty
 #                                       compile caches, as configured (collect.deterministic: the
-#                                       programs compiled with XLA's deterministic ops), without
-#                                       them, and with them for the whole process (XLA_FLAGS); 6
-#                                       at once, each run compared file by file
-#                                       (bench/collect_repeat.py). One H200, 2026-12-25, before
-#                                       collect.deterministic: 309 s; the plain runs differed,
-#                                       the flag's repeated at 4% more time
+#                                       programs compiled with XLA's deterministic ops) and
+#                                       without them, 4 at once, each run compared file by file
+#                                       and its digests against an earlier sitting's JSON where
+#                                       there is one (REPEAT_AGAINST; bench/collect_repeat.py).
+#                                       One H200, 2026-12-25, before collect.deterministic: 309 s
+#                                       for 6 runs; the plain runs differed, the process-wide
+#                                       flag's repeated at 4% more time. Another sitting: 216 s;
+#                                       the default repeated (6% more time), the plain did not
 #   bash bench/gpu_suite.sh OUT_DIR 29  the scaling comparison at quick scale in one sitting: 64
 #                                       robot and 64 human bowl.py:quick episodes collected side
 #                                       by side, then experiments.scaling: ACT on 0.85 h of robot
@@ -198,13 +200,16 @@
 #                                       with XLA's deterministic ops (the default since
 #                                       2026-12-25) and without, each in its own process and
 #                                       compile cache, each run's two episodes compared (does it
-#                                       repeat); about 5 minutes expected, not yet measured
+#                                       repeat). One H200, 2026-12-25: 707 robot-s/s with them
+#                                       (repeated), 1,162 without (did not); the second run
+#                                       needs a box over 245 s or its first run's cache
 #   bash bench/gpu_suite.sh OUT_DIR 31  part 28 for the human recorder: 4 bowl.py:quick
 #                                       recordings twice per variant (as configured, without
 #                                       deterministic ops), 4 at once, every file of each
 #                                       recording compared byte for byte (the sittings' 11.48 and
-#                                       11.38 points per recording of one seed; about 5 minutes
-#                                       expected, not yet measured)
+#                                       11.38 points per recording of one seed). One H200,
+#                                       2026-12-25: 4 runs in 111 s, the default's 28 files the
+#                                       same, 18 of the plain runs' differing
 # The second H100 lease of 2026-12-21: the evaluation program at E x P = 1024 did not finish its
 # first episode in 450 s (XLA: a very slow compile of a loop_minimum_fusion), the profiled train
 # step not in 190 s, the robot collection not in 90 s: their boxes are longer now, each its own
@@ -620,11 +625,14 @@ case "$part" in
         --steps 20 --out "$out/physics_groceries.json"
     ;;
   28)  # two H200 sittings collected the same seed's demonstrations with 5.12 and 5.28 points
-    # (2026-12-25): does a collection repeat on one machine; do the programs' compile options
-    # (the config's default since) repeat as the process-wide flag did, and give the same files
-    run 480 collect_repeat python3 bench/collect_repeat.py --config=bowl.py:quick --episodes 8 \
-        --repeats 2 --variants default,nondeterministic,deterministic --parallel 6 \
-        --timeout 420 --work /tmp/collect_repeat --out "$out/collect_repeat.json"
+    # (2026-12-25): the programs' compile options (the config's default since) repeat on one
+    # machine (the tenth sitting); do two machines write the same files: the default's digests
+    # against an earlier sitting's JSON (REPEAT_AGAINST, when the file is there)
+    against=${REPEAT_AGAINST:-docs/results/collect_repeat_h200_digests.json}
+    run 330 collect_repeat python3 bench/collect_repeat.py --config=bowl.py:quick --episodes 8 \
+        --repeats 2 --variants default,nondeterministic --parallel 4 --timeout 300 \
+        --work /tmp/collect_repeat --out "$out/collect_repeat.json" \
+        $([ -f "$against" ] && echo "--against $against")
     ;;
   29)  # issue 5's scaling comparison: the two collections at once (each resumes where it stopped),
     # then the experiment's builds (3 at once), trainings (3 at once) and evaluations
@@ -657,18 +665,19 @@ case "$part" in
     # the batched program repeats without them (the bench compares its two episodes)
     for det in on off; do
       mkdir -p /tmp/eval_det_$det
-      JAX_COMPILATION_CACHE_DIR=/tmp/eval_det_$det run 260 eval_deterministic_$det \
+      JAX_COMPILATION_CACHE_DIR=/tmp/eval_det_$det run 300 eval_deterministic_$det \
           python3 bench/bench_eval.py --config=bowl.py --envs=512 --policies=2 --episode_s=10 \
           --cpu_episodes=0 --render_chunk 8 --programs split --deterministic $det \
           --out "$out/eval_deterministic_$det.json"
     done
     ;;
   31)  # the human recorder's collections of one seed gave 11.48 and 11.38 points per recording in
-    # two sittings (2026-12-25): part 28's question for it
-    run 420 collect_repeat_hand python3 bench/collect_repeat.py --config=bowl.py:quick \
+    # two sittings (2026-12-25): part 28's question for it (REPEAT_AGAINST_HAND as there)
+    against=${REPEAT_AGAINST_HAND:-docs/results/collect_repeat_hand_h200_digests.json}
+    run 300 collect_repeat_hand python3 bench/collect_repeat.py --config=bowl.py:quick \
         --embodiment hand --episodes 4 --repeats 2 --variants default,nondeterministic \
-        --parallel 4 --timeout 380 --work /tmp/collect_repeat_hand \
-        --out "$out/collect_repeat_hand.json"
+        --parallel 4 --timeout 260 --work /tmp/collect_repeat_hand \
+        --out "$out/collect_repeat_hand.json" $([ -f "$against" ] && echo "--against $against")
     ;;
   *) echo "part $part: expected 0 to 31" >&2; exit 2 ;;
 esac

@@ -196,6 +196,40 @@ def test_collect_repeat_compares_human_recordings_file_by_file(tmp_path):
     repeat.compare_recordings(tmp_path / "a", tmp_path / "c")
 
 
+def test_collect_repeat_digests_tell_another_machines_runs_apart(tmp_path):
+  import numpy as np
+
+  repeat = _load("collect_repeat")
+  qpos = np.zeros((5, 14))
+  for run, px in (("a", 0), ("b", 0), ("c", 7)):
+    (tmp_path / run).mkdir()
+    _episode(tmp_path / run / "episode_000000.hdf5", qpos, 2)
+    _episode(tmp_path / run / "episode_000001.hdf5", qpos, 2, px)
+  da, db, dc = (repeat.digests(tmp_path / r) for r in "abc")
+  assert sorted(da) == ["episode_000000.hdf5", "episode_000001.hdf5"] and da == db
+  assert dc["episode_000000.hdf5"] == da["episode_000000.hdf5"]
+  assert dc["episode_000001.hdf5"] != da["episode_000001.hdf5"]  # one pixel
+  for run in ("h1", "h2"):
+    _recording(tmp_path / run, "episode_000000")
+  hand = repeat.digests(tmp_path / "h1", "hand")
+  assert len(hand) == 3 and hand == repeat.digests(tmp_path / "h2", "hand")
+  earlier = tmp_path / "earlier.json"
+  earlier.write_text(json.dumps(dict(runs=[
+      dict(variant="default", repeat=0, rc=0, digests=da),
+      dict(variant="nondeterministic", repeat=0, rc=0, digests=da)])))
+  now = [dict(variant="default", repeat=0, rc=0, digests=db),
+         dict(variant="nondeterministic", repeat=0, rc=0, digests=dc),
+         dict(variant="deterministic", repeat=0, rc=0, digests=db)]  # not in the earlier JSON
+  rows = repeat.against(now, earlier)
+  assert [r["variant"] for r in rows] == ["default", "nondeterministic"]
+  assert rows[0]["identical"] and rows[0]["compared"] == 2 and rows[0]["differing"] == 0
+  assert not rows[1]["identical"] and rows[1]["first_differing"] == "episode_000001.hdf5"
+  old = tmp_path / "old.json"  # a JSON of the bench from before it wrote digests
+  old.write_text(json.dumps(dict(runs=[dict(variant="default", repeat=0, rc=0)])))
+  with pytest.raises(ValueError, match=r"old.json: runs\[0\].digests"):
+    repeat.against(now, old)
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("embodiment", ["robot", "hand"])
 def test_collect_repeat_finds_a_cpu_collection_repeats(tmp_path, embodiment):
@@ -216,6 +250,11 @@ def test_collect_repeat_finds_a_cpu_collection_repeats(tmp_path, embodiment):
   (cmp,) = rows["comparisons"]  # the two variants' runs: on the CPU the option changes nothing
   assert cmp["a"] == "nondeterministic #0" and cmp["b"] == "default #0"
   assert cmp["identical"] and cmp["episodes"] == 1
+  assert rows["runs"][0]["digests"] == rows["runs"][1]["digests"] != {}
+  assert rows["against"] == []
+  (again,) = [r for r in _load("collect_repeat").against(rows["runs"], out)
+              if r["variant"] == "default"]  # the JSON read back as another machine's
+  assert again["identical"] and again["compared"] == len(rows["runs"][1]["digests"])
 
 
 def test_bench_eval_tells_whether_two_runs_of_its_episodes_ended_alike():
