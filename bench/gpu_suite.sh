@@ -194,7 +194,10 @@
 #                                       call to its limit) with SWEEP_BOX=2400 COLLECT_S=600
 #                                       (the robot collection took 304 s of the default 330),
 #                                       so that the trainings are not stopped and resumed at
-#                                       every call's end
+#                                       every call's end. SCALING_ONLY=act,egomimic_no_human in
+#                                       one sitting and SCALING_ONLY=egomimic in another split it
+#                                       in two of about 900 s each (experiments.scaling --only;
+#                                       the table from both folders with --merge)
 #   bash bench/gpu_suite.sh OUT_DIR 30  the evaluation's price of repeating: part 1's batched
 #                                       program (E x P = 512 x 2, 10 s episodes, no baselines)
 #                                       with XLA's deterministic ops (the default since
@@ -639,15 +642,22 @@ case "$part" in
     # The train steps compile (--compile_only, into the persistent cache) beside the collections:
     # at 10000 steps three compiles took about 250 s after the builds (one H200, 2026-12-25).
     # The new placements are evaluated first (the grid has been at the floor at this scale).
-    raw=/tmp/scaling_raw
+    # SCALING_ONLY (methods, experiments.scaling --only) makes it one of several sittings: e.g.
+    # act,egomimic_no_human in one and egomimic in another (each about 900 s of commands), the
+    # table from both folders with --merge (the robot collection is the same 64 in each: it
+    # repeats; without egomimic no human collection is made).
+    # (SCALING_RAW and SCALING_OUT move its folders, for tests)
+    raw=${SCALING_RAW:-/tmp/scaling_raw} work=${SCALING_OUT:-/tmp/scaling} humans=64
+    only=${SCALING_ONLY:-act,egomimic_no_human,egomimic}
+    [[ ",$only," == *,egomimic,* ]] || humans=0
     scaling=(python3 -m experiments.scaling --config=bowl.py:quick --robot_raw=$raw/robot
              --hand_raw=$raw/aria --robot_hours=${SCALING_ROBOT_H:-0.57}
              --extra_hours=${SCALING_EXTRA_H:-0.28} --human_hours=${SCALING_HUMAN_H:-0,0.28}
              --layouts=${SCALING_LAYOUTS:-random:1,grid} --episodes=45 --parallel=3
-             --build_parallel=3 --out=/tmp/scaling ${QUICK_FLAGS:-})
+             --build_parallel=3 --only=$only --out=$work ${QUICK_FLAGS:-})
     collected() {
       [ "$(ls $raw/robot 2>/dev/null | grep -c 'hdf5$')" -ge 64 ] &&
-        [ "$(ls -d $raw/aria/mps_*_vrs 2>/dev/null | wc -l)" -ge 64 ]
+        [ "$(ls -d $raw/aria/mps_*_vrs 2>/dev/null | wc -l)" -ge $humans ]
     }
     ahead=""
     if ! collected; then
@@ -655,11 +665,18 @@ case "$part" in
           "${scaling[@]}" --compile_only > /dev/null &
       ahead=$!
     fi
-    COLLECT_MEM=.4 collect_both "${COLLECT_S:-330}" scaling bowl.py:quick $raw/robot $raw/aria \
-        --episodes=64 --episodes=64  # a fifth of the card left for the compiles' autotuning
+    if [ "$humans" -gt 0 ]; then
+      COLLECT_MEM=.4 collect_both "${COLLECT_S:-330}" scaling bowl.py:quick $raw/robot $raw/aria \
+          --episodes=64 --episodes=64  # a fifth of the card left for the compiles' autotuning
+    else
+      XLA_PYTHON_CLIENT_MEM_FRACTION=.6 run "${COLLECT_S:-330}" scaling_robot python3 -m \
+          experiments.collect --config=bowl.py:quick --embodiment=robot --episodes=64 \
+          --out=$raw/robot > /dev/null
+      tail -n 3 "$logs/scaling_robot.log"
+    fi
     [ -n "$ahead" ] && { wait "$ahead"; tail -n 4 "$logs/scaling_compile.log"; }
     collected && run "${SWEEP_BOX:-540}" scaling "${scaling[@]}"
-    quick_results /tmp/scaling $raw/robot "$out/scaling.tar.gz"
+    quick_results $work $raw/robot "$out/scaling.tar.gz"
     ;;
   30)  # issue 5's speed figures were taken without deterministic ops: their price, and whether
     # the batched program repeats without them (the bench compares its two episodes)

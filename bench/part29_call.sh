@@ -10,7 +10,8 @@
 # follows it until 15 s before END, then copies into OUT what a later session needs if the
 # machine goes: the suite's logs (follow.log, the steps' logs), the trainings' last lines
 # (runs.log), the builds' reports (builds.txt) and the results tarball once the suite has packed
-# it, else the evaluations finished so far (evals.tar.gz). SUITE (default bench/gpu_suite.sh;
+# it, else the evaluations finished so far and the trained runs' runs.json (evals.tar.gz: what
+# `experiments.scaling --merge` reads). SUITE (default bench/gpu_suite.sh;
 # set, nothing is installed), WORK (/tmp/scaling, the experiment's --out) and R29 (/tmp/r29, the
 # suite's OUT) are for tests.
 set -uo pipefail
@@ -46,8 +47,8 @@ cp "$r29"/*.log "$out"/ 2> /dev/null
 if [ -f "$r29/scaling.tar.gz" ]; then
   cp "$r29/scaling.tar.gz" "$out"/
 elif ls -d "$work"/eval_* > /dev/null 2>&1; then
-  (cd / && find "${work#/}"/eval_* -type f \( -name "*.json" -o -name "*.csv" -o -name "*.md" \) \
-       -size -4096k | tar czf "$out/evals.tar.gz" -T -)
+  (cd / && find "${work#/}"/eval_* "${work#/}"/runs.json -type f \( -name "*.json" -o \
+       -name "*.csv" -o -name "*.md" \) -size -4096k 2> /dev/null | tar czf "$out/evals.tar.gz" -T -)
 fi
 tail -c 3000 "$out/follow.log"
 tail -c 1500 "$out/runs.log"

@@ -27,12 +27,25 @@ compile in child processes while the datasets build and the evaluation's program
 train, as in experiments/sweep.py (--nocompile_ahead: not); --compile_only compiles the train
 steps and exits, before the raw folders exist (beside the collections: bench/gpu_suite.sh part 29).
 
+One experiment can be made in several sittings: --only=act,egomimic_no_human trains and evaluates
+those methods' runs here (building only the datasets they read), another sitting --only=egomimic
+from the same collection (the collections repeat on a GPU: collect.deterministic), and
+
+  python -m experiments.scaling --config=bowl.py --merge=SITTING_A,SITTING_B --layouts=... \
+    --out=sweeps/scaling
+
+writes the table and curves of every run of those experiment folders (each run evaluated on the
+same episodes: the layout's seed), and scaling_sources.json: each dataset's digest (its
+normalization statistics and shard sizes) in each folder that read it, so that a dataset two
+sittings built is shown to hold the same data, or not.
+
 Layout under --out, each step skipped on a rerun when its output is complete:
   raw/robot_<h>h, raw/human_<h>h   symlinked subsets of the raw folders
   data/robot_<h>h, data/human_<h>h TFDS datasets (data_pipelines.build)
   runs/<run>/                      cotrain workdirs (experiments/sweep.py decides what is finished)
   eval_default/                    the grid's evaluation of every run (experiments.evaluate);
   eval_default_<layout>_s<seed>/   another layout's (eval_new... with --scene=new)
+  runs.json                        the runs trained here, their hours and their datasets' digests
   scaling.{md,csv,json}            the table, a row per configuration and layout
   scaling.png, scaling_<layout>_s<seed>.png  the curve on the first layout, on each other one
 """
@@ -40,6 +53,8 @@ Layout under --out, each step skipped on a rerun when its output is complete:
 from __future__ import annotations
 
 import contextlib
+import hashlib
+import json
 import os
 import pathlib
 import shlex
@@ -79,7 +94,23 @@ def define_flags() -> None:
   flags.DEFINE_bool("compile_only", False, "Only compile the runs' train steps into the "
                     "persistent cache (--parallel at a time) and exit: needs no raw episode, so "
                     "it can run while the collections are made.")
+  flags.DEFINE_list("only", [], f"Methods whose runs are trained and evaluated here, of "
+                    f"{', '.join(METHODS)} (default: all).")
+  flags.DEFINE_list("merge", [], "Experiment folders (each with runs.json and its evaluations) "
+                    "whose runs make one table: nothing is built, trained or evaluated.")
   flags.DEFINE_string("out", None, "Experiment folder.")
+
+
+METHODS = ("act", "egomimic_no_human", "egomimic")
+
+
+def parse_only(entries) -> tuple[str, ...]:
+  """--only entries -> the methods trained here (all of METHODS when none); ValueError names a
+  bad entry."""
+  bad = [e for e in entries if e not in METHODS]
+  if bad:
+    raise ValueError(f"--only={','.join(entries)}: {bad} not among {', '.join(METHODS)}")
+  return tuple(m for m in METHODS if m in entries) or METHODS
 
 
 def hours_label(h: float) -> str:
@@ -185,7 +216,7 @@ def runs_of(config, out: pathlib.Path, robot_h: float, extra_h: float, human_hs,
 
 
 def compile_only(config, out: pathlib.Path, robot_h: float, extra_h: float, human_hs, seeds,
-                 processes: int) -> int:
+                 processes: int, only=METHODS) -> int:
   """Compiles the runs' train steps into the persistent cache (`processes` at a time) and
   returns how many distinct programs it compiled, before any raw episode exists: the steps'
   shapes are the config's, no dataset is read (train/precompile.py), so this can run beside the
@@ -196,8 +227,8 @@ def compile_only(config, out: pathlib.Path, robot_h: float, extra_h: float, huma
     raise ValueError("--compile_only: JAX's persistent compilation cache is off (set "
                      "JAX_COMPILATION_CACHE_DIR): the compiled steps would be lost")
   unbuilt = (str(out / "data" / "unbuilt"), 0.0)  # never read: program_key leaves data out
-  runs = runs_of(config, out, robot_h, extra_h, human_hs, seeds, unbuilt, unbuilt,
-                 {h: unbuilt for h in human_hs if h > 0})
+  runs = [r for r in runs_of(config, out, robot_h, extra_h, human_hs, seeds, unbuilt, unbuilt,
+                             {h: unbuilt for h in human_hs if h > 0}) if r["method"] in only]
   job = sweep.compile_steps_ahead({r["workdir"]: r["config"] for r in runs}, processes)
   with train_processes.beside(job):
     pass
@@ -205,14 +236,21 @@ def compile_only(config, out: pathlib.Path, robot_h: float, extra_h: float, huma
 
 
 def planned(config, out: pathlib.Path, robot_raw, hand_raw, robot_h: float, extra_h: float,
-            human_hs, seeds) -> tuple[list[dict], list]:
-  """The runs of the experiment ([{name, method, robot_h, human_h, config, workdir}]) and the
-  builds of the datasets they read that are not built yet (dataset()'s jobs), none started."""
+            human_hs, seeds, only=METHODS) -> tuple[list[dict], list]:
+  """The runs of the experiment ([{name, method, robot_h, human_h, config, workdir}]) of the
+  methods in `only` and the builds of the datasets they read that are not built yet (dataset()'s
+  jobs), none started: a raw folder no run of `only` reads is not opened."""
   jobs: list = []
-  robot = dataset(robot_raw, "robot", robot_h, out, config, jobs)
-  more = dataset(robot_raw, "robot", robot_h + extra_h, out, config, jobs)
-  hands = {h: dataset(hand_raw, "human", h, out, config, jobs) for h in human_hs if h > 0}
-  return runs_of(config, out, robot_h, extra_h, human_hs, seeds, robot, more, hands), jobs
+  unread = (str(out / "data" / "unread"), 0.0)
+  ego = ("egomimic" in only and any(h > 0 for h in human_hs)) or (
+      "egomimic_no_human" in only and 0.0 in human_hs)
+  robot = dataset(robot_raw, "robot", robot_h, out, config, jobs) if ego else unread
+  more = (dataset(robot_raw, "robot", robot_h + extra_h, out, config, jobs) if "act" in only
+          else unread)
+  hands = {h: dataset(hand_raw, "human", h, out, config, jobs) if "egomimic" in only else unread
+           for h in human_hs if h > 0}
+  runs = runs_of(config, out, robot_h, extra_h, human_hs, seeds, robot, more, hands)
+  return [r for r in runs if r["method"] in only], jobs
 
 
 def _datasets(config) -> list[str]:
@@ -271,22 +309,85 @@ def building(runs: list[dict], jobs: list, build_parallel: int = 1, compile_para
 
 
 def plan(config, out: pathlib.Path, robot_raw, hand_raw, robot_h: float, extra_h: float,
-         human_hs, seeds, build_parallel: int = 1, compile_parallel: int = 0) -> list[dict]:
+         human_hs, seeds, build_parallel: int = 1, compile_parallel: int = 0,
+         only=METHODS) -> list[dict]:
   """The runs of the experiment: [{name, method, robot_h, human_h, config, workdir}], once the
   datasets they read are built (planned(), then building() around nothing)."""
-  runs, jobs = planned(config, out, robot_raw, hand_raw, robot_h, extra_h, human_hs, seeds)
+  runs, jobs = planned(config, out, robot_raw, hand_raw, robot_h, extra_h, human_hs, seeds, only)
   with building(runs, jobs, build_parallel, compile_parallel):
     pass
   return runs
 
 
+def dataset_digest(folder) -> str | None:
+  """A built dataset's content in one sha256 (hex): its normalization statistics and its splits'
+  byte and shard sizes (zlib'd frames: any changed pixel changes a size), not its paths; None when
+  it is not built."""
+  folder = pathlib.Path(folder)
+  try:
+    stats = (folder / "norm_stats.json").read_bytes()
+    info = json.loads((folder / "dataset_info.json").read_text())
+  except FileNotFoundError:
+    return None
+  splits = sorted((x["name"], x.get("numBytes"), x.get("shardLengths")) for x in info["splits"])
+  return hashlib.sha256(stats + json.dumps(splits).encode()).hexdigest()
+
+
+def write_runs(out: pathlib.Path, runs: list[dict]) -> pathlib.Path:
+  """runs.json: the runs trained here (name, method, hours) and each dataset they read, as a path
+  under `out` with its digest, for --merge."""
+  rows = []
+  for r in runs:
+    data = {}
+    for d in _datasets(r["config"]):
+      rel = os.path.relpath(d, out)
+      data[rel] = dataset_digest(d)
+    rows.append(dict(name=r["name"], method=r["method"], robot_h=r["robot_h"],
+                     human_h=r["human_h"], datasets=data))
+  from egomimic_jax.eval import report  # noqa: PLC0415
+
+  report.write_json(out / "runs.json", rows)
+  return out / "runs.json"
+
+
+def merge_inputs(dirs, eval_names: dict) -> tuple[list[dict], dict, dict]:
+  """Several experiment folders -> (their runs, {layout label: [their evaluation folders]},
+  {dataset: {folder: digest}} for every dataset and folder that read it). eval_names: {layout
+  label: evaluation folder name}. ValueError naming the folder and file when one is missing."""
+  runs, datasets, eval_dirs = [], {}, {label: [] for label in eval_names}
+  for d in map(pathlib.Path, dirs):
+    path = d / "runs.json"
+    if not path.is_file():
+      raise ValueError(f"--merge: {path} not found (expected an experiments.scaling folder whose "
+                       "runs trained)")
+    for r in json.loads(path.read_text()):
+      runs.append(r)
+      for name, digest in r.get("datasets", {}).items():
+        datasets.setdefault(name, {})[str(d)] = digest
+    for label, name in eval_names.items():
+      if not (d / name / "summary.json").is_file():
+        raise ValueError(f"--merge: {d / name / 'summary.json'} not found (layout {label})")
+      eval_dirs[label].append(d / name)
+  return runs, eval_dirs, datasets
+
+
 def _layout_rows(runs: list[dict], eval_dir, layout: str) -> tuple[list[dict], list[dict]]:
-  """One layout's evaluation -> (rows: one per configuration, seeds pooled; table cells)."""
+  """One layout's evaluation -> (rows: one per configuration, seeds pooled; table cells).
+  eval_dir: one evaluation folder or several (--merge: each run in exactly one of them)."""
   from egomimic_jax.eval import report, tasks  # noqa: PLC0415
 
-  results = {r.name: r for r in report.load_results(eval_dir)}
+  folders = [eval_dir] if isinstance(eval_dir, (str, pathlib.Path)) else list(eval_dir)
+  results, where = {}, {}
+  for folder in folders:
+    for r in report.load_results(folder):
+      if r.name in results:
+        raise ValueError(f"run {r.name} is evaluated in both {where[r.name]} and {folder}: "
+                         "expected each run in one of the merged folders")
+      results[r.name], where[r.name] = r, folder
   groups: dict = {}
   for r in runs:
+    if r["name"] not in results:
+      raise ValueError(f"run {r['name']}: no evaluation of it in {', '.join(map(str, folders))}")
     key = (r["method"], round(r["robot_h"], 3), round(r["human_h"], 3))
     groups.setdefault(key, []).append(results[r["name"]])
   rows, cells = [], []
@@ -306,7 +407,7 @@ def _layout_rows(runs: list[dict], eval_dir, layout: str) -> tuple[list[dict], l
 
 def write_outputs(out: pathlib.Path, runs: list[dict], eval_dirs) -> dict:
   """scaling.{md,csv,json} (one row per configuration and layout, seeds pooled) and the curves.
-  eval_dirs: {layout label: evaluation folder} (one folder: the grid's)."""
+  eval_dirs: {layout label: evaluation folder, or a list of them} (one folder: the grid's)."""
   from egomimic_jax.eval import plots, report  # noqa: PLC0415
 
   if isinstance(eval_dirs, (str, pathlib.Path)):
@@ -340,16 +441,25 @@ def main(argv):
   F = flags.FLAGS
   out = pathlib.Path(F.out)
   layouts = parse_layouts(F.layouts)
+  only = parse_only(F.only)
+  if F.merge:
+    return merge(F, out, layouts)
+  if not F.compile_only:
+    need = ["robot_raw"] + (["hand_raw"] if "egomimic" in only else [])
+    missing = [f"--{n}" for n in need if not getattr(F, n)]
+    if missing:
+      raise app.UsageError(f"{', '.join(missing)} needed for the runs of {', '.join(only)}")
   if F.parallel > 1:  # before this process's first device use
     os.environ.update(train_processes.child_environment(F.parallel))
   human_hs = sorted(float(h) for h in F.human_hours)
   seeds = [int(s) for s in F.seeds]
   if F.compile_only:
-    n = compile_only(F.config, out, F.robot_hours, F.extra_hours, human_hs, seeds, F.parallel)
+    n = compile_only(F.config, out, F.robot_hours, F.extra_hours, human_hs, seeds, F.parallel,
+                     only)
     print(f"compiled the train steps of {n} distinct programs", flush=True)
     return
   runs, jobs = planned(F.config, out, F.robot_raw, F.hand_raw, F.robot_hours, F.extra_hours,
-                       human_hs, seeds)
+                       human_hs, seeds, only)
   settings = evaluate.task_settings(F.config, episode_s=F.episode_s)
   del settings["scene"]  # --scene
   rcfg = rollout.RolloutConfig(video_episodes=F.videos)
@@ -363,6 +473,7 @@ def main(argv):
   with building(runs, jobs, F.build_parallel, F.parallel if F.compile_ahead else 0) as ready:
     with train_processes.beside(ahead):
       sweep.train_all(configs, F.parallel, ready=ready)
+  write_runs(out, runs)
   command = "python -m experiments.scaling " + shlex.join(sys.argv[1:])
   eval_dirs = {}
   for layout, seed in layouts:
@@ -373,7 +484,27 @@ def main(argv):
   write_outputs(out, runs, eval_dirs)
 
 
+def merge(F, out: pathlib.Path, layouts) -> None:
+  """--merge: the table and curves of the runs of several experiment folders (merge_inputs),
+  and scaling_sources.json."""
+  from egomimic_jax.eval import report  # noqa: PLC0415
+  from experiments import evaluate  # noqa: PLC0415
+
+  options = evaluate.task_settings(F.config, episode_s=F.episode_s)["options"]
+  names = {layout_label(l, s): eval_dir_name(F.scene, options, l, s) for l, s in layouts}
+  runs, eval_dirs, datasets = merge_inputs(F.merge, names)
+  out.mkdir(parents=True, exist_ok=True)
+  write_outputs(out, runs, eval_dirs)
+  shared = {name: dict(digests=d, same=len(set(d.values())) == 1)
+            for name, d in sorted(datasets.items())}
+  report.write_json(out / "scaling_sources.json", dict(sources=list(F.merge), datasets=shared))
+  for name, row in shared.items():
+    if len(row["digests"]) > 1:
+      print(f"{name}: read in {len(row['digests'])} folders, "
+            f"{'the same data' if row['same'] else 'DIFFERENT data'}", flush=True)
+
+
 if __name__ == "__main__":
   define_flags()
-  flags.mark_flags_as_required(["config", "robot_raw", "hand_raw", "out"])
+  flags.mark_flags_as_required(["config", "out"])
   app.run(main, argv=config_loading.resolve_argv(sys.argv))

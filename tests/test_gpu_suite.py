@@ -102,3 +102,51 @@ def test_both_collections_return_without_waiting_for_the_callers_own_job(tmp_pat
   assert "returned" in out.stdout, out.stdout + out.stderr
   assert "--embodiment=robot --episodes=2" in (tmp_path / "c_robot.log").read_text()
   assert "--embodiment=hand --episodes=1" in (tmp_path / "c_hand.log").read_text()
+
+
+def _fake_bin(tmp_path) -> pathlib.Path:
+  """nvidia-smi and a python3 that logs its arguments to calls.log and, as experiments.collect,
+  writes 64 empty episodes or recordings into --out."""
+  fake = tmp_path / "bin"
+  fake.mkdir()
+  (fake / "nvidia-smi").write_text("#!/bin/bash\necho 'name\nFake GPU'\n")
+  (fake / "python3").write_text(f"""#!/bin/bash
+echo "$*" >> {tmp_path}/calls.log
+out=$(printf '%s\\n' "$@" | sed -n 's/^--out=//p')
+case "$*" in
+  *"experiments.collect"*"--embodiment=robot"*)
+    mkdir -p "$out"; for i in $(seq 1 64); do touch "$out/episode_$i.hdf5"; done ;;
+  *"experiments.collect"*"--embodiment=hand"*)
+    for i in $(seq 1 64); do mkdir -p "$out/mps_episode_${{i}}_vrs"; done ;;
+esac
+""")
+  for f in fake.iterdir():
+    f.chmod(0o755)
+  return fake
+
+
+def test_scaling_part_in_sittings_collects_and_trains_only_what_its_methods_need(tmp_path):
+  """Part 29 with SCALING_ONLY: a sitting without EgoMimic makes no human collection and passes
+  --only; without SCALING_ONLY both collections and every method."""
+  fake = _fake_bin(tmp_path)
+  for only, name in (("act,egomimic_no_human", "a"), ("", "all")):
+    env = dict(os.environ, PATH=f"{fake}:{os.environ['PATH']}", SCALING_ONLY=only,
+               SCALING_RAW=str(tmp_path / name / "raw"), SCALING_OUT=str(tmp_path / name / "w"),
+               JAX_COMPILATION_CACHE_DIR=str(tmp_path / "cache"), COLLECT_S="20", SWEEP_BOX="20")
+    if not only:
+      del env["SCALING_ONLY"]
+    out = subprocess.run(["bash", str(SUITE), str(tmp_path / name / "out"), "29"], env=env,
+                         capture_output=True, text=True, timeout=120, cwd=SUITE.parents[1])
+    assert out.returncode == 0, out.stdout[-2000:] + out.stderr[-2000:]
+    calls = (tmp_path / "calls.log").read_text().splitlines()
+    (tmp_path / "calls.log").unlink()
+    collects = [c for c in calls if "experiments.collect" in c]
+    scaling = [c for c in calls if "experiments.scaling" in c]
+    if only:
+      assert len(collects) == 1 and "--embodiment=robot --episodes=64" in collects[0], calls
+      assert all("--only=act,egomimic_no_human" in c for c in scaling) and len(scaling) == 2
+    else:
+      assert sorted("--embodiment=hand" in c for c in collects) == [False, True], calls
+      assert all("--only=act,egomimic_no_human,egomimic" in c for c in scaling), calls
+    assert any("--compile_only" in c for c in scaling) and any(
+        "--compile_only" not in c for c in scaling), calls

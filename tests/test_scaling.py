@@ -100,6 +100,95 @@ def test_plan_builds_every_dataset_once_in_child_processes(tmp_path, monkeypatch
   assert "labels" not in seen
 
 
+def test_only_builds_and_trains_what_its_methods_read(tmp_path, monkeypatch):
+  """--only: a sitting of ACT and EgoMimic w/o human builds the two robot datasets and never opens
+  the human folder; a sitting of EgoMimic builds its robot and human datasets only."""
+  from data_pipelines import build
+  from train_setup import config
+
+  robot, aria = _raw(tmp_path, [1800.0] * 6, [1800.0] * 2)
+  built = []
+
+  def fake_build(subset, data_dir, task, embodiment, options):
+    built.append(pathlib.Path(data_dir).name)
+    build.dataset_dir(data_dir, task, embodiment).mkdir(parents=True)
+
+  monkeypatch.setattr(scaling, "_build", fake_build)
+  base = config("egomimic", steps=2)
+  runs = scaling.plan(base, tmp_path / "a", robot, tmp_path / "no_such_folder", 2.0, 1.0,
+                      [0.0, 1.0], [0], only=scaling.parse_only(["egomimic_no_human", "act"]))
+  assert built == ["robot_2h", "robot_3h"]
+  assert [r["method"] for r in runs] == ["act", "egomimic_no_human"]
+  built.clear()
+  runs = scaling.plan(base, tmp_path / "b", robot, aria, 2.0, 1.0, [0.0, 1.0], [0],
+                      only=("egomimic",))
+  assert built == ["robot_2h", "human_1h"]
+  assert [(r["method"], r["human_h"]) for r in runs] == [("egomimic", 1.0)]
+  assert scaling.parse_only([]) == scaling.METHODS
+  with pytest.raises(ValueError, match="--only=act,mimicplay"):
+    scaling.parse_only(["act", "mimicplay"])
+
+
+def _sitting(root, runs, points, digest_of):
+  """An experiment folder as a sitting leaves it: runs.json and the grid's evaluation."""
+  root.mkdir(parents=True)
+  rows = [dict(r, datasets={f"data/{d}/robot_dataset/bowl/1.1.0": digest_of[d]
+                            for d in r.pop("data")}) for r in runs]
+  (root / "runs.json").write_text(json.dumps(rows))
+  report.write(root / "eval_default", [bowl_results(r["name"], r["method"], points[r["name"]])
+                                       for r in rows], {})
+
+
+def test_merge_makes_one_table_of_several_sittings(tmp_path):
+  """--merge: ACT and EgoMimic w/o human from one sitting, EgoMimic from another; the shared
+  0.57 h robot dataset's digests compared (the same in one case, different in the other)."""
+  import types
+  from train_setup import config
+
+  act, noh, ego = (dict(r) for r in RUNS)
+  act["data"], noh["data"], ego["data"] = ["robot_0p85h"], ["robot_0p57h"], ["robot_0p57h"]
+  points = {"act_s0": [2, 0, 0], "nohuman_s0": [0, 1, 0], "ego_s0": [4, 2, 6]}
+  _sitting(tmp_path / "a", [act, noh], points, {"robot_0p85h": "d85", "robot_0p57h": "d57"})
+  _sitting(tmp_path / "b", [ego], points, {"robot_0p57h": "d57"})
+  F = types.SimpleNamespace(config=config("egomimic"), episode_s=None, scene="default",
+                            merge=[str(tmp_path / "a"), str(tmp_path / "b")])
+  scaling.merge(F, tmp_path / "m", [("grid", 0)])
+  rows = json.loads((tmp_path / "m" / "scaling.json").read_text())
+  assert {r["method"]: r["points_mean"] for r in rows} == {
+      "act": 2 / 3, "egomimic_no_human": 1 / 3, "egomimic": 4.0}
+  sources = json.loads((tmp_path / "m" / "scaling_sources.json").read_text())
+  shared = sources["datasets"]["data/robot_0p57h/robot_dataset/bowl/1.1.0"]
+  assert shared["same"] and len(shared["digests"]) == 2
+  (tmp_path / "b" / "runs.json").write_text(json.dumps([dict(
+      RUNS[2], datasets={"data/robot_0p57h/robot_dataset/bowl/1.1.0": "other"})]))
+  scaling.merge(F, tmp_path / "m2", [("grid", 0)])
+  sources = json.loads((tmp_path / "m2" / "scaling_sources.json").read_text())
+  assert not sources["datasets"]["data/robot_0p57h/robot_dataset/bowl/1.1.0"]["same"]
+  F.merge = [str(tmp_path / "a"), str(tmp_path / "a")]  # each run in one folder only
+  with pytest.raises(ValueError, match="evaluated in both"):
+    scaling.merge(F, tmp_path / "m3", [("grid", 0)])
+  F.merge = [str(tmp_path / "a"), str(tmp_path / "c")]
+  with pytest.raises(ValueError, match=r"c/runs.json not found"):
+    scaling.merge(F, tmp_path / "m3", [("grid", 0)])
+  with pytest.raises(ValueError, match=r"random_s1"):  # a layout one sitting did not evaluate
+    scaling.merge_inputs([tmp_path / "a"], {"random_s1": "eval_default_random_s1"})
+
+
+def test_a_datasets_digest_follows_its_statistics_and_sizes_not_its_path(tmp_path):
+  def built(folder, stats, num_bytes):
+    folder.mkdir(parents=True)
+    (folder / "norm_stats.json").write_text(json.dumps(stats))
+    (folder / "dataset_info.json").write_text(json.dumps(dict(name="robot_dataset", splits=[
+        dict(name="train", numBytes=str(num_bytes), shardLengths=["10", "10"])])))
+    return folder
+
+  a = scaling.dataset_digest(built(tmp_path / "a", {"mean": [1.0]}, 100))
+  assert a == scaling.dataset_digest(built(tmp_path / "elsewhere", {"mean": [1.0]}, 100))
+  assert a != scaling.dataset_digest(built(tmp_path / "b", {"mean": [1.0]}, 101))
+  assert a != scaling.dataset_digest(built(tmp_path / "c", {"mean": [1.5]}, 100))
+  assert scaling.dataset_digest(tmp_path / "unbuilt") is None
+
+
 def test_the_train_steps_compile_while_the_datasets_build(tmp_path, monkeypatch):
   """compile_parallel: with the persistent cache on, each distinct program of the runs (EgoMimic
   on 0.5 h and on 1 h of human data share one) is compiled ahead, started before the builds and
@@ -280,3 +369,12 @@ def test_the_command_on_a_smoke_collection(tmp_path):
   random_eval = json.loads((tmp_path / "out" / "eval_default_random_s1" / "summary.json")
                            .read_text())
   assert random_eval["info"]["layout"] == "random" and random_eval["info"]["seed"] == 1
+  trained = json.loads((tmp_path / "out" / "runs.json").read_text())
+  assert len(trained) == 3 and all(all(r["datasets"].values()) for r in trained)
+  # the folder as one sitting of a merge: the same table
+  r = subprocess.run([sys.executable, "-m", "experiments.scaling", "--config=bowl.py:smoke",
+                      f"--merge={tmp_path / 'out'}", "--layouts=grid,random:1", "--episode_s=1",
+                      f"--out={tmp_path / 'merged'}"], cwd=root, env=env, capture_output=True,
+                     text=True, timeout=600)
+  assert r.returncode == 0, r.stderr[-3000:]
+  assert json.loads((tmp_path / "merged" / "scaling.json").read_text()) == rows
