@@ -1,5 +1,6 @@
 """The bench/ tools' own logic: trace_summary on a synthetic GPU trace, bench_physics's solver
-variants, the demonstrators and expert_quality's layouts, collect_repeat's comparison."""
+variants, the demonstrators and expert_quality's layouts, collect_repeat's comparison and digests,
+program_scatters' count."""
 
 import gzip
 import importlib.util
@@ -271,3 +272,31 @@ def test_bench_eval_tells_whether_two_runs_of_its_episodes_ended_alike():
   diff = check(a, b)
   assert not diff["identical"] and diff["final_qpos_max_abs"] == 0.25
   assert diff["points_differ"] == 1
+
+
+def test_program_scatters_counts_each_scatter_by_combiner_uniqueness_and_line():
+  scat = _load("program_scatters")
+  root = "/repo"
+  text = "\n".join([
+      "func.func @main() {",
+      '  %1 = "stablehlo.scatter"(%a, %i, %u) <{indices_are_sorted = false, unique_indices = '
+      'false}> ({',
+      "  ^bb0(%x: tensor<f32>, %y: tensor<f32>):",
+      "    %s = stablehlo.add %x, %y : tensor<f32> loc(#loc9)",
+      "    stablehlo.return %s : tensor<f32> loc(#loc9)",
+      "  }) : (tensor<4xf32>) -> tensor<4xf32> loc(#loc3)",
+      '  %2 = "stablehlo.scatter"(%a, %i, %u) <{unique_indices = true}> ({',
+      "  ^bb0(%x: tensor<f32>, %y: tensor<f32>):",
+      "    stablehlo.return %y : tensor<f32> loc(#loc9)",
+      "  }) : (tensor<4xf32>) -> tensor<4xf32> loc(#loc4)",
+      "}",
+      '#loc1 = loc("/repo/egomimic_jax/sim/env.py":248:10)',
+      '#loc2 = loc("/repo/egomimic_jax/eval/rollout.py":290:5)',
+      "#loc3 = loc(callsite(#loc1 at #loc2))",
+      '#loc4 = loc("jit(step)/scatter"(#loc2))',
+      "#loc9 = loc(unknown)"])
+  rows = scat.scatters(text, root)
+  assert rows == [dict(combiner="add", unique=False, where="egomimic_jax/sim/env.py:248"),
+                  dict(combiner="set", unique=True, where="egomimic_jax/eval/rollout.py:290")]
+  assert scat.summary(rows + rows[:1])[0] == dict(combiner="add", unique=False,
+                                                  where="egomimic_jax/sim/env.py:248", count=2)
