@@ -122,11 +122,12 @@ def _files(episode, root: Path) -> list[str]:
   return [str(f.relative_to(root)) for f in out]
 
 
-def compare_recordings(a, b) -> dict:
+def compare_recordings(a, b, digests_a: dict | None = None, digests_b: dict | None = None) -> dict:
   """Two folders of the same human recordings (experiments.collect --embodiment=hand) -> how they
   differ: every file of each recording (MPS CSVs, calibration, the RGB video, the episode JSON)
-  compared byte for byte, and each recording's points. ValueError when their recordings or files
-  differ in name."""
+  compared byte for byte (by the sha256 of `digests`, given when a run's are at hand, so each
+  run's files are read once), and each recording's points. ValueError when their recordings or
+  files differ in name."""
   from data_pipelines import collection_time  # noqa: PLC0415
 
   a, b = Path(a), Path(b)
@@ -134,6 +135,8 @@ def compare_recordings(a, b) -> dict:
   if [e.name for e in ea] != [e.name for e in eb] or not ea:
     raise ValueError(f"{a} holds recordings {[e.name for e in ea]}, {b} holds "
                      f"{[e.name for e in eb]}: expected the same recordings")
+  da = digests(a, "hand") if digests_a is None else digests_a
+  db = digests(b, "hand") if digests_b is None else digests_b
   files = differing = 0
   first, points_a, points_b = None, [], []
   for x, y in zip(ea, eb):
@@ -143,7 +146,7 @@ def compare_recordings(a, b) -> dict:
                        "same files")
     for f in fa:
       files += 1
-      if (a / f).read_bytes() != (b / f).read_bytes():
+      if da[f] != db[f]:
         differing += 1
         first = first or f
     for pts, root in ((points_a, a), (points_b, b)):
@@ -286,7 +289,8 @@ def main() -> int:
         where = (f"qpos max {row['max_abs']['observations/qpos']:.3g}, first differing step "
                  f"{row['first_qpos_step_differing']}")
       else:
-        row.update(compare_recordings(runs[x]["dir"], runs[y]["dir"]))
+        row.update(compare_recordings(runs[x]["dir"], runs[y]["dir"], runs[x]["digests"],
+                                      runs[y]["digests"]))
         where = (f"{row['files_differing']} of {row['files']} files differ, first "
                  f"{row['first_differing_file']}")
       print(f"{row['a']} vs {row['b']}: identical {row['identical']}, {where}, points "

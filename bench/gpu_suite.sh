@@ -314,14 +314,17 @@ collect_both() {  # collect_both BOX NAME CONFIG ROBOT_OUT HAND_OUT "ROBOT FLAGS
   # the robot and the human collection at once, each in BOX s and under half of the card's memory
   # (two JAX processes on one card: the second one's cuBLAS and cuSolver handles find none left
   # otherwise, one H100, 2026-12-24; COLLECT_MEM replaces the .45, to leave room beside them);
-  # logs NAME_robot.log and NAME_hand.log
+  # logs NAME_robot.log and NAME_hand.log; HAND_OUT "": the robot collection alone
   XLA_PYTHON_CLIENT_MEM_FRACTION=${COLLECT_MEM:-.45} run "$1" "$2_robot" \
       python3 -m experiments.collect --config="$3" --embodiment=robot $6 --out="$4" > /dev/null &
-  local robot=$!
-  XLA_PYTHON_CLIENT_MEM_FRACTION=${COLLECT_MEM:-.45} run "$1" "$2_hand" \
-      python3 -m experiments.collect --config="$3" --embodiment=hand $7 --out="$5" > /dev/null &
-  wait "$robot" $!  # these two only: a caller may have its own job beside them
-  tail -n 3 "$logs/$2_robot.log" "$logs/$2_hand.log"
+  local robot=$! hand="" hand_log=""
+  if [ -n "$5" ]; then
+    XLA_PYTHON_CLIENT_MEM_FRACTION=${COLLECT_MEM:-.45} run "$1" "$2_hand" \
+        python3 -m experiments.collect --config="$3" --embodiment=hand $7 --out="$5" > /dev/null &
+    hand=$! hand_log="$logs/$2_hand.log"
+  fi
+  wait "$robot" $hand  # these only: a caller may have its own job beside them
+  tail -n 3 "$logs/$2_robot.log" $hand_log
 }
 off_grid() {  # off_grid collected|random CONFIG METHODS TAG: a quick sweep's runs of METHODS
   # (comma list) on the 45 first scenes they were trained on (the collection's seed: do they fit
@@ -665,15 +668,11 @@ case "$part" in
           "${scaling[@]}" --compile_only > /dev/null &
       ahead=$!
     fi
-    if [ "$humans" -gt 0 ]; then
-      COLLECT_MEM=.4 collect_both "${COLLECT_S:-330}" scaling bowl.py:quick $raw/robot $raw/aria \
-          --episodes=64 --episodes=64  # a fifth of the card left for the compiles' autotuning
-    else
-      XLA_PYTHON_CLIENT_MEM_FRACTION=.6 run "${COLLECT_S:-330}" scaling_robot python3 -m \
-          experiments.collect --config=bowl.py:quick --embodiment=robot --episodes=64 \
-          --out=$raw/robot > /dev/null
-      tail -n 3 "$logs/scaling_robot.log"
-    fi
+    # a fifth of the card left for the compiles' autotuning (the robot's alone: .6)
+    mem=.4 hand_out=$raw/aria
+    [ "$humans" -gt 0 ] || mem=.6 hand_out=""
+    COLLECT_MEM=$mem collect_both "${COLLECT_S:-330}" scaling bowl.py:quick $raw/robot \
+        "$hand_out" --episodes=64 --episodes=64
     [ -n "$ahead" ] && { wait "$ahead"; tail -n 4 "$logs/scaling_compile.log"; }
     collected && run "${SWEEP_BOX:-540}" scaling "${scaling[@]}"
     quick_results $work $raw/robot "$out/scaling.tar.gz"

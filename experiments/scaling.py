@@ -336,16 +336,11 @@ def dataset_digest(folder) -> str | None:
 def write_runs(out: pathlib.Path, runs: list[dict]) -> pathlib.Path:
   """runs.json: the runs trained here (name, method, hours) and each dataset they read, as a path
   under `out` with its digest, for --merge."""
-  rows = []
-  for r in runs:
-    data = {}
-    for d in _datasets(r["config"]):
-      rel = os.path.relpath(d, out)
-      data[rel] = dataset_digest(d)
-    rows.append(dict(name=r["name"], method=r["method"], robot_h=r["robot_h"],
-                     human_h=r["human_h"], datasets=data))
   from egomimic_jax.eval import report  # noqa: PLC0415
 
+  rows = [dict(name=r["name"], method=r["method"], robot_h=r["robot_h"], human_h=r["human_h"],
+               datasets={os.path.relpath(d, out): dataset_digest(d)
+                         for d in _datasets(r["config"])}) for r in runs]
   report.write_json(out / "runs.json", rows)
   return out / "runs.json"
 
